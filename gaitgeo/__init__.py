@@ -1,0 +1,20 @@
+"""gaitgeo: smooth, energy-saving robot gaits as geodesics of the kinetic-energy metric."""
+
+from . import models as models
+from ._geometry import christoffel as christoffel
+from ._geometry import geodesic_acceleration as geodesic_acceleration
+from ._ivp import exp_map as exp_map
+from ._metric import Metric as Metric
+from ._metric import as_metric as as_metric
+from ._solution import RESULTS as RESULTS
+from ._solution import Geodesic as Geodesic
+
+__version__ = "0.1.0"
+from ._base import AbstractGeodesicSolver as AbstractGeodesicSolver
+from ._energy import EnergyMinimisation as EnergyMinimisation
+from ._energy import discrete_energy as discrete_energy
+from ._energy import discrete_length as discrete_length
+from ._shooting import Shooting as Shooting
+from ._shooting import midpoint_guess as midpoint_guess
+from ._solve import solve_geodesic as solve_geodesic
+from ._warm import WarmStartShooting as WarmStartShooting

@@ -1,0 +1,119 @@
+"""`Geodesic`, the result of every solve, and the `RESULTS` enumeration."""
+
+import diffrax as dfx
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+
+from ._custom_types import Array, BoolScalar, Config, IntScalar, Scalar
+
+
+class RESULTS(dfx.RESULTS):  # pyright: ignore[reportGeneralTypeIssues]
+    """Result codes of gaitgeo solves, one per problem (so one per row under `vmap`).
+
+    Extends `diffrax.RESULTS` (and through it `optimistix.RESULTS` and
+    `lineax.RESULTS`), so codes from the ODE and nonlinear solvers are kept as they
+    are. Compare only with members of this enumeration:
+    `geodesic.result == gaitgeo.RESULTS.successful`.
+    """
+
+    metric_not_positive_definite = (
+        "The metric is not positive definite somewhere along the path, or the path "
+        "left the model's domain (for the inverted pendulum: leg length h <= 0). "
+        "Check the boundary states, or the joint limits of the model."
+    )
+    endpoint_mismatch = (
+        "The solver stopped, but the path misses the target configuration `qb` by more "
+        "than the tolerance (see `Geodesic.endpoint_error`). Try a better initial "
+        "guess, a tighter ODE tolerance, or more iterations."
+    )
+
+
+_HERMITE = jnp.array(
+    [
+        # coefficients of t^0..t^5 for the six quintic Hermite basis functions
+        [1.0, 0.0, 0.0, -10.0, 15.0, -6.0],
+        [0.0, 1.0, 0.0, -6.0, 8.0, -3.0],
+        [0.0, 0.0, 0.5, -1.5, 1.5, -0.5],
+        [0.0, 0.0, 0.0, 10.0, -15.0, 6.0],
+        [0.0, 0.0, 0.0, -4.0, 7.0, -3.0],
+        [0.0, 0.0, 0.0, 0.5, -1.0, 0.5],
+    ]
+)
+
+
+class Geodesic(eqx.Module):
+    """A path `q(s)`, `s ∈ [0, 1]`, between two configurations, with diagnostics.
+
+    Every solve in gaitgeo returns one. It is a pytree: it comes out of `jax.jit` and
+    `jax.vmap` (then every field has a leading batch axis), and `jax.grad` flows
+    through `length`, `energy`, `q`, `v` and `v0`.
+
+    **Fields:**
+
+    - `s`: the nodes, shape `(nodes,)`, from 0 to 1.
+    - `q`: configurations at the nodes, shape `(nodes, n)`.
+    - `v`: velocities `dq/ds` at the nodes, shape `(nodes, n)`.
+    - `a`: accelerations `d²q/ds²` at the nodes, shape `(nodes, n)` (these make
+        [`gaitgeo.Geodesic.evaluate`][] fifth-order accurate between nodes).
+    - `v0`: the initial velocity `dq/ds` at `s = 0`, shape `(n,)`.
+    - `length`: `L = ∫ √(q'ᵀ M q') ds`.
+    - `energy`: `E = ∫ q'ᵀ M q' ds` (the paper's `ds²`, without the ½). On a geodesic
+        the speed is constant and `E = L²`. For a motion timed uniformly over a
+        duration `T`, the kinetic energy is the constant `E / (2 T²)`.
+    - `endpoint_error`: max-norm distance between the path's end `q(1)` and the target
+        `qb`, measured on the returned path (zero by construction for the energy
+        method, whose end nodes are clamped; zero for [`gaitgeo.exp_map`][]).
+    - `iterations`: outer iterations of the method (for shooting, the number of
+        accurate integrations in the corrector; for the energy method, optimiser
+        steps; 0 for `exp_map`).
+    - `result`: a [`gaitgeo.RESULTS`][] code.
+    - `success`: `result == RESULTS.successful`: the path joins `qa` to `qb` to the
+        method's stated tolerance and stays where the metric is positive definite.
+    """
+
+    s: Array
+    q: Array
+    v: Array
+    a: Array
+    v0: Config
+    length: Scalar
+    energy: Scalar
+    endpoint_error: Scalar
+    iterations: IntScalar
+    result: RESULTS
+    success: BoolScalar
+
+    def evaluate(self, s: Array) -> Array:
+        """The configuration `q(s)` at any `s ∈ [0, 1]` (scalar or array of any shape).
+
+        Quintic Hermite interpolation of `q`, `v` and `a` between the two nearest
+        nodes: the interpolation error is `O(h⁶)` for node spacing `h`, far below
+        the solver tolerances at the default number of nodes. Returns shape
+        `s.shape + (n,)`. Works on a single geodesic; for a batch, `jax.vmap` it.
+        """
+        s = jnp.asarray(s, dtype=self.s.dtype)
+        if self.q.ndim != 2:
+            raise ValueError(
+                "Geodesic.evaluate works on one geodesic; for a batch use "
+                "jax.vmap(lambda g: g.evaluate(s))(geodesics)."
+            )
+        flat = s.reshape(-1)
+        out = jax.vmap(self._evaluate_one)(flat)
+        return out.reshape(s.shape + (self.q.shape[-1],))
+
+    def _evaluate_one(self, s: Scalar) -> Config:
+        nodes = self.s
+        k = jnp.clip(jnp.searchsorted(nodes, s, side="right") - 1, 0, nodes.shape[0] - 2)
+        h = nodes[k + 1] - nodes[k]
+        t = (s - nodes[k]) / h
+        powers = t ** jnp.arange(6, dtype=t.dtype)
+        basis = _HERMITE.astype(t.dtype) @ powers
+        return (
+            basis[0] * self.q[k]
+            + basis[1] * h * self.v[k]
+            + basis[2] * h**2 * self.a[k]
+            + basis[3] * self.q[k + 1]
+            + basis[4] * h * self.v[k + 1]
+            + basis[5] * h**2 * self.a[k + 1]
+        )

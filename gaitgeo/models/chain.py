@@ -1,0 +1,236 @@
+"""Planar serial chains: kinematics, kinetic-energy metric by autodiff, gravity."""
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .._custom_types import Array, Config, Scalar
+from .._metric import Metric
+
+GRAVITY = 9.80665  # m/s², standard gravity
+
+
+def _as_vector(name: str, x, n: int | None) -> Array:
+    x = jnp.asarray(x, dtype=jnp.result_type(float))
+    if x.ndim != 1 or (n is not None and x.shape[0] != n):
+        want = f"({n},)" if n is not None else "(n,)"
+        raise ValueError(f"PlanarChain `{name}` must have shape {want}, got {x.shape}.")
+    return x
+
+
+class PlanarChain(eqx.Module):
+    """An n-link planar serial chain hanging from a fixed base (the hip), in the sagittal plane.
+
+    Joint `i` is a revolute joint at the proximal end of link `i`; joint angles are
+    relative (link `i` is at absolute angle `φ_i = θ_1 + … + θ_i`) and measured from
+    the downward vertical, as in Zhang & Zhou Fig. 7 and Eq. 8: link `i` points along
+    `(−sin φ_i, −cos φ_i)` in `(x, z)`, `x` forward and `z` up.
+
+    **Arguments:**
+
+    - `lengths`: link lengths `l_i` (m), shape `(n,)`.
+    - `com_offsets`: distance `g_i` of link `i`'s centre of mass from its proximal
+        joint, along the link (m).
+    - `masses`: link masses `m_i` (kg).
+    - `inertias`: link moments of inertia about their centres of mass (kg m²); zeros
+        (point masses) by default.
+    - `joint_names`: names of the joints, for files and plots.
+    - `gravity`: gravitational acceleration (m/s²), acting along `−z`.
+
+    All arrays are differentiable: `jax.grad` with respect to the chain (an equinox
+    Module) gives derivatives with respect to every physical parameter.
+    """
+
+    lengths: Array
+    com_offsets: Array
+    masses: Array
+    inertias: Array
+    gravity: float | Array
+    joint_names: tuple[str, ...] = eqx.field(static=True)
+
+    def __init__(
+        self,
+        lengths,
+        com_offsets,
+        masses,
+        inertias=None,
+        joint_names=None,
+        gravity: float = GRAVITY,
+    ):
+        self.lengths = _as_vector("lengths", lengths, None)
+        n = self.lengths.shape[0]
+        self.com_offsets = _as_vector("com_offsets", com_offsets, n)
+        self.masses = _as_vector("masses", masses, n)
+        self.inertias = (
+            jnp.zeros(n) if inertias is None else _as_vector("inertias", inertias, n)
+        )
+        if joint_names is None:
+            joint_names = tuple(f"q{i + 1}" for i in range(n))
+        joint_names = tuple(str(j) for j in joint_names)
+        if len(joint_names) != n or len(set(joint_names)) != n:
+            raise ValueError(
+                f"PlanarChain needs {n} distinct joint names, got {joint_names}."
+            )
+        self.joint_names = joint_names
+        self.gravity = gravity
+
+    @property
+    def n_joints(self) -> int:
+        return len(self.joint_names)
+
+    @property
+    def joint_units(self) -> tuple[str, ...]:
+        return ("rad",) * self.n_joints
+
+    # -- kinematics ---------------------------------------------------------------
+    def absolute_angles(self, q: Config) -> Array:
+        """`φ_i = θ_1 + … + θ_i`, the angle of each link from the downward vertical."""
+        # A triangular matmul rather than `cumsum`: XLA lowers `cumsum` to a
+        # reduce-window that is slow on CPU inside the (differentiated) hot loop.
+        n = q.shape[-1]
+        return q @ jnp.triu(jnp.ones((n, n), dtype=q.dtype))
+
+    def joint_positions(self, q: Config) -> Array:
+        """Positions `(x, z)` of the base, every joint and the chain's end, shape `(n+1, 2)`."""
+        phi = self.absolute_angles(q)
+        steps = self.lengths[:, None] * jnp.stack([-jnp.sin(phi), -jnp.cos(phi)], axis=-1)
+        n = steps.shape[0]
+        lower = jnp.tril(jnp.ones((n, n), dtype=steps.dtype))
+        return jnp.concatenate([jnp.zeros((1, 2), steps.dtype), lower @ steps])
+
+    def com_positions(self, q: Config) -> Array:
+        """Positions `(x, z)` of each link's centre of mass, shape `(n, 2)` (paper Eq. 8 for link 3)."""
+        phi = self.absolute_angles(q)
+        direction = jnp.stack([-jnp.sin(phi), -jnp.cos(phi)], axis=-1)
+        proximal = self.joint_positions(q)[:-1]
+        return proximal + self.com_offsets[:, None] * direction
+
+    def end_position(self, q: Config) -> Array:
+        """Position `(x, z)` of the end of the last link (the foot)."""
+        return self.joint_positions(q)[-1]
+
+    # -- dynamics -----------------------------------------------------------------
+    def mass_matrix(self, q: Config, *, autodiff: bool = False) -> Array:
+        """`M(q) = Σ_i m_i J_iᵀ J_i + I_i ω_iᵀ ω_i`, the mass matrix (kinetic-energy metric).
+
+        `J_i` is the Jacobian of link `i`'s centre of mass and `ω_i = ∂φ_i/∂q` (a row
+        of ones up to joint `i`) that of its angle, so `½ q̇ᵀ M q̇` is the kinetic energy.
+
+        With `autodiff=True`, `J_i` is `jax.jacfwd` of [`com_positions`][]: the
+        definition. By default the same sum is formed from the geometric Jacobian of a
+        planar chain, `∂p_i/∂θ_k = R(−90°)(p_i − p_{k−1})` for `k ≤ i`, so that
+        `J_ikᵀ J_il = (p_i − p_{k−1})·(p_i − p_{l−1})`: identical to rounding (the test
+        suite checks both, and against Pinocchio's CRBA), and about 2.5x cheaper
+        inside the geodesic right-hand side, where `M` is differentiated again.
+        """
+        n = q.shape[0]
+        mask = jnp.tril(jnp.ones((n, n), dtype=q.dtype))  # mask[i, k] = [k <= i]
+        rot = jnp.einsum("i,ik,il->kl", self.inertias, mask, mask)
+        if autodiff:
+            jac = jax.jacfwd(self.com_positions)(q)  # (n, 2, n)
+            return jnp.einsum("i,iak,ial->kl", self.masses, jac, jac) + rot
+        com = self.com_positions(q)  # (n, 2)
+        joints = self.joint_positions(q)[:-1]  # p_{k-1} for k = 1..n
+        arm = com[:, None, :] - joints[None, :, :]  # arm[i, k] = p_i − p_{k−1}
+        arm = arm * mask[:, :, None]
+        trans = jnp.einsum("i,ika,ila->kl", self.masses, arm, arm)
+        return trans + rot
+
+    def potential_energy(self, q: Config) -> Scalar:
+        """`V(q) = Σ_i m_i g z_i` (J), with `z` measured up from the base."""
+        return self.gravity * jnp.dot(self.masses, self.com_positions(q)[:, 1])
+
+    def gravity_torques(self, q: Config) -> Array:
+        """`G(q) = ∂V/∂q` (N m): the joint torques that hold the chain still at `q`."""
+        return jax.grad(self.potential_energy)(q)
+
+    @property
+    def metric(self) -> Metric:
+        return Metric(_chain_metric, self)
+
+
+def _chain_metric(q, chain: PlanarChain):
+    return chain.mass_matrix(q)
+
+
+# RoboErectus AdultSize swing leg (Zhang & Zhou §4.1.2)
+SWING_LEG_LENGTHS = (0.2, 0.2, 0.105)
+SWING_LEG_COM_OFFSETS = (0.1, 0.1, 0.07)
+SWING_LEG_MASSES = (4.0, 4.0, 4.0)
+#: The paper's states 0 and 1 (§4.1.3), hip/knee/ankle in rad.
+SWING_LEG_STATE_0 = np.array([-0.50, 1.03, -0.49])
+SWING_LEG_STATE_1 = np.array([-0.80, 1.24, -0.41])
+
+
+def swing_leg(inertia: str = "point") -> PlanarChain:
+    """The swing leg of the RoboErectus AdultSize robot (paper §4.1): hip, knee, ankle.
+
+    Link lengths 0.2, 0.2, 0.105 m; centres of mass 0.1, 0.1, 0.07 m from the proximal
+    joint; 4 kg each.
+
+    **Arguments:**
+
+    - `inertia`: `"point"` (default) treats each link as a point mass at its centre of
+        mass, which is what the paper's printed metric (Eq. 9) does; `"rod"` adds the
+        inertia `m l² / 12` of a uniform rod about its centre.
+
+    With point masses its metric equals the paper's closed form with the `c23`
+    correction described in the project notes: the paper prints `l₁g₃c₃` in `m₁₂`
+    where the kinematics give `l₁g₃c₂₃`.
+    """
+    lengths = jnp.asarray(SWING_LEG_LENGTHS)
+    masses = jnp.asarray(SWING_LEG_MASSES)
+    if inertia == "point":
+        inertias = jnp.zeros(3)
+    elif inertia == "rod":
+        inertias = masses * lengths**2 / 12.0
+    else:
+        raise ValueError(f"swing_leg(inertia=...) must be 'point' or 'rod', got {inertia!r}.")
+    return PlanarChain(
+        lengths,
+        SWING_LEG_COM_OFFSETS,
+        masses,
+        inertias,
+        joint_names=("hip", "knee", "ankle"),
+    )
+
+
+def _paper_swing_leg_metric(q: Config, params) -> Array:
+    g1, g2, g3 = params["com_offsets"]
+    l1, l2 = params["lengths"][0], params["lengths"][1]
+    m1, m2, m3 = params["masses"]
+    c2, c3, c23 = jnp.cos(q[1]), jnp.cos(q[2]), jnp.cos(q[1] + q[2])
+    m11 = (
+        m1 * g1**2
+        + m2 * (l1**2 + g2**2 + 2 * l1 * g2 * c2)
+        + m3 * (l1**2 + l2**2 + g3**2 + 2 * l1 * l2 * c2 + 2 * l1 * g3 * c23 + 2 * l2 * g3 * c3)
+    )
+    m12 = m2 * (g2**2 + l1 * g2 * c2) + m3 * (
+        l2**2 + g3**2 + l1 * l2 * c2 + l1 * g3 * c23 + 2 * l2 * g3 * c3
+    )
+    m13 = m3 * (g3**2 + l1 * g3 * c23 + l2 * g3 * c3)
+    m22 = m2 * g2**2 + m3 * (l2**2 + g3**2 + 2 * l2 * g3 * c3)
+    m23 = m3 * (g3**2 + l2 * g3 * c3)
+    m33 = m3 * g3**2 * jnp.ones_like(c2)
+    return jnp.stack(
+        [jnp.stack([m11, m12, m13]), jnp.stack([m12, m22, m23]), jnp.stack([m13, m23, m33])]
+    )
+
+
+def paper_swing_leg_metric() -> Metric:
+    """The paper's printed swing-leg metric (Eq. 9) in closed form, with the `c23` correction.
+
+    The same matrix as `swing_leg().metric` (point masses), written out term by term;
+    a test checks the two agree to 1e-12. It evaluates about twice as fast as the
+    generic chain, so benchmarks use it as "the paper's metric". Parameters
+    (`lengths`, `com_offsets`, `masses`) are differentiable like any others.
+    """
+    return Metric(
+        _paper_swing_leg_metric,
+        {
+            "lengths": jnp.asarray(SWING_LEG_LENGTHS),
+            "com_offsets": jnp.asarray(SWING_LEG_COM_OFFSETS),
+            "masses": jnp.asarray(SWING_LEG_MASSES),
+        },
+    )
