@@ -152,4 +152,3 @@ class EnergyMinimisation(AbstractGeodesicSolver):
             result=result,
             success=result == RESULTS.successful,
         )
-

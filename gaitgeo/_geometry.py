@@ -31,9 +31,7 @@ def christoffel(metric: Metric, q: Config) -> Christoffel:
     dm = jax.jacfwd(metric)(q)  # dm[a, b, c] = ∂_c g_ab
     # First kind, indexed [m, j, k]: ½ (∂_k g_jm + ∂_j g_km − ∂_m g_jk).
     first = 0.5 * (
-        jnp.transpose(dm, (1, 0, 2))
-        + jnp.transpose(dm, (1, 2, 0))
-        - jnp.transpose(dm, (2, 0, 1))
+        jnp.transpose(dm, (1, 0, 2)) + jnp.transpose(dm, (1, 2, 0)) - jnp.transpose(dm, (2, 0, 1))
     )
     second = jnp.linalg.solve(m, first.reshape(n, n * n))
     return second.reshape(n, n, n)

@@ -124,9 +124,7 @@ def flow(metric, q0, v0, active, *, ts, integrator):
     `_LEFT_DOMAIN`, `_MAX_STEPS`, `_ODE_FAILED`. Differentiable in `metric`, `q0`,
     `v0` in forward and reverse mode.
     """
-    return _integrate(
-        metric, q0, v0, active, ts, integrator, dfx.RecursiveCheckpointAdjoint()
-    )
+    return _integrate(metric, q0, v0, active, ts, integrator, dfx.RecursiveCheckpointAdjoint())
 
 
 @flow.def_jvp
@@ -172,9 +170,7 @@ def flow_result(status: Array, qs: Array, vs: Array) -> RESULTS:
     """Translate the status code of [`flow`][] into a gaitgeo result."""
     result = RESULTS.where(status == _OK, RESULTS.successful, RESULTS.nonfinite)
     result = RESULTS.where(status == _MAX_STEPS, RESULTS.max_steps_reached, result)
-    result = RESULTS.where(
-        status == _LEFT_DOMAIN, RESULTS.metric_not_positive_definite, result
-    )
+    result = RESULTS.where(status == _LEFT_DOMAIN, RESULTS.metric_not_positive_definite, result)
     finite = jnp.all(jnp.isfinite(qs)) & jnp.all(jnp.isfinite(vs))
     return RESULTS.where(
         (result == RESULTS.successful) & jnp.invert(finite), RESULTS.nonfinite, result
@@ -287,13 +283,9 @@ def exp_map(
     active = finite & admissible
     qs, vs, ode_result, _ = flow(metric, q0_safe, v0_safe, active, ts=ts, integrator=integrator)
     result = flow_result(ode_result, qs, vs)
-    result = RESULTS.where(
-        admissible, result, RESULTS.metric_not_positive_definite
-    )
+    result = RESULTS.where(admissible, result, RESULTS.metric_not_positive_definite)
     result = RESULTS.where(finite, result, RESULTS.nonfinite)
-    geo = geodesic_from_flow(
-        metric, ts, qs, vs, v0, jnp.zeros((), dtype), 0, result
-    )
+    geo = geodesic_from_flow(metric, ts, qs, vs, v0, jnp.zeros((), dtype), 0, result)
     if throw:
         geo = result.error_if(geo, jnp.invert(geo.success))
     return geo

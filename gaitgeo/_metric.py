@@ -51,9 +51,7 @@ class Metric(eqx.Module):
 
     fn: Callable[[Config, Any], Matrix] = eqx.field(static=True)
     params: Params = None
-    domain: Callable[[Config, Any], BoolScalar] | None = eqx.field(
-        static=True, default=None
-    )
+    domain: Callable[[Config, Any], BoolScalar] | None = eqx.field(static=True, default=None)
 
     def __call__(self, q: Config) -> Matrix:
         """`M(q)`, the `(n, n)` metric matrix at configuration `q`."""

@@ -61,6 +61,12 @@ def _predictor_residual(v, args, *, steps):
     return jnp.where(active, r, 0.0)
 
 
+def _default_float_norm(x) -> Array:
+    # optimistix starts FixedPointIteration's error at `jnp.array(inf)`, in the default
+    # float dtype; keep the norm in that dtype so float32 solves work with x64 enabled.
+    return optx.max_norm(x).astype(jnp.result_type(float))
+
+
 def _corrector_step(v, args, *, ts, integrator):
     metric, qa, qb, precond, active = args
     qs, vs, status, _ = flow(metric, qa, v, active, ts=ts, integrator=integrator)
@@ -178,7 +184,7 @@ class Shooting(AbstractGeodesicSolver):
         step = functools.partial(_corrector_step, ts=ts, integrator=integrator)
         sol = optx.fixed_point(
             step,
-            optx.FixedPointIteration(rtol=0.0, atol=0.01 * tol),
+            optx.FixedPointIteration(rtol=0.0, atol=0.01 * tol, norm=_default_float_norm),
             v_pred,
             args=(metric, qa, qb, precond, active),
             has_aux=True,

@@ -84,6 +84,12 @@ class Geodesic(eqx.Module):
     result: RESULTS
     success: BoolScalar
 
+    def __getitem__(self, index) -> "Geodesic":
+        """Index a batch of geodesics (from `vmap`): `geodesics[i]` is the i-th one."""
+        if self.q.ndim < 3:
+            raise IndexError("This Geodesic is not batched; there is nothing to index.")
+        return jax.tree.map(lambda x: x[index], self)
+
     def evaluate(self, s: Array) -> Array:
         """The configuration `q(s)` at any `s ∈ [0, 1]` (scalar or array of any shape).
 

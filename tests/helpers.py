@@ -1,6 +1,5 @@
 """A zoo of metrics with known geodesics, and small numerical helpers."""
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -63,5 +62,3 @@ def finite_difference(f, x, eps=1e-6):
         e[i] = eps
         g[i] = (float(f(jnp.asarray(x + e))) - float(f(jnp.asarray(x - e)))) / (2 * eps)
     return g
-
-

@@ -85,7 +85,9 @@ def test_geodesic_acceleration_vmaps_and_large_n_path():
         atol=1e-12,
     )
     qs = jnp.stack([q, q + 0.1])
-    out = jax.vmap(gaitgeo.geodesic_acceleration, in_axes=(None, 0, 0))(metric, qs, jnp.stack([v, v]))
+    out = jax.vmap(gaitgeo.geodesic_acceleration, in_axes=(None, 0, 0))(
+        metric, qs, jnp.stack([v, v])
+    )
     assert out.shape == (2, 10)
 
 

@@ -83,7 +83,10 @@ def test_shooting_agrees_with_scipy_solve_bvp():
 
     s = np.linspace(0, 1, 11)
     guess = np.concatenate(
-        [QA_LEG[:, None] + s * (QB_LEG - QA_LEG)[:, None], np.repeat((QB_LEG - QA_LEG)[:, None], 11, 1)]
+        [
+            QA_LEG[:, None] + s * (QB_LEG - QA_LEG)[:, None],
+            np.repeat((QB_LEG - QA_LEG)[:, None], 11, 1),
+        ]
     )
     ref = scipy_integrate.solve_bvp(rhs, bc, s, guess, tol=1e-10, max_nodes=10000)
     assert ref.success
@@ -187,9 +190,7 @@ def test_jvp_of_path_and_length_forward_mode():
     # The solve is accurate to ~1e-10, so central differences need a step well above
     # that noise (their truncation error at 1e-4 is ~1e-8).
     mid = jax.jit(lambda x: path(x)[0])
-    fd = np.stack(
-        [finite_difference(lambda x, i=i: mid(x)[i], QB_LEG, eps=1e-4) for i in range(3)]
-    )
+    fd = np.stack([finite_difference(lambda x, i=i: mid(x)[i], QB_LEG, eps=1e-4) for i in range(3)])
     np.testing.assert_allclose(jac_mid, fd, atol=1e-6)
     rev = jax.jit(jax.grad(lambda x: path(x)[1]))(qb)
     np.testing.assert_allclose(jac_len, rev, atol=1e-10)

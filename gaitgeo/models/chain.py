@@ -12,7 +12,9 @@ GRAVITY = 9.80665  # m/s², standard gravity
 
 
 def _as_vector(name: str, x, n: int | None) -> Array:
-    x = jnp.asarray(x, dtype=jnp.result_type(float))
+    x = jnp.asarray(x)
+    if not jnp.issubdtype(x.dtype, jnp.inexact):
+        x = x.astype(jnp.result_type(float))
     if x.ndim != 1 or (n is not None and x.shape[0] != n):
         want = f"({n},)" if n is not None else "(n,)"
         raise ValueError(f"PlanarChain `{name}` must have shape {want}, got {x.shape}.")
@@ -62,16 +64,12 @@ class PlanarChain(eqx.Module):
         n = self.lengths.shape[0]
         self.com_offsets = _as_vector("com_offsets", com_offsets, n)
         self.masses = _as_vector("masses", masses, n)
-        self.inertias = (
-            jnp.zeros(n) if inertias is None else _as_vector("inertias", inertias, n)
-        )
+        self.inertias = jnp.zeros(n) if inertias is None else _as_vector("inertias", inertias, n)
         if joint_names is None:
             joint_names = tuple(f"q{i + 1}" for i in range(n))
         joint_names = tuple(str(j) for j in joint_names)
         if len(joint_names) != n or len(set(joint_names)) != n:
-            raise ValueError(
-                f"PlanarChain needs {n} distinct joint names, got {joint_names}."
-            )
+            raise ValueError(f"PlanarChain needs {n} distinct joint names, got {joint_names}.")
         self.joint_names = joint_names
         self.gravity = gravity
 
@@ -100,7 +98,7 @@ class PlanarChain(eqx.Module):
         return jnp.concatenate([jnp.zeros((1, 2), steps.dtype), lower @ steps])
 
     def com_positions(self, q: Config) -> Array:
-        """Positions `(x, z)` of each link's centre of mass, shape `(n, 2)` (paper Eq. 8 for link 3)."""
+        """Positions `(x, z)` of each link's centre of mass, shape `(n, 2)` (Eq. 8: link 3)."""
         phi = self.absolute_angles(q)
         direction = jnp.stack([-jnp.sin(phi), -jnp.cos(phi)], axis=-1)
         proximal = self.joint_positions(q)[:-1]

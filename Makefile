@@ -1,0 +1,32 @@
+# `make demo` and `make test` work on a fresh machine with only python3 and make.
+PYTHON ?= python3
+VENV := .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed
+
+.PHONY: demo test lint bench bench-quick clean
+
+$(STAMP): pyproject.toml
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q -e '.[dev]'
+	touch $(STAMP)
+
+demo: $(STAMP)
+	$(PY) -m gaitgeo.cli demo
+
+lint: $(STAMP)
+	$(VENV)/bin/ruff check gaitgeo tests benchmarks
+	$(VENV)/bin/ruff format --check gaitgeo tests benchmarks
+
+test: $(STAMP) lint
+	$(PY) -m pytest -q
+
+bench: $(STAMP)
+	$(PY) benchmarks/bvp_throughput.py
+
+bench-quick: $(STAMP)
+	$(PY) benchmarks/bvp_throughput.py --sizes 1 64 1024 --scipy-rows 16
+
+clean:
+	rm -rf $(VENV) .pytest_cache .ruff_cache
