@@ -16,25 +16,25 @@ from ._metric import Metric
 from ._solution import RESULTS, Geodesic
 
 
+def _segment_squares(metric: Metric, q: Array) -> Array:
+    """`Δ_kᵀ M(q̄_k) Δ_k` for each segment of a path `q` of shape `(N+1, n)`."""
+    delta = jnp.diff(q, axis=0)
+    m = jax.vmap(metric)(0.5 * (q[1:] + q[:-1]))
+    return jnp.einsum("ki,kij,kj->k", delta, m, delta)
+
+
 def discrete_energy(metric: Metric, q: Array) -> Scalar:
     """`E_h = Σ_k Δ_kᵀ M(q̄_k) Δ_k / h` over the segments of a path `q` of shape `(N+1, n)`.
 
     `Δ_k = q_{k+1} − q_k`, `q̄_k` the segment midpoint and `h = 1/N`: the midpoint rule
     for `E = ∫ q'ᵀ M q' ds`, second-order accurate in `h`.
     """
-    segments = q.shape[0] - 1
-    delta = jnp.diff(q, axis=0)
-    mid = 0.5 * (q[1:] + q[:-1])
-    m = jax.vmap(metric)(mid)
-    return segments * jnp.sum(jnp.einsum("ki,kij,kj->k", delta, m, delta))
+    return (q.shape[0] - 1) * jnp.sum(_segment_squares(metric, q))
 
 
 def discrete_length(metric: Metric, q: Array) -> Scalar:
     """`L_h = Σ_k √(Δ_kᵀ M(q̄_k) Δ_k)`, the midpoint-rule length of a path `q`."""
-    delta = jnp.diff(q, axis=0)
-    mid = 0.5 * (q[1:] + q[:-1])
-    m = jax.vmap(metric)(mid)
-    return jnp.sum(safe_sqrt(jnp.einsum("ki,kij,kj->k", delta, m, delta)))
+    return jnp.sum(safe_sqrt(_segment_squares(metric, q)))
 
 
 def _node_velocities(q: Array, h: float) -> Array:
