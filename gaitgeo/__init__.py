@@ -1,6 +1,9 @@
 """gaitgeo: smooth, energy-saving robot gaits as geodesics of the kinetic-energy metric."""
 
 from . import models as models
+from ._dynamics import coriolis_torques as coriolis_torques
+from ._dynamics import euler_lagrange as euler_lagrange
+from ._dynamics import inverse_dynamics as inverse_dynamics
 from ._geometry import christoffel as christoffel
 from ._geometry import geodesic_acceleration as geodesic_acceleration
 from ._ivp import exp_map as exp_map
@@ -11,10 +14,19 @@ from ._solution import Geodesic as Geodesic
 
 __version__ = "0.1.0"
 from ._base import AbstractGeodesicSolver as AbstractGeodesicSolver
+from ._effort import MEASURES as MEASURES
+from ._effort import Effort as Effort
+from ._effort import MotorModel as MotorModel
+from ._effort import effort as effort
 from ._energy import EnergyMinimisation as EnergyMinimisation
 from ._energy import discrete_energy as discrete_energy
 from ._energy import discrete_length as discrete_length
 from ._shooting import Shooting as Shooting
 from ._shooting import midpoint_guess as midpoint_guess
 from ._solve import solve_geodesic as solve_geodesic
+from ._trajectory import AbstractTrajectory as AbstractTrajectory
+from ._trajectory import CubicSpline as CubicSpline
+from ._trajectory import GeodesicTrajectory as GeodesicTrajectory
+from ._trajectory import MinimumJerk as MinimumJerk
+from ._trajectory import TrajectorySamples as TrajectorySamples
 from ._warm import WarmStartShooting as WarmStartShooting

@@ -42,6 +42,11 @@ _HERMITE = jnp.array(
 )
 
 
+def _powers(t, k: int):
+    # Integer powers (`lax.integer_pow`): differentiable at t = 0, unlike `t ** arange`.
+    return jnp.stack([jnp.ones_like(t)] + [t**i for i in range(1, k)])
+
+
 class Geodesic(eqx.Module):
     """A path `q(s)`, `s ∈ [0, 1]`, between two configurations, with diagnostics.
 
@@ -113,7 +118,7 @@ class Geodesic(eqx.Module):
         k = jnp.clip(jnp.searchsorted(nodes, s, side="right") - 1, 0, nodes.shape[0] - 2)
         h = nodes[k + 1] - nodes[k]
         t = (s - nodes[k]) / h
-        powers = t ** jnp.arange(6, dtype=t.dtype)
+        powers = _powers(t, 6)
         basis = _HERMITE.astype(t.dtype) @ powers
         return (
             basis[0] * self.q[k]

@@ -1,13 +1,43 @@
-"""The `gaitgeo` command line."""
+"""The `gaitgeo` command line: `demo`, `paper`, `plan` and `sweep`."""
 
 import argparse
+import os
 import sys
+import time
+
+EXAMPLES = """\
+examples:
+  gaitgeo paper --out paper-out --duration 0.5
+  gaitgeo plan swing-leg --start -0.50,1.03,-0.49 --end -0.80,1.24,-0.41 --out geo.csv
+  gaitgeo sweep pairs.csv --model swing-leg --out results.npz --param m3=3.5
+"""
+
+
+class UsageError(Exception):
+    """Bad input from the user: reported on stderr with exit status 2."""
 
 
 def _enable_x64():
     import jax
 
     jax.config.update("jax_enable_x64", True)
+
+
+def _enable_compilation_cache():
+    """Cache compiled XLA programs across runs (`GAITGEO_CACHE_DIR`; `0` disables)."""
+    import jax
+
+    path = os.environ.get(
+        "GAITGEO_CACHE_DIR", os.path.join(os.path.expanduser("~"), ".cache", "gaitgeo", "xla")
+    )
+    if path in ("", "0"):
+        return
+    try:
+        os.makedirs(path, exist_ok=True)
+        jax.config.update("jax_compilation_cache_dir", path)
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
+    except OSError:  # a read-only home must not stop a run
+        pass
 
 
 def _demo(args) -> int:
@@ -34,16 +64,168 @@ def _demo(args) -> int:
         geo = solve(qa, qb)
         rows.append((name, geo))
     for name, geo in rows:
-        status = "success" if bool(geo.success) else gaitgeo.RESULTS[geo.result]
         print(f"\n{name}:")
-        print(f"  v0 = dq/ds(0) {np.array2string(np.asarray(geo.v0), precision=10)}")
-        print(f"  length L      {float(geo.length):.10f}")
-        print(f"  energy E      {float(geo.energy):.10f}   (E = L^2 on a geodesic)")
-        print(f"  endpoint err  {float(geo.endpoint_error):.2e}")
-        print(f"  iterations    {int(geo.iterations)}")
-        print(f"  status        {status}")
+        _print_geodesic(geo)
     ok = all(bool(g.success) for _, g in rows)
     return 0 if ok else 1
+
+
+def _print_geodesic(geo):
+    import numpy as np
+
+    import gaitgeo
+
+    status = "success" if bool(geo.success) else gaitgeo.RESULTS[geo.result]
+    print(f"  v0 = dq/ds(0) {np.array2string(np.asarray(geo.v0), precision=10)}")
+    print(f"  length L      {float(geo.length):.10f}")
+    print(f"  energy E      {float(geo.energy):.10f}   (E = L^2 on a geodesic)")
+    print(f"  endpoint err  {float(geo.endpoint_error):.2e}")
+    print(f"  iterations    {int(geo.iterations)}")
+    print(f"  status        {status}")
+
+
+def _paper(args) -> int:
+    from gaitgeo import paper
+
+    if not args.duration > 0:
+        raise UsageError(f"--duration must be positive, got {args.duration}.")
+    if not args.step_duration > 0:
+        raise UsageError(f"--step-duration must be positive, got {args.step_duration}.")
+    start = time.perf_counter()
+    print(f"Reproducing Zhang & Zhou as simulations into {args.out}/ ...", flush=True)
+    cycle, cmp, files = paper.write_reproduction(
+        args.out, args.duration, step_duration=args.step_duration
+    )
+    seg = cycle.segments
+    print("LIPM walking cycle (paper §3.4): segments 0->1, 2->3, 4->5")
+    for k in range(3):
+        print(
+            f"  segment {k}: length {float(seg.length[k]):.6f} m, "
+            f"duration {float(cycle.durations[k]):.4f} s, success {bool(seg.success[k])}"
+        )
+    print(
+        f"Swing leg, state 0 -> 1 in {args.duration:g} s: geodesic length "
+        f"{float(cmp.geodesic.length):.10f}"
+    )
+    print()
+    print(paper.comparison_markdown(cmp))
+    print("Files:")
+    for f in files:
+        print(f"  {f}")
+    print(f"Done in {time.perf_counter() - start:.1f} s.")
+    return 0
+
+
+def _parse_state(text: str, option: str, names, units) -> list[float]:
+    parts = [p.strip() for p in text.replace(";", ",").split(",") if p.strip()]
+    if len(parts) != len(names):
+        raise UsageError(
+            f"{option}: expected {len(names)} comma-separated values "
+            f"({', '.join(f'{n} [{u}]' for n, u in zip(names, units))}), got {len(parts)}: "
+            f"{text!r}."
+        )
+    out = []
+    for name, p in zip(names, parts):
+        try:
+            x = float(p)
+        except ValueError:
+            raise UsageError(
+                f"{option}: value for joint {name!r} is not a number: {p!r}."
+            ) from None
+        if x != x or x in (float("inf"), float("-inf")):
+            raise UsageError(f"{option}: value for joint {name!r} is not finite: {p!r}.")
+        out.append(x)
+    return out
+
+
+def parse_params(items) -> dict[str, float]:
+    params = {}
+    for item in items or []:
+        name, sep, value = item.partition("=")
+        if not sep or not name:
+            raise UsageError(f"--param expects name=value, got {item!r}.")
+        try:
+            params[name.strip()] = float(value)
+        except ValueError:
+            raise UsageError(f"--param {name}: {value!r} is not a number.") from None
+    return params
+
+
+def build_model(name: str, params: dict[str, float]):
+    import gaitgeo
+
+    try:
+        return gaitgeo.models.get_model(name, **params)
+    except ValueError as e:
+        raise UsageError(str(e)) from None
+
+
+METHODS = ("default", "shooting", "energy")
+
+
+def make_method(name: str, nodes: int | None = None):
+    import gaitgeo
+
+    kw = {} if nodes is None else {"nodes": nodes}
+    if name == "default":
+        return gaitgeo.WarmStartShooting(shooting=gaitgeo.Shooting(**kw))
+    if name == "shooting":
+        return gaitgeo.Shooting(**kw)
+    if name == "energy":
+        return gaitgeo.EnergyMinimisation(**kw)
+    raise UsageError(f"Unknown method {name!r}; valid: {', '.join(METHODS)}.")
+
+
+def _plan(args) -> int:
+    import equinox as eqx
+    import jax.numpy as jnp
+    import numpy as np
+
+    import gaitgeo
+    from gaitgeo.paper import trajectory_columns, write_columns_csv
+
+    model = build_model(args.model, parse_params(args.param))
+    names, units = model.joint_names, model.joint_units
+    qa = _parse_state(args.start, "--start", names, units)
+    qb = _parse_state(args.end, "--end", names, units)
+    if args.nodes < 3:
+        raise UsageError(f"--nodes must be at least 3, got {args.nodes}.")
+    if not args.duration > 0:
+        raise UsageError(f"--duration must be positive, got {args.duration}.")
+    ext = os.path.splitext(args.out)[1].lower() if args.out else ""
+    if args.out and ext not in (".csv", ".npz"):
+        raise UsageError(f"--out must end in .csv or .npz, got {args.out!r}.")
+    method = make_method(args.method, args.nodes)
+    geo = eqx.filter_jit(gaitgeo.solve_geodesic)(
+        model, jnp.asarray(qa), jnp.asarray(qb), method, throw=False
+    )
+    print(f"{args.model}: {', '.join(names)}")
+    _print_geodesic(geo)
+    if args.out:
+        traj = gaitgeo.GeodesicTrajectory(geo, args.duration, timing=args.timing)
+        samples = traj.sample(args.samples)
+        eff = gaitgeo.effort(model, samples) if hasattr(model, "potential_energy") else None
+        cols = trajectory_columns(names, units, samples, eff)
+        cols.insert(1, ("s", "", np.asarray(traj.path_parameter(samples.t))))
+        if ext == ".csv":
+            write_columns_csv(args.out, cols)
+        else:
+            tmp = args.out + ".tmp.npz"
+            np.savez(
+                tmp,
+                **{n: v for n, _, v in cols},
+                units=np.array([f"{n}:{u}" for n, u, _ in cols]),
+                length=float(geo.length),
+                energy=float(geo.energy),
+                success=bool(geo.success),
+                result=str(gaitgeo.RESULTS[geo.result]),
+            )
+            os.replace(tmp, args.out)
+        print(
+            f"wrote {args.out} ({args.samples} samples, {args.timing} timing over "
+            f"{args.duration:g} s)"
+        )
+    return 0 if bool(geo.success) else 1
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -51,20 +233,103 @@ def build_parser() -> argparse.ArgumentParser:
         prog="gaitgeo",
         description="Plan smooth, energy-saving robot gaits as geodesics of the "
         "kinetic-energy metric (after Zhang & Zhou).",
+        epilog=EXAMPLES,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     sub = parser.add_subparsers(dest="command", required=True)
     demo = sub.add_parser(
         "demo", help="solve the paper's swing-leg geodesic and print v0, length, energy"
     )
     demo.set_defaults(func=_demo)
+
+    from gaitgeo.paper import DEFAULT_DURATION
+
+    paper = sub.add_parser(
+        "paper",
+        help="reproduce the paper's figures and experiment as simulations",
+        description="Write Figs. 3-6 (LIPM walking cycle), Fig. 9 (swing-leg geodesic), "
+        "the analogue of Figs. 10-15 (currents per joint, spline beside geodesic), the "
+        "effort comparison table (Markdown, CSV) and every trajectory (CSV, NPZ).",
+        epilog="example: gaitgeo paper --out paper-out --duration 0.5",
+    )
+    paper.add_argument("--out", default="paper-out", help="output folder (default: paper-out)")
+    paper.add_argument(
+        "--duration",
+        type=float,
+        default=DEFAULT_DURATION,
+        help=f"swing duration in s for the comparison (default {DEFAULT_DURATION}; the "
+        "paper does not state its own)",
+    )
+    paper.add_argument(
+        "--step-duration",
+        type=float,
+        default=0.8,
+        help="duration of the LIPM full step 2->3 in s (default 0.8)",
+    )
+    paper.set_defaults(func=_paper)
+
+    from gaitgeo.models import MODELS
+
+    models_help = "; ".join(f"{k}: {v.description}" for k, v in MODELS.items())
+    plan = sub.add_parser(
+        "plan",
+        help="plan one geodesic between two states of a named model",
+        description=f"Plan one geodesic. Models: {models_help}.",
+        epilog="example: gaitgeo plan swing-leg --start -0.50,1.03,-0.49 "
+        "--end -0.80,1.24,-0.41 --out geo.csv --duration 0.5",
+    )
+    plan.add_argument("model", help=f"model name ({', '.join(MODELS)})")
+    plan.add_argument("--start", required=True, help="start state, comma-separated joint values")
+    plan.add_argument("--end", required=True, help="end state, comma-separated joint values")
+    plan.add_argument("--out", help="write the timed trajectory to a .csv or .npz file")
+    plan.add_argument("--method", choices=METHODS, default="default", help="solver")
+    plan.add_argument("--nodes", type=int, default=33, help="nodes of the solution (default 33)")
+    plan.add_argument("--duration", type=float, default=1.0, help="duration T in s (default 1)")
+    plan.add_argument(
+        "--timing", choices=("uniform", "rest-to-rest"), default="uniform", help="time law"
+    )
+    plan.add_argument("--samples", type=int, default=201, help="samples written (default 201)")
+    plan.add_argument(
+        "--param", action="append", metavar="NAME=VALUE", help="override a model parameter"
+    )
+    plan.set_defaults(func=_plan)
+
+    try:
+        from gaitgeo import _sweep_cli
+    except ImportError:  # pragma: no cover
+        _sweep_cli = None
+    if _sweep_cli is not None:
+        _sweep_cli.add_parser(sub)
     return parser
+
+
+_VALUE_OPTIONS = ("--start", "--end")
+
+
+def _join_negative_values(argv):
+    """Let `--start -0.5,1.0,-0.4` through: argparse would read `-0.5,...` as an option."""
+    out, i = [], 0
+    while i < len(argv):
+        if argv[i] in _VALUE_OPTIONS and i + 1 < len(argv) and argv[i + 1].startswith("-"):
+            out.append(f"{argv[i]}={argv[i + 1]}")
+            i += 2
+        else:
+            out.append(argv[i])
+            i += 1
+    return out
 
 
 def main(argv=None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    argv = sys.argv[1:] if argv is None else list(argv)
+    args = parser.parse_args(_join_negative_values(argv))
     _enable_x64()
-    return args.func(args)
+    _enable_compilation_cache()
+    try:
+        return args.func(args)
+    except UsageError as e:
+        print(f"gaitgeo {args.command}: error: {e}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

@@ -4,11 +4,15 @@ Every model has a `.metric` ([`gaitgeo.Metric`][]), `joint_names` and `joint_uni
 and can be passed wherever a metric is expected.
 """
 
+from ._registry import MODELS as MODELS
+from ._registry import get_model as get_model
+from ._registry import model_spec as model_spec
 from .chain import GRAVITY as GRAVITY
 from .chain import SWING_LEG_STATE_0 as SWING_LEG_STATE_0
 from .chain import SWING_LEG_STATE_1 as SWING_LEG_STATE_1
 from .chain import PlanarChain as PlanarChain
 from .chain import paper_swing_leg_metric as paper_swing_leg_metric
+from .chain import swing_foot_state as swing_foot_state
 from .chain import swing_leg as swing_leg
 from .lipm import LIPM2D as LIPM2D
 from .lipm import lipm2d as lipm2d

@@ -5,7 +5,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._custom_types import Array, Config, Scalar
+from .._custom_types import Array, Config, Scalar, Velocity
+from .._dynamics import inverse_dynamics as _inverse_dynamics
 from .._metric import Metric
 
 GRAVITY = 9.80665  # m/s², standard gravity
@@ -143,9 +144,125 @@ class PlanarChain(eqx.Module):
         """`G(q) = ∂V/∂q` (N m): the joint torques that hold the chain still at `q`."""
         return jax.grad(self.potential_energy)(q)
 
+    def kinetic_energy(self, q: Config, qd: Velocity) -> Scalar:
+        """`T = ½ q̇ᵀ M(q) q̇` (J)."""
+        return 0.5 * jnp.dot(qd, self.mass_matrix(q) @ qd)
+
+    def lagrangian(self, q: Config, qd: Velocity) -> Scalar:
+        """`L = T − V` (J)."""
+        return self.kinetic_energy(q, qd) - self.potential_energy(q)
+
+    def inverse_dynamics(
+        self, q: Config, qd: Velocity, qdd: Velocity, *, gravity: bool = True
+    ) -> Array:
+        """Joint torques `τ = M(q)q̈ + C(q, q̇)q̇ + G(q)` (N m), by autodiff of `L`.
+
+        With `gravity=False`, the inertial part `M q̈ + C q̇` alone. See
+        [`gaitgeo.inverse_dynamics`][]; checked against Pinocchio's RNEA in the tests.
+        """
+        return _inverse_dynamics(self, q, qd, qdd, gravity=gravity)
+
+    # -- inverse kinematics ---------------------------------------------------------
+    def inverse_kinematics(self, end: Array, end_angle=0.0, *, knee: int = 1) -> Config:
+        """Joint angles that put the chain's end at `end = (x, z)` (m, relative to the base).
+
+        Closed form for chains of two or three links. For three links, the last link
+        (the foot) is held at the absolute angle `end_angle` from the downward
+        vertical (rad; 0 = pointing straight down), which removes the redundancy.
+        `knee = +1` picks the solution with `θ_2 ≥ 0` (the knee bent as in the paper's
+        states), `knee = −1` the mirror one.
+
+        Differentiable in `end`, `end_angle` and the chain's parameters, and usable
+        under `jit`/`vmap`. A target out of reach (the wrist point further than
+        `l_1 + l_2` from the base, or closer than `|l_1 − l_2|`) raises an error; with
+        concrete inputs it is a `ValueError` naming the distance and the reachable
+        range.
+        """
+        n = self.n_joints
+        if n not in (2, 3):
+            raise ValueError(
+                f"inverse_kinematics has a closed form for 2- or 3-link chains; this "
+                f"chain has {n} links."
+            )
+        if knee not in (1, -1):
+            raise ValueError(f"knee must be +1 or -1, got {knee!r}.")
+        end = jnp.asarray(end, dtype=self.lengths.dtype)
+        if end.shape != (2,):
+            raise ValueError(f"The target `end` must be a point (x, z), got shape {end.shape}.")
+        end_angle = jnp.asarray(end_angle, dtype=end.dtype)
+        l1, l2 = self.lengths[0], self.lengths[1]
+        wrist = end
+        if n == 3:
+            wrist = end - self.lengths[2] * jnp.stack([-jnp.sin(end_angle), -jnp.cos(end_angle)])
+        dist = jnp.hypot(wrist[0], wrist[1])
+        lo, hi = jnp.abs(l1 - l2), l1 + l2
+        reachable = (dist <= hi) & (dist >= lo)
+        dist = _check_reach(reachable, dist, lo, hi, end)
+        cos2 = (dist**2 - l1**2 - l2**2) / (2 * l1 * l2)
+        theta2 = knee * jnp.arccos(jnp.clip(cos2, -1.0, 1.0))
+        alpha = jnp.arctan2(-wrist[0], -wrist[1])
+        beta = jnp.arctan2(l2 * jnp.sin(theta2), l1 + l2 * jnp.cos(theta2))
+        theta1 = alpha - beta
+        q = jnp.stack([theta1, theta2])
+        if n == 3:
+            q = jnp.stack([theta1, theta2, end_angle - theta1 - theta2])
+        return jnp.where(reachable, q, jnp.nan)
+
     @property
     def metric(self) -> Metric:
         return Metric(_chain_metric, self)
+
+
+def _check_reach(reachable, dist, lo, hi, end):
+    try:
+        ok = bool(reachable)
+    except jax.errors.ConcretizationTypeError:
+        # Traced: fail loudly at run time instead (unreachable targets also give NaN).
+        return eqx.error_if(dist, jnp.invert(reachable), "inverse_kinematics: target out of reach")
+    if not ok:
+        raise ValueError(
+            f"inverse_kinematics: the target {np.asarray(end).round(4).tolist()} is out of "
+            f"reach: its wrist point is {float(dist):.4f} m from the base, but the first "
+            f"two links reach only [{float(lo):.4f}, {float(hi):.4f}] m."
+        )
+    return dist
+
+
+def swing_foot_state(
+    chain: "PlanarChain",
+    hip_height,
+    clearance,
+    forward=0.0,
+    foot_angle=0.0,
+    *,
+    knee: int = 1,
+) -> Config:
+    """Joint angles of a swing leg from the quantities a gait is specified in.
+
+    **Arguments:**
+
+    - `chain`: the leg, hanging from the hip (e.g. [`gaitgeo.models.swing_leg`][]).
+    - `hip_height`: height of the hip above the ground (m).
+    - `clearance`: height of the chain's end (the sole) above the ground (m).
+    - `forward`: horizontal position of the sole ahead of the hip (m); a swing
+        distance is the difference of two of these.
+    - `foot_angle`: absolute angle of the last link from the downward vertical (rad).
+
+    Equivalent to `chain.inverse_kinematics((forward, clearance − hip_height),
+    foot_angle)`, with the same out-of-reach error. Note that the paper's stated
+    clearances (0.017 m and 0.04 m at a hip height of 0.64 m) cannot be reproduced
+    with its own three-link model, whose full length is 0.505 m: its states 0 and 1
+    put the sole 0.453 m and 0.425 m below the hip. The real robot has more joints
+    than the planar model; gaitgeo uses the paper's joint angles as given.
+    """
+    dtype = chain.lengths.dtype
+    end = jnp.stack(
+        [
+            jnp.asarray(forward, dtype),
+            jnp.asarray(clearance, dtype) - jnp.asarray(hip_height, dtype),
+        ]
+    )
+    return chain.inverse_kinematics(end, foot_angle, knee=knee)
 
 
 def _chain_metric(q, chain: PlanarChain):

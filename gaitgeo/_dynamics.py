@@ -1,0 +1,57 @@
+"""Inverse dynamics by autodiff of the Lagrangian: `τ = d/dt ∂L/∂q̇ − ∂L/∂q`."""
+
+from collections.abc import Callable
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+
+from ._custom_types import Array, Config, Scalar, Velocity
+from ._metric import as_metric
+
+
+def euler_lagrange(
+    lagrangian: Callable[[Config, Velocity], Scalar], q: Config, qd: Velocity, qdd: Velocity
+) -> Array:
+    """Generalised forces `τ = d/dt (∂L/∂q̇) − ∂L/∂q` along a motion `(q, q̇, q̈)`.
+
+    The time derivative of the momentum `p(q, q̇) = ∂L/∂q̇` is one JVP of `p` along
+    `(q̇, q̈)`: for `L = ½ q̇ᵀM(q)q̇ − V(q)` this is `M q̈ + C(q, q̇) q̇ + G(q)`, the
+    manipulator equation, without ever forming `C` or the Christoffel symbols.
+    """
+    momentum = jax.grad(lagrangian, argnums=1)
+    _, dp = jax.jvp(momentum, (q, qd), (qd, qdd))
+    return dp - jax.grad(lagrangian, argnums=0)(q, qd)
+
+
+def inverse_dynamics(
+    model: Any, q: Config, qd: Velocity, qdd: Velocity, *, gravity: bool = True
+) -> Array:
+    """Joint torques `τ = M(q)q̈ + C(q, q̇)q̇ + G(q)` for any model or metric.
+
+    **Arguments:**
+
+    - `model`: a robot model (its `.metric` gives `M`; with `gravity=True` its
+        `potential_energy(q)` gives `G = ∂V/∂q`) or a bare [`gaitgeo.Metric`][].
+    - `q`, `qd`, `qdd`: configuration, velocity and acceleration, shape `(n,)`.
+    - `gravity`: include the gravity torques `G(q)`. Ignored (treated as `False`) for a
+        bare metric or a model without `potential_energy`.
+
+    `jax.vmap` it over samples of a trajectory; it is differentiable in every
+    argument and in the model's parameters.
+    """
+    metric = as_metric(model)
+    potential = getattr(model, "potential_energy", None) if gravity else None
+
+    def lagrangian(q, qd):
+        ell = metric.kinetic_energy(q, qd)
+        if potential is not None:
+            ell = ell - potential(q)
+        return ell
+
+    return euler_lagrange(lagrangian, q, qd, qdd)
+
+
+def coriolis_torques(model: Any, q: Config, qd: Velocity) -> Array:
+    """`C(q, q̇) q̇`, the Coriolis and centrifugal torques (inverse dynamics at `q̈ = 0`)."""
+    return inverse_dynamics(model, q, qd, jnp.zeros_like(qd), gravity=False)

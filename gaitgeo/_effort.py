@@ -1,0 +1,164 @@
+"""Effort measures of a joint trajectory: kinetic energy, torques, work, currents."""
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+
+from ._custom_types import Array, Scalar
+from ._dynamics import inverse_dynamics
+from ._metric import as_metric
+from ._trajectory import AbstractTrajectory, TrajectorySamples
+
+
+class MotorModel(eqx.Module):
+    """A DC motor behind a gearbox at every joint: `i = τ / (k_t · N · η)`, loss `R i²`.
+
+    The paper reports motor currents without stating its motors. The defaults are
+    illustrative, of the class used in adult-size humanoids, and are not the
+    RoboErectus's: a Maxon RE 40 (24 V) brushed motor, torque constant
+    `k_t = 0.0302 N m/A`, terminal resistance `R = 0.299 Ω`, behind a 100:1 gearbox
+    of efficiency `η = 1` (ideal). Currents scale as `1/(k_t N η)`, so comparisons
+    between trajectories do not depend on these numbers; absolute currents do.
+
+    **Arguments:** `torque_constant` (N m/A), `gear_ratio` (–), `resistance` (Ω),
+    `efficiency` (0–1]; scalars or one per joint.
+    """
+
+    torque_constant: float | Array = 0.0302
+    gear_ratio: float | Array = 100.0
+    resistance: float | Array = 0.299
+    efficiency: float | Array = 1.0
+
+    def current(self, torque: Array) -> Array:
+        """Motor current (A) for a joint torque (N m)."""
+        return torque / (self.torque_constant * self.gear_ratio * self.efficiency)
+
+
+#: Names, units and descriptions of the scalar measures in an [`Effort`][] (table order).
+MEASURES = {
+    "kinetic_energy_mean": ("J", "mean kinetic energy T = ½ q̇ᵀMq̇"),
+    "kinetic_energy_variation": ("J", "max − min of T over the motion (0 for a geodesic)"),
+    "velocity_action": ("J s", "∫ q̇ᵀ M q̇ dt (= 2∫T dt; the geodesic minimises it)"),
+    "torque_sq_inertial": ("N² m² s", "∫ τᵀτ dt, inertial torques only (no gravity)"),
+    "torque_sq": ("N² m² s", "∫ τᵀτ dt with gravity (∝ copper loss, current²)"),
+    "work_inertial": ("J", "∫ Σ|τᵢ q̇ᵢ| dt, inertial torques only"),
+    "work": ("J", "∫ Σ|τᵢ q̇ᵢ| dt with gravity (mechanical work, no regeneration)"),
+    "peak_torque_inertial": ("N m", "max |τᵢ|, inertial torques only"),
+    "peak_torque": ("N m", "max |τᵢ| with gravity"),
+    "torque_rate_sq_inertial": ("N² m² / s", "∫ |τ̇|² dt, inertial torques (smoothness)"),
+    "torque_rate_sq": ("N² m² / s", "∫ |τ̇|² dt with gravity (smoothness of the currents)"),
+    "peak_current": ("A", "max |iᵢ| with gravity, through the motor model"),
+    "copper_loss": ("J", "∫ Σ R iᵢ² dt with gravity, through the motor model"),
+}
+
+
+class Effort(eqx.Module):
+    """Effort measures of one trajectory (see `gaitgeo.MEASURES` for units).
+
+    Scalars are the fields named in `MEASURES`; the time series are `t` (s),
+    `kinetic_energy` (J), `torque` and `torque_inertial` (N m, shape `(samples, n)`),
+    `torque_rate` (N m/s) and `current` (A).
+    """
+
+    t: Array
+    kinetic_energy: Array
+    torque: Array
+    torque_inertial: Array
+    torque_rate: Array
+    current: Array
+    kinetic_energy_mean: Scalar
+    kinetic_energy_variation: Scalar
+    velocity_action: Scalar
+    torque_sq_inertial: Scalar
+    torque_sq: Scalar
+    work_inertial: Scalar
+    work: Scalar
+    peak_torque_inertial: Scalar
+    peak_torque: Scalar
+    torque_rate_sq_inertial: Scalar
+    torque_rate_sq: Scalar
+    peak_current: Scalar
+    copper_loss: Scalar
+
+    def measures(self) -> dict[str, float]:
+        """The scalar measures as a plain `{name: float}` dict, in table order."""
+        return {name: float(getattr(self, name)) for name in MEASURES}
+
+
+def integrate(t: Array, f: Array) -> Array:
+    """`∫ f dt` over samples at equally spaced `t` (axis 0): Simpson's rule for an odd
+    number of samples, the trapezoidal rule otherwise."""
+    n = t.shape[0]
+    h = (t[-1] - t[0]) / (n - 1)
+    if n % 2 == 1 and n >= 3:
+        w = jnp.ones(n, f.dtype).at[1:-1:2].set(4.0).at[2:-1:2].set(2.0) * (h / 3)
+    else:
+        w = jnp.full(n, h, f.dtype).at[0].set(h / 2).at[-1].set(h / 2)
+    return jnp.tensordot(w, f, axes=(0, 0))
+
+
+def effort(
+    model,
+    trajectory: AbstractTrajectory | TrajectorySamples,
+    *,
+    samples: int = 401,
+    motor: MotorModel | None = None,
+) -> Effort:
+    """Every effort measure of a trajectory, under the model's dynamics.
+
+    **Arguments:**
+
+    - `model`: a robot model with `.metric` and `potential_energy` (e.g.
+        [`gaitgeo.models.swing_leg`][]); a bare metric counts as a model without
+        gravity.
+    - `trajectory`: a trajectory ([`gaitgeo.GeodesicTrajectory`][],
+        [`gaitgeo.CubicSpline`][], [`gaitgeo.MinimumJerk`][]) or its samples.
+    - `samples`: number of equally spaced samples (odd: integrals by Simpson's rule).
+    - `motor`: a [`gaitgeo.MotorModel`][] for the currents; its defaults otherwise.
+
+    Torques come from [`gaitgeo.inverse_dynamics`][] (autodiff of the Lagrangian);
+    torque rates `τ̇` are exact, by one more JVP along `(q̇, q̈, q⃛)`.
+    """
+    motor = MotorModel() if motor is None else motor
+    if isinstance(trajectory, AbstractTrajectory):
+        trajectory = trajectory.sample(samples)
+    tr = trajectory
+    metric = as_metric(model)
+
+    def per_sample(q, qd, qdd, qddd):
+        def tau(q, qd, qdd, gravity):
+            return inverse_dynamics(model, q, qd, qdd, gravity=gravity)
+
+        torque, rate = jax.jvp(lambda *x: tau(*x, True), (q, qd, qdd), (qd, qdd, qddd))
+        inertial, rate_i = jax.jvp(lambda *x: tau(*x, False), (q, qd, qdd), (qd, qdd, qddd))
+        ke = metric.kinetic_energy(q, qd)
+        return ke, torque, rate, inertial, rate_i
+
+    ke, torque, rate, inertial, rate_i = jax.vmap(per_sample)(tr.q, tr.qd, tr.qdd, tr.qddd)
+    current = motor.current(torque)
+    t = tr.t
+
+    def power(tau):
+        return jnp.sum(jnp.abs(tau * tr.qd), axis=-1)
+
+    return Effort(
+        t=t,
+        kinetic_energy=ke,
+        torque=torque,
+        torque_inertial=inertial,
+        torque_rate=rate,
+        current=current,
+        kinetic_energy_mean=integrate(t, ke) / (t[-1] - t[0]),
+        kinetic_energy_variation=jnp.max(ke) - jnp.min(ke),
+        velocity_action=integrate(t, 2 * ke),
+        torque_sq_inertial=integrate(t, jnp.sum(inertial**2, axis=-1)),
+        torque_sq=integrate(t, jnp.sum(torque**2, axis=-1)),
+        work_inertial=integrate(t, power(inertial)),
+        work=integrate(t, power(torque)),
+        peak_torque_inertial=jnp.max(jnp.abs(inertial)),
+        peak_torque=jnp.max(jnp.abs(torque)),
+        torque_rate_sq_inertial=integrate(t, jnp.sum(rate_i**2, axis=-1)),
+        torque_rate_sq=integrate(t, jnp.sum(rate**2, axis=-1)),
+        peak_current=jnp.max(jnp.abs(current)),
+        copper_loss=integrate(t, jnp.sum(motor.resistance * current**2, axis=-1)),
+    )

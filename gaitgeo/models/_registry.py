@@ -1,0 +1,110 @@
+"""Named models for the command line and sweeps: `get_model("swing-leg", m3=3.5)`."""
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import jax.numpy as jnp
+
+from .chain import (
+    GRAVITY,
+    SWING_LEG_COM_OFFSETS,
+    SWING_LEG_LENGTHS,
+    SWING_LEG_MASSES,
+    PlanarChain,
+)
+from .lipm import LIPM2D
+
+
+@dataclass(frozen=True)
+class ModelSpec:
+    """A named model: a factory of scalar physical parameters, with their defaults."""
+
+    name: str
+    description: str
+    defaults: dict[str, float]
+    units: dict[str, str]
+    build: Callable[..., object]
+
+
+def _leg(inertia: bool):
+    def build(l1, l2, l3, g1, g2, g3, m1, m2, m3, gravity):
+        lengths = jnp.stack([jnp.asarray(x, float) for x in (l1, l2, l3)])
+        masses = jnp.stack([jnp.asarray(x, float) for x in (m1, m2, m3)])
+        inertias = masses * lengths**2 / 12.0 if inertia else None
+        return PlanarChain(
+            lengths,
+            jnp.stack([jnp.asarray(x, float) for x in (g1, g2, g3)]),
+            masses,
+            inertias,
+            joint_names=("hip", "knee", "ankle"),
+            gravity=gravity,
+        )
+
+    return build
+
+
+_LEG_DEFAULTS = {
+    **{f"l{i + 1}": v for i, v in enumerate(SWING_LEG_LENGTHS)},
+    **{f"g{i + 1}": v for i, v in enumerate(SWING_LEG_COM_OFFSETS)},
+    **{f"m{i + 1}": v for i, v in enumerate(SWING_LEG_MASSES)},
+    "gravity": GRAVITY,
+}
+_LEG_UNITS = {
+    **{f"l{i}": "m" for i in (1, 2, 3)},
+    **{f"g{i}": "m" for i in (1, 2, 3)},
+    **{f"m{i}": "kg" for i in (1, 2, 3)},
+    "gravity": "m/s^2",
+}
+
+MODELS: dict[str, ModelSpec] = {
+    spec.name: spec
+    for spec in [
+        ModelSpec(
+            "swing-leg",
+            "RoboErectus AdultSize swing leg (paper §4), point masses: hip, knee, ankle",
+            _LEG_DEFAULTS,
+            _LEG_UNITS,
+            _leg(inertia=False),
+        ),
+        ModelSpec(
+            "swing-leg-rod",
+            "the swing leg with uniform-rod link inertias m l^2 / 12",
+            _LEG_DEFAULTS,
+            _LEG_UNITS,
+            _leg(inertia=True),
+        ),
+        ModelSpec(
+            "lipm",
+            "2-D inverted pendulum (paper §3): theta (rad), h (m)",
+            {"mass": 1.0},
+            {"mass": "kg"},
+            lambda mass: LIPM2D(mass=jnp.asarray(mass, float)),
+        ),
+    ]
+}
+
+
+def model_spec(name: str) -> ModelSpec:
+    """The [`ModelSpec`][] of a named model; `ValueError` listing the valid names."""
+    try:
+        return MODELS[name]
+    except KeyError:
+        raise ValueError(
+            f"Unknown model {name!r}. Valid models: {', '.join(sorted(MODELS))}."
+        ) from None
+
+
+def get_model(name: str, **params: float):
+    """Build a named model, overriding any of its physical parameters.
+
+    `get_model("swing-leg", m3=3.5)`; unknown names or parameters raise `ValueError`
+    listing the valid ones.
+    """
+    spec = model_spec(name)
+    unknown = sorted(set(params) - set(spec.defaults))
+    if unknown:
+        raise ValueError(
+            f"Unknown parameter(s) {', '.join(unknown)} for model {name!r}. Valid "
+            f"parameters: {', '.join(f'{k} ({spec.units[k]})' for k in spec.defaults)}."
+        )
+    return spec.build(**{**spec.defaults, **params})
