@@ -1,0 +1,159 @@
+"""Robot models: mass matrix, inverse dynamics (against Pinocchio), inverse kinematics."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import gaitgeo
+from gaitgeo.models import PlanarChain, paper_swing_leg_metric, swing_foot_state, swing_leg
+
+from helpers import QA_LEG, finite_difference
+
+pin = pytest.importorskip("pinocchio")
+
+
+def random_chain(rng, n, inertia=True):
+    return PlanarChain(
+        rng.uniform(0.1, 0.5, n),
+        rng.uniform(0.02, 0.3, n),
+        rng.uniform(0.5, 5.0, n),
+        rng.uniform(0.001, 0.05, n) if inertia else None,
+        gravity=9.81,
+    )
+
+
+def pinocchio_chain(chain):
+    """The same planar chain in Pinocchio: revolute joints about y, links along −z."""
+    model = pin.Model()
+    model.gravity = pin.Motion(np.array([0.0, 0.0, -float(chain.gravity), 0.0, 0.0, 0.0]))
+    parent = 0
+    lengths = np.asarray(chain.lengths)
+    for i in range(chain.n_joints):
+        offset = np.zeros(3) if i == 0 else np.array([0.0, 0.0, -lengths[i - 1]])
+        jid = model.addJoint(parent, pin.JointModelRY(), pin.SE3(np.eye(3), offset), f"j{i}")
+        iyy = float(chain.inertias[i])
+        inertia = pin.Inertia(
+            float(chain.masses[i]),
+            np.array([0.0, 0.0, -float(chain.com_offsets[i])]),
+            np.diag([iyy, iyy, 1e-3]),
+        )
+        model.appendBodyToJoint(jid, inertia, pin.SE3.Identity())
+        parent = jid
+    return model, model.createData()
+
+
+@pytest.mark.parametrize("n", [3, 5])
+def test_mass_matrix_and_inverse_dynamics_match_pinocchio(n):
+    rng = np.random.default_rng(n)
+    chain = random_chain(rng, n)
+    model, data = pinocchio_chain(chain)
+    mass = jax.jit(lambda q: chain.mass_matrix(q))
+    tau = jax.jit(lambda q, v, a: chain.inverse_dynamics(q, v, a))
+    for _ in range(10):
+        q, v, a = (rng.uniform(-2, 2, n) for _ in range(3))
+        m_pin = pin.crba(model, data, q)
+        m_pin = np.triu(m_pin) + np.triu(m_pin, 1).T
+        np.testing.assert_allclose(mass(jnp.asarray(q)), m_pin, rtol=0, atol=1e-10)
+        t_pin = pin.rnea(model, data, q, v, a)
+        np.testing.assert_allclose(tau(q, v, a), t_pin, rtol=0, atol=1e-10)
+        g_pin = pin.computeGeneralizedGravity(model, data, q)
+        np.testing.assert_allclose(chain.gravity_torques(jnp.asarray(q)), g_pin, atol=1e-10)
+
+
+def test_swing_leg_metric_equals_paper_closed_form_and_autodiff():
+    leg = swing_leg()
+    paper = paper_swing_leg_metric()
+    rng = np.random.default_rng(0)
+    for q in [QA_LEG, *rng.uniform(-2, 2, (20, 3))]:
+        q = jnp.asarray(q)
+        np.testing.assert_allclose(leg.mass_matrix(q), paper(q), rtol=0, atol=1e-12)
+        np.testing.assert_allclose(
+            leg.mass_matrix(q), leg.mass_matrix(q, autodiff=True), rtol=0, atol=1e-12
+        )
+    assert leg.joint_names == ("hip", "knee", "ankle")
+    # The paper's printed m12 (l1 g3 c3 instead of l1 g3 c23) is off by 1.4e-3 at state 0.
+    q = jnp.asarray(QA_LEG)
+    printed = 4.0 * 0.2 * 0.07 * (np.cos(q[2]) - np.cos(q[1] + q[2]))
+    assert abs(printed) == pytest.approx(1.4e-3, abs=1e-4)
+
+
+def test_inverse_dynamics_is_manipulator_equation():
+    """τ = M q̈ + M Γ(q̇, q̇) + G, with Γ from `christoffel`: an independent formula."""
+    leg = swing_leg(inertia="rod")
+    rng = np.random.default_rng(1)
+    for _ in range(5):
+        q, v, a = (jnp.asarray(rng.uniform(-1.5, 1.5, 3)) for _ in range(3))
+        gamma = gaitgeo.christoffel(leg.metric, q)
+        m = leg.mass_matrix(q)
+        expected = m @ a + m @ jnp.einsum("ijk,j,k->i", gamma, v, v) + leg.gravity_torques(q)
+        np.testing.assert_allclose(leg.inverse_dynamics(q, v, a), expected, atol=1e-12)
+        cor = gaitgeo.coriolis_torques(leg, q, v)
+        np.testing.assert_allclose(cor, m @ jnp.einsum("ijk,j,k->i", gamma, v, v), atol=1e-12)
+        # A bare metric has no potential energy: no gravity.
+        np.testing.assert_allclose(
+            gaitgeo.inverse_dynamics(leg.metric, q, v, a),
+            leg.inverse_dynamics(q, v, a, gravity=False),
+            atol=1e-12,
+        )
+
+
+def test_inverse_dynamics_grad_wrt_parameters_and_vmap():
+    q, v, a = jnp.asarray(QA_LEG), jnp.array([0.3, -0.2, 0.5]), jnp.array([1.0, 2.0, -1.0])
+
+    def hip_torque(masses):
+        chain = PlanarChain((0.2, 0.2, 0.105), (0.1, 0.1, 0.07), masses, gravity=9.81)
+        return chain.inverse_dynamics(q, v, a)[0]
+
+    m0 = jnp.array([4.0, 4.0, 4.0])
+    g = jax.grad(hip_torque)(m0)
+    np.testing.assert_allclose(g, finite_difference(hip_torque, m0), rtol=1e-7, atol=1e-9)
+    # Torques are linear in the masses.
+    np.testing.assert_allclose(hip_torque(m0), g @ m0, rtol=1e-12)
+    leg = swing_leg()
+    batch = jax.vmap(lambda q: leg.inverse_dynamics(q, v, a))(jnp.stack([q, q + 0.1]))
+    np.testing.assert_allclose(batch[1], leg.inverse_dynamics(q + 0.1, v, a), atol=1e-13)
+
+
+def test_inverse_kinematics_round_trip_and_gradient():
+    leg = swing_leg()
+    rng = np.random.default_rng(2)
+    for _ in range(20):
+        q = jnp.asarray([rng.uniform(-1, 1), rng.uniform(0.05, 2.5), rng.uniform(-1, 1)])
+        end, phi = leg.end_position(q), leg.absolute_angles(q)[-1]
+        np.testing.assert_allclose(leg.inverse_kinematics(end, phi), q, atol=1e-10)
+        mirror = leg.inverse_kinematics(end, phi, knee=-1)
+        np.testing.assert_allclose(leg.end_position(mirror), end, atol=1e-12)
+        assert mirror[1] <= 0
+    # Differentiable: the Jacobian of IK inverts that of FK (with the foot angle).
+    q = jnp.asarray(QA_LEG)
+
+    def fk(q):
+        return jnp.concatenate([leg.end_position(q), leg.absolute_angles(q)[-1:]])
+
+    def ik(x):
+        return leg.inverse_kinematics(x[:2], x[2])
+
+    jac_ik = jax.jacfwd(ik)(fk(q))
+    np.testing.assert_allclose(jac_ik @ jax.jacfwd(fk)(q), np.eye(3), atol=1e-10)
+    np.testing.assert_allclose(
+        jax.grad(lambda x: ik(x)[1])(fk(q)), finite_difference(lambda x: ik(x)[1], fk(q)), atol=1e-7
+    )
+    # In the gait's own terms (hip height, clearance, forward distance).
+    end = leg.end_position(q)
+    state = swing_foot_state(leg, 0.6, 0.6 + float(end[1]), float(end[0]), float(fk(q)[2]))
+    np.testing.assert_allclose(state, q, atol=1e-10)
+
+
+def test_inverse_kinematics_out_of_reach_is_a_clear_error():
+    leg = swing_leg()
+    with pytest.raises(ValueError, match=r"out of reach.*0\.4950 m.*\[0\.0000, 0\.4000\]"):
+        leg.inverse_kinematics(jnp.array([0.0, -0.6]))
+    with pytest.raises(ValueError, match="out of reach"):
+        swing_foot_state(leg, hip_height=0.64, clearance=0.017)  # the paper's numbers
+    ik = jax.jit(lambda e: leg.inverse_kinematics(e))
+    assert np.all(np.isfinite(ik(jnp.array([0.05, -0.4]))))
+    with pytest.raises(Exception, match="out of reach"):
+        jax.block_until_ready(ik(jnp.array([0.0, -0.6])))
+    with pytest.raises(ValueError, match="2- or 3-link"):
+        PlanarChain([1.0] * 4, [0.5] * 4, [1.0] * 4).inverse_kinematics(jnp.zeros(2))
