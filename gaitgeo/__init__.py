@@ -24,6 +24,8 @@ from ._energy import discrete_length as discrete_length
 from ._shooting import Shooting as Shooting
 from ._shooting import midpoint_guess as midpoint_guess
 from ._solve import solve_geodesic as solve_geodesic
+from ._sweep import SweepResult as SweepResult
+from ._sweep import sweep as sweep
 from ._trajectory import AbstractTrajectory as AbstractTrajectory
 from ._trajectory import CubicSpline as CubicSpline
 from ._trajectory import GeodesicTrajectory as GeodesicTrajectory

@@ -23,23 +23,6 @@ def _enable_x64():
     jax.config.update("jax_enable_x64", True)
 
 
-def _enable_compilation_cache():
-    """Cache compiled XLA programs across runs (`GAITGEO_CACHE_DIR`; `0` disables)."""
-    import jax
-
-    path = os.environ.get(
-        "GAITGEO_CACHE_DIR", os.path.join(os.path.expanduser("~"), ".cache", "gaitgeo", "xla")
-    )
-    if path in ("", "0"):
-        return
-    try:
-        os.makedirs(path, exist_ok=True)
-        jax.config.update("jax_compilation_cache_dir", path)
-        jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
-    except OSError:  # a read-only home must not stop a run
-        pass
-
-
 def _demo(args) -> int:
     import jax
     import jax.numpy as jnp
@@ -320,11 +303,10 @@ def _join_negative_values(argv):
 
 
 def main(argv=None) -> int:
+    _enable_x64()  # before anything creates an array
     parser = build_parser()
     argv = sys.argv[1:] if argv is None else list(argv)
     args = parser.parse_args(_join_negative_values(argv))
-    _enable_x64()
-    _enable_compilation_cache()
     try:
         return args.func(args)
     except UsageError as e:

@@ -1,0 +1,490 @@
+"""Batch planning sweeps: `gaitgeo.sweep`, streamed in fixed-shape chunks, sharded, resumable.
+
+Design:
+
+- **One compiled program.** Every chunk has the same shape (`chunk_size` rows; the
+  last one is padded by repeating its final row, and the padding is dropped before
+  anything is returned or written), so the solver compiles once per sweep.
+- **Devices.** With several devices, each chunk is split across a `Mesh` over them
+  (a `NamedSharding` of the row axis); XLA partitions the vmapped solve so every
+  device works on its own slice of rows.
+- **Hosts.** With `jax.distributed.initialize()`, process `p` of `P` computes chunks
+  `k ≡ p (mod P)` on its local devices and writes its own parts.
+- **Nothing lost.** With a `checkpoint_dir`, each finished chunk is written as one
+  part file by an atomic rename, next to a manifest that fingerprints the inputs and
+  options; a later call with the same inputs skips the chunks already there.
+"""
+
+import hashlib
+import json
+import os
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.sharding import Mesh, NamedSharding
+from jax.sharding import PartitionSpec as P
+
+from ._metric import Metric, as_metric
+from ._solution import RESULTS
+from ._solve import solve_geodesic
+
+#: Result code (int) -> name, e.g. 0 -> "successful".
+RESULT_NAMES = {int(item._value): name for name, item in RESULTS._name_to_item.items()}
+
+MANIFEST = "manifest.json"
+_FORMAT_VERSION = 1
+
+
+def _joint_names(model, n):
+    names = getattr(model, "joint_names", None)
+    if names is None or len(names) != n:
+        names = tuple(f"q{i + 1}" for i in range(n))
+    return tuple(names)
+
+
+@dataclass
+class SweepResult:
+    """The outcome of a sweep: plain NumPy columns, one row per (pair, parameter set).
+
+    Columns: `row` (output row index), `pair` (input row), `param_set` (index into the
+    parameter grid, 0 without one), `v0` `(rows, n)`, `length`, `energy`,
+    `endpoint_error`, `iterations`, `result` (the [`gaitgeo.RESULTS`][] code),
+    `result_name`, `success`, and `path` `(rows, k, n)` when paths were asked for.
+    Rows are in input order: pair-major, then parameter set.
+    """
+
+    columns: dict[str, np.ndarray]
+    joint_names: tuple[str, ...]
+    extra: dict[str, np.ndarray] = field(default_factory=dict)
+
+    def __len__(self) -> int:
+        return len(self.columns["row"])
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        if name in self.columns:
+            return self.columns[name]
+        return self.extra[name]
+
+    @property
+    def success(self) -> np.ndarray:
+        return self.columns["success"]
+
+    def counts(self) -> dict[str, int]:
+        """Number of rows per result name."""
+        names, counts = np.unique(self.columns["result_name"], return_counts=True)
+        return {str(k): int(v) for k, v in zip(names, counts)}
+
+    def flat_columns(self) -> dict[str, np.ndarray]:
+        """Every column 1-D (for CSV and tables): extras first, then per-joint columns
+        `v0_<joint>` and `path_<joint>_<node>`."""
+        out = dict(self.extra)
+        for k, v in self.columns.items():
+            if k == "v0":
+                for j, name in enumerate(self.joint_names):
+                    out[f"v0_{name}"] = v[:, j]
+            elif k == "path":
+                for i in range(v.shape[1]):
+                    for j, name in enumerate(self.joint_names):
+                        out[f"path_{name}_{i}"] = v[:, i, j]
+            else:
+                out[k] = v
+        return out
+
+    def to_npz(self, path: str) -> None:
+        """Write every column (arrays kept in their shapes) to an `.npz` file, atomically."""
+        _atomic_savez(path, {**self.extra, **self.columns}, joint_names=self.joint_names)
+
+    def to_csv(self, path: str) -> None:
+        """Write a CSV with one row per result, full-precision floats, atomically."""
+        write_csv(path, self.flat_columns())
+
+    def to_pandas(self):
+        """A `pandas.DataFrame` of [`flat_columns`][] (needs pandas)."""
+        import pandas as pd
+
+        return pd.DataFrame(self.flat_columns())
+
+
+def _atomic_savez(path, arrays, joint_names=None):
+    tmp = f"{path}.tmp-{os.getpid()}.npz"
+    extra = {} if joint_names is None else {"joint_names": np.asarray(joint_names)}
+    np.savez(tmp, **arrays, **extra)
+    os.replace(tmp, path)
+
+
+def _cell(x) -> str:
+    if isinstance(x, (float, np.floating)):
+        return repr(float(x))
+    if isinstance(x, (bool, np.bool_)):
+        return "true" if x else "false"
+    return str(x)
+
+
+def write_csv(path: str, columns: dict[str, np.ndarray]) -> None:
+    """Write 1-D columns to CSV through a temporary file and an atomic rename."""
+    import csv
+
+    tmp = f"{path}.tmp-{os.getpid()}"
+    names = list(columns)
+    with open(tmp, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(names)
+        cols = [columns[k].tolist() for k in names]
+        for row in zip(*cols):
+            w.writerow([_cell(x) for x in row])
+    os.replace(tmp, path)
+
+
+# -- the compiled chunk solver -------------------------------------------------------
+
+
+def _stack_param_sets(sets):
+    metrics = [as_metric(s) if not _is_params_pytree(s) else s for s in sets]
+    leaves = [m.params if isinstance(m, Metric) else m for m in metrics]
+    return jax.tree.map(lambda *xs: jnp.stack([jnp.asarray(x) for x in xs]), *leaves)
+
+
+def _is_params_pytree(x):
+    return not (isinstance(x, Metric) or isinstance(getattr(x, "metric", None), Metric))
+
+
+def _grid_size(grid) -> int:
+    leaves = [x for x in jax.tree.leaves(grid) if eqx.is_array(x)]
+    if not leaves:
+        raise ValueError("params_grid has no array leaves to sweep over.")
+    sizes = {x.shape[0] if x.ndim else None for x in leaves}
+    if None in sizes or len(sizes) != 1:
+        raise ValueError(
+            "Every array leaf of params_grid needs the same leading axis (one entry per "
+            f"parameter set); got leading sizes {sorted(s for s in sizes if s is not None)}"
+            f"{' and scalars' if None in sizes else ''}."
+        )
+    return sizes.pop()
+
+
+class _ChunkSolver(eqx.Module):
+    metric: Metric
+    method: object
+    path_nodes: int = eqx.field(static=True)
+    batched_params: bool = eqx.field(static=True)
+
+    def one(self, params, qa, qb):
+        metric = Metric(self.metric.fn, params, self.metric.domain)
+        geo = solve_geodesic(metric, qa, qb, self.method, throw=False)
+        out = {
+            "v0": geo.v0,
+            "length": geo.length,
+            "energy": geo.energy,
+            "endpoint_error": geo.endpoint_error,
+            "iterations": jnp.asarray(geo.iterations, jnp.int32),
+            "result": jnp.asarray(geo.result._value, jnp.int32),
+            "success": geo.success,
+        }
+        if self.path_nodes:
+            s = jnp.linspace(0.0, 1.0, self.path_nodes, dtype=qa.dtype)
+            out["path"] = geo.evaluate(s)
+        return out
+
+    def __call__(self, params, qa, qb):
+        in_axes = (0 if self.batched_params else None, 0, 0)
+        return jax.vmap(self.one, in_axes=in_axes)(params, qa, qb)
+
+
+def _compile(solver: _ChunkSolver, mesh: Mesh | None):
+    if mesh is None:
+        return eqx.filter_jit(solver)
+    # The batch axis of every input and output is split over the mesh; XLA's SPMD
+    # partitioner gives each device its slice of the vmapped solve. (`shard_map`
+    # would let each device stop on its own rows, but lineax's structure checks fail
+    # under it in this JAX version.)
+    rows = NamedSharding(mesh, P("rows"))
+    replicated = NamedSharding(mesh, P())
+    params_sharding = rows if solver.batched_params else replicated
+    return jax.jit(
+        lambda params, qa, qb: solver(params, qa, qb),
+        in_shardings=(params_sharding, rows, rows),
+        out_shardings=rows,
+    )
+
+
+# -- the sweep -------------------------------------------------------------------------
+
+
+def _fingerprint(metric, qa, qb, grid, method, chunk_size, path_nodes) -> str:
+    h = hashlib.sha256()
+    h.update(f"v{_FORMAT_VERSION}|{chunk_size}|{path_nodes}|{qa.dtype}".encode())
+    h.update(f"{metric.fn.__module__}.{getattr(metric.fn, '__qualname__', metric.fn)}".encode())
+    h.update(repr(method).encode())
+    for x in (qa, qb):
+        h.update(np.ascontiguousarray(x).tobytes())
+    for leaf in jax.tree.leaves((metric.params, grid)):
+        h.update(np.ascontiguousarray(np.asarray(leaf)).tobytes())
+    return h.hexdigest()
+
+
+class SweepCheckpointError(RuntimeError):
+    """A checkpoint folder belongs to a different sweep (other inputs or options)."""
+
+
+def _prepare_checkpoint(directory, manifest, resume):
+    os.makedirs(directory, exist_ok=True)
+    path = os.path.join(directory, MANIFEST)
+    if os.path.exists(path):
+        with open(path) as f:
+            old = json.load(f)
+        if old != manifest:
+            raise SweepCheckpointError(
+                f"The checkpoint folder {directory} was written by a sweep with other "
+                "inputs or options (its manifest differs); remove it or use another "
+                "output path."
+            )
+        if not resume:
+            raise SweepCheckpointError(
+                f"The checkpoint folder {directory} already holds parts of this sweep; "
+                "pass resume=True (--resume) to continue it."
+            )
+    else:
+        tmp = f"{path}.tmp-{os.getpid()}"
+        with open(tmp, "w") as f:
+            json.dump(manifest, f, indent=1)
+        os.replace(tmp, path)
+    for name in os.listdir(directory):  # leftovers of a write that was killed
+        if ".tmp-" in name:
+            try:
+                os.remove(os.path.join(directory, name))
+            except OSError:
+                pass
+
+
+def part_path(directory, k):
+    return os.path.join(directory, f"part-{k:08d}.npz")
+
+
+def _load_part(path):
+    try:
+        with np.load(path) as z:
+            return {k: z[k] for k in z.files}
+    except (OSError, ValueError, EOFError):
+        return None
+
+
+def sweep(
+    metric_or_model,
+    qa,
+    qb,
+    *,
+    method=None,
+    params_grid=None,
+    chunk_size: int = 1024,
+    devices: Sequence | None = None,
+    progress: bool = True,
+    path_nodes: int = 0,
+    checkpoint_dir: str | None = None,
+    resume: bool = False,
+    process_index: int | None = None,
+    process_count: int | None = None,
+) -> SweepResult:
+    """Solve many geodesic boundary value problems, in fixed-size chunks.
+
+    **Arguments:**
+
+    - `metric_or_model`: a [`gaitgeo.Metric`][] or a model with `.metric`.
+    - `qa`, `qb`: boundary configurations, shape `(rows, n)` each.
+    - `method`: any gaitgeo solver (default: [`gaitgeo.solve_geodesic`][]'s).
+    - `params_grid`: optional parameter sets to cross with every pair: either a list
+        of models/metrics of the same kind as `metric_or_model` (e.g.
+        `[get_model("swing-leg", m3=m) for m in masses]`), or a pytree like
+        `metric.params` whose array leaves carry a leading axis of one entry per set.
+        Output rows are pair-major: pair `i`, set `p` is row `i * P + p`.
+    - `chunk_size`: rows per compiled call (rounded up to a multiple of the number of
+        devices). Memory use is set by it, not by the number of rows.
+    - `devices`: devices to shard each chunk over (default: every local device).
+    - `progress`: show a progress bar (tqdm) with rows/s and failures so far.
+    - `path_nodes`: if > 0, also return each path sampled at this many equally
+        spaced `s` (column `path`, shape `(rows, path_nodes, n)`).
+    - `checkpoint_dir`: write each finished chunk there (atomic renames, with a
+        manifest); with `resume=True`, reuse the chunks already written.
+    - `process_index`, `process_count`: multi-host sweeps (default from
+        `jax.process_index()` / `jax.process_count()`): this process computes chunks
+        `k ≡ process_index (mod process_count)` and returns only their rows.
+
+    Rows that fail do not abort the sweep: each carries its `result` code.
+    """
+    metric = as_metric(metric_or_model)
+    qa = np.asarray(qa)
+    qb = np.asarray(qb)
+    if not np.issubdtype(qa.dtype, np.floating):
+        qa = qa.astype(jnp.result_type(float))
+    qb = qb.astype(qa.dtype)
+    if qa.ndim != 2 or qb.shape != qa.shape:
+        raise ValueError(
+            f"sweep needs qa and qb of the same shape (rows, n); got {qa.shape} and {qb.shape}."
+        )
+    n_pairs, n = qa.shape
+    if n_pairs == 0:
+        raise ValueError("sweep got no boundary pairs (qa has 0 rows).")
+    metric.dimension(jnp.asarray(qa[0]))
+    if path_nodes and path_nodes < 2:
+        raise ValueError(f"path_nodes must be 0 or at least 2, got {path_nodes}.")
+    grid = None
+    n_sets = 1
+    if params_grid is not None:
+        if isinstance(params_grid, (list, tuple)):
+            params_grid = _stack_param_sets(params_grid)
+        n_sets = _grid_size(params_grid)
+        grid = params_grid
+    rows = n_pairs * n_sets
+
+    devices = list(jax.local_devices() if devices is None else devices)
+    n_dev = len(devices)
+    chunk = int(chunk_size)
+    if chunk < 1:
+        raise ValueError(f"chunk_size must be positive, got {chunk_size}.")
+    chunk = -(-chunk // n_dev) * n_dev
+    chunk = min(chunk, -(-rows // n_dev) * n_dev)
+    mesh = Mesh(np.array(devices), ("rows",)) if n_dev > 1 else None
+    solver = _ChunkSolver(metric, method, int(path_nodes), grid is not None)
+    run = _compile(solver, mesh)
+    sharding = NamedSharding(mesh, P("rows")) if mesh is not None else devices[0]
+
+    pidx = jax.process_index() if process_index is None else process_index
+    pcount = jax.process_count() if process_count is None else process_count
+    n_chunks = -(-rows // chunk)
+    mine = [k for k in range(n_chunks) if k % pcount == pidx]
+
+    done = {}
+    if checkpoint_dir is not None:
+        manifest = {
+            "format": _FORMAT_VERSION,
+            "rows": rows,
+            "pairs": n_pairs,
+            "param_sets": n_sets,
+            "chunk_size": chunk,
+            "chunks": n_chunks,
+            "fingerprint": _fingerprint(metric, qa, qb, grid, method, chunk, path_nodes),
+        }
+        _prepare_checkpoint(checkpoint_dir, manifest, resume)
+        for k in mine:
+            p = part_path(checkpoint_dir, k)
+            if os.path.exists(p):
+                part = _load_part(p)
+                if part is not None:
+                    done[k] = part
+
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(
+            total=sum(_chunk_rows(k, chunk, rows) for k in mine),
+            unit="rows",
+            desc="sweep",
+            smoothing=0.1,
+        )
+    failures = 0
+    for part in done.values():
+        failures += int(np.sum(~part["success"]))
+        if bar is not None:
+            bar.update(len(part["row"]))
+
+    params = metric.params
+
+    def inputs(k):
+        start = k * chunk
+        idx = np.arange(start, start + chunk)
+        idx = np.minimum(idx, rows - 1)  # pad by repeating the last row
+        pair, pset = idx // n_sets, idx % n_sets
+        a, b = qa[pair], qb[pair]
+        p = params if grid is None else jax.tree.map(lambda x: x[pset], grid)
+        a = jax.device_put(a, sharding)
+        b = jax.device_put(b, sharding)
+        if grid is not None:
+            p = jax.tree.map(lambda x: jax.device_put(x, sharding) if eqx.is_array(x) else x, p)
+        return p, a, b
+
+    parts = dict(done)
+    todo = [k for k in mine if k not in done]
+    pending = None  # (k, device outputs): dispatch chunk k+1 before reading chunk k
+    try:
+        for i in range(len(todo) + 1):
+            nxt = None
+            if i < len(todo):
+                k = todo[i]
+                nxt = (k, run(*inputs(k)))
+            if pending is not None:
+                k0, out = pending
+                part = _host_part(k0, out, chunk, rows, n_sets)
+                if checkpoint_dir is not None:
+                    _atomic_savez(part_path(checkpoint_dir, k0), part)
+                parts[k0] = part
+                failures += int(np.sum(~part["success"]))
+                if bar is not None:
+                    bar.update(len(part["row"]))
+                    bar.set_postfix(failures=failures, refresh=False)
+            pending = nxt
+    finally:
+        if bar is not None:
+            bar.close()
+    return _assemble([parts[k] for k in sorted(parts)], _joint_names(metric_or_model, n))
+
+
+def _chunk_rows(k, chunk, rows):
+    return min(chunk, rows - k * chunk)
+
+
+def _host_part(k, out, chunk, rows, n_sets):
+    valid = _chunk_rows(k, chunk, rows)
+    part = {key: np.asarray(v)[:valid] for key, v in out.items()}
+    row = np.arange(k * chunk, k * chunk + valid)
+    part["row"] = row
+    part["pair"] = row // n_sets
+    part["param_set"] = row % n_sets
+    return part
+
+
+_ORDER = (
+    "row",
+    "pair",
+    "param_set",
+    "v0",
+    "length",
+    "energy",
+    "endpoint_error",
+    "iterations",
+    "result",
+    "result_name",
+    "success",
+    "path",
+)
+
+
+def _assemble(parts, joint_names) -> SweepResult:
+    cols = {}
+    if parts:
+        for key in parts[0]:
+            cols[key] = np.concatenate([p[key] for p in parts])
+    else:
+        cols = {
+            "row": np.zeros(0, np.int64),
+            "result": np.zeros(0, np.int32),
+            "success": np.zeros(0, bool),
+        }
+    cols["result_name"] = np.array([RESULT_NAMES.get(int(c), "unknown") for c in cols["result"]])
+    ordered = {k: cols[k] for k in _ORDER if k in cols}
+    return SweepResult(ordered, joint_names)
+
+
+def load_parts(directory, n_chunks, joint_names) -> SweepResult:
+    """Assemble a finished sweep from the part files in `directory` (all hosts' parts)."""
+    missing = [k for k in range(n_chunks) if not os.path.exists(part_path(directory, k))]
+    if missing:
+        raise FileNotFoundError(
+            f"{len(missing)} of {n_chunks} chunks are missing from {directory} (first: "
+            f"{missing[0]}); run the sweep again with resume to compute them."
+        )
+    parts = [_load_part(part_path(directory, k)) for k in range(n_chunks)]
+    return _assemble(parts, joint_names)

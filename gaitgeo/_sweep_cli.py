@@ -1,0 +1,403 @@
+"""`gaitgeo sweep`: batch planning from CSV/NPZ files, resumable, with clear input errors."""
+
+import argparse
+import csv
+import itertools
+import math
+import os
+import shutil
+import sys
+import time
+
+import numpy as np
+
+from .cli import METHODS, UsageError, build_model, make_method
+
+FORMATS = (".csv", ".npz", ".parquet")
+
+HELP = """\
+Solve one geodesic boundary value problem per input row, in fixed-size chunks.
+
+INPUT is a CSV or NPZ file. CSV columns: start_<joint> and end_<joint> for every joint
+of the model (any order); any other column is carried through to the output as a row
+identifier. NPZ: arrays start_<joint>/end_<joint> of shape (rows,), or qa and qb of
+shape (rows, joints); other arrays of shape (rows,) are carried through.
+
+The output format follows the extension of --out: .csv, .npz, or .parquet (needs
+pyarrow). Each finished chunk is saved under OUT.parts/ by an atomic rename; a sweep
+that was interrupted (Ctrl-C, kill, crash) continues with --resume and recomputes only
+the missing chunks. Every input row gets an output row with its result code.
+Bad input exits with status 2 and writes nothing.
+"""
+
+EPILOG = """\
+examples:
+  gaitgeo sweep pairs.csv --model swing-leg --out results.csv
+  gaitgeo sweep pairs.csv --model swing-leg --out results.npz --param m3=3.5,4.0,4.5
+  gaitgeo sweep pairs.csv --model lipm --out r.parquet --method shooting --chunk-size 2048
+  gaitgeo sweep pairs.csv --model swing-leg --out results.csv --resume
+
+pairs.csv for --model swing-leg:
+  id,start_hip,start_knee,start_ankle,end_hip,end_knee,end_ankle
+  a,-0.50,1.03,-0.49,-0.80,1.24,-0.41
+"""
+
+
+def add_parser(sub):
+    from .models import MODELS
+
+    p = sub.add_parser(
+        "sweep",
+        help="solve many geodesics from a CSV/NPZ file (chunked, sharded, resumable)",
+        description=HELP,
+        epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("input", metavar="INPUT", help="CSV or NPZ file of boundary pairs")
+    p.add_argument(
+        "--model",
+        required=True,
+        help=f"model name: {', '.join(f'{k} ({v.description})' for k, v in MODELS.items())}",
+    )
+    p.add_argument("--out", required=True, metavar="PATH", help="output file (.csv/.npz/.parquet)")
+    p.add_argument("--method", choices=METHODS, default="default", help="solver (default: default)")
+    p.add_argument(
+        "--param",
+        action="append",
+        metavar="NAME=VALUE[,VALUE...]",
+        help="set a model parameter; several comma-separated values make a grid, crossed "
+        "with every pair and with the other --param grids (repeatable)",
+    )
+    p.add_argument(
+        "--chunk-size", type=int, default=1024, metavar="N", help="rows per chunk (default 1024)"
+    )
+    p.add_argument(
+        "--path-nodes",
+        type=int,
+        default=0,
+        metavar="K",
+        help="also write each path sampled at K nodes (default 0: no paths)",
+    )
+    mode = p.add_mutually_exclusive_group()
+    mode.add_argument("--resume", action="store_true", help="continue an interrupted sweep")
+    mode.add_argument("--overwrite", action="store_true", help="replace an existing output")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--shard",
+        metavar="I/N",
+        help="compute only chunks k with k %% N == I (independent machines sharing a "
+        "filesystem); run once more with --resume and no --shard to assemble",
+    )
+    p.add_argument(
+        "--distributed",
+        action="store_true",
+        help="call jax.distributed.initialize() (multi-host; coordinator from the "
+        "environment: SLURM, Open MPI, or JAX_COORDINATOR_ADDRESS etc.)",
+    )
+    p.set_defaults(func=run)
+    return p
+
+
+# -- input ----------------------------------------------------------------------------
+
+
+def _finite(text, where):
+    try:
+        x = float(text)
+    except ValueError:
+        raise UsageError(f"{where}: {text!r} is not a number.") from None
+    if not math.isfinite(x):
+        raise UsageError(f"{where}: {text!r} is not a finite number.")
+    return x
+
+
+def _joint_columns(path, columns, model_name, joints):
+    expected = [f"{side}_{j}" for side in ("start", "end") for j in joints]
+    dup = sorted({c for c in columns if columns.count(c) > 1})
+    if dup:
+        raise UsageError(f"{path}: duplicate column(s) {', '.join(dup)}.")
+    stray = [
+        c for c in columns if (c.startswith("start_") or c.startswith("end_")) and c not in expected
+    ]
+    if stray:
+        raise UsageError(
+            f"{path}: column(s) {', '.join(stray)} name no joint of model {model_name!r}, "
+            f"which has {len(joints)} joints ({', '.join(joints)}); expected columns "
+            f"{', '.join(expected)}."
+        )
+    missing = [c for c in expected if c not in columns]
+    if missing:
+        raise UsageError(
+            f"{path}: missing column(s) {', '.join(missing)} (found: "
+            f"{', '.join(columns) or 'none'}). Model {model_name!r} needs start_<joint> and "
+            f"end_<joint> for joints {', '.join(joints)}."
+        )
+    return expected
+
+
+def read_csv(path, model_name, joints):
+    if os.path.getsize(path) == 0:
+        raise UsageError(f"{path}: the file is empty.")
+    with open(path, newline="") as f:
+        reader = csv.reader(f)
+        try:
+            header = next(reader)
+        except StopIteration:
+            raise UsageError(f"{path}: the file is empty.") from None
+        header = [h.strip() for h in header]
+        expected = _joint_columns(path, header, model_name, joints)
+        pos = {c: header.index(c) for c in expected}
+        carried = [c for c in header if c not in pos]
+        cpos = [header.index(c) for c in carried]
+        values = {c: [] for c in expected}
+        extra = {c: [] for c in carried}
+        for line_no, row in enumerate(reader, start=2):
+            if not row or all(not x.strip() for x in row):
+                continue  # blank line
+            if len(row) != len(header):
+                raise UsageError(
+                    f"{path}, line {line_no}: {len(row)} fields, but the header has {len(header)}."
+                )
+            for c, i in pos.items():
+                values[c].append(_finite(row[i], f"{path}, line {line_no}, column {c}"))
+            for c, i in zip(carried, cpos):
+                extra[c].append(row[i])
+    if not values[expected[0]]:
+        raise UsageError(f"{path}: no data rows after the header.")
+    n = len(joints)
+    qa = np.array([values[c] for c in expected[:n]]).T
+    qb = np.array([values[c] for c in expected[n:]]).T
+    return qa, qb, {c: np.array(v) for c, v in extra.items()}
+
+
+def read_npz(path, model_name, joints):
+    try:
+        z = np.load(path, allow_pickle=False)
+    except Exception as e:
+        raise UsageError(f"{path}: not a readable NPZ file ({e}).") from None
+    with z:
+        arrays = {k: z[k] for k in z.files}
+    if not arrays:
+        raise UsageError(f"{path}: the file is empty (no arrays).")
+    n = len(joints)
+    if "qa" in arrays or "qb" in arrays:
+        for key in ("qa", "qb"):
+            if key not in arrays:
+                raise UsageError(f"{path}: has {'qa' if key == 'qb' else 'qb'} but no {key}.")
+            a = arrays[key]
+            if a.ndim != 2 or a.shape[1] != n:
+                raise UsageError(
+                    f"{path}: array {key} has shape {a.shape}, but model {model_name!r} has "
+                    f"{n} joints ({', '.join(joints)}): expected (rows, {n})."
+                )
+        qa, qb = arrays.pop("qa"), arrays.pop("qb")
+    else:
+        expected = _joint_columns(path, list(arrays), model_name, joints)
+        cols = [arrays.pop(c) for c in expected]
+        for c, a in zip(expected, cols):
+            if a.ndim != 1:
+                raise UsageError(f"{path}: array {c} has shape {a.shape}; expected (rows,).")
+        qa, qb = np.stack(cols[:n], axis=1), np.stack(cols[n:], axis=1)
+    if qa.shape != qb.shape:
+        raise UsageError(
+            f"{path}: start and end states have different shapes {qa.shape}, {qb.shape}."
+        )
+    if qa.shape[0] == 0:
+        raise UsageError(f"{path}: no rows.")
+    for name, a in (("start", qa), ("end", qb)):
+        if not np.issubdtype(a.dtype, np.number):
+            raise UsageError(f"{path}: {name} states are not numbers (dtype {a.dtype}).")
+        bad = np.argwhere(~np.isfinite(a.astype(float)))
+        if bad.size:
+            r, j = bad[0]
+            raise UsageError(
+                f"{path}, row {r}, column {name}_{joints[j]}: {a[r, j]!r} is not a finite number."
+            )
+    extra = {}
+    for k, a in arrays.items():
+        if a.ndim != 1 or a.shape[0] != qa.shape[0]:
+            raise UsageError(
+                f"{path}: array {k} has shape {a.shape}; carried-through arrays need shape "
+                f"({qa.shape[0]},)."
+            )
+        extra[k] = a
+    return qa.astype(float), qb.astype(float), extra
+
+
+def parse_grid(items):
+    """`--param` values: `{name: [values]}`."""
+    grid = {}
+    for item in items or []:
+        name, sep, value = item.partition("=")
+        name = name.strip()
+        if not sep or not name:
+            raise UsageError(f"--param expects NAME=VALUE[,VALUE...], got {item!r}.")
+        vals = []
+        for v in value.split(","):
+            vals.append(_finite(v.strip(), f"--param {name}"))
+        if name in grid:
+            raise UsageError(f"--param {name} given twice.")
+        grid[name] = vals
+    return grid
+
+
+# -- output ---------------------------------------------------------------------------
+
+
+def write_output(path, result, fmt):
+    if fmt == ".csv":
+        result.to_csv(path)
+    elif fmt == ".npz":
+        result.to_npz(path)
+    else:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
+        table = pa.table({k: np.asarray(v) for k, v in result.flat_columns().items()})
+        tmp = f"{path}.tmp-{os.getpid()}"
+        pq.write_table(table, tmp)
+        os.replace(tmp, path)
+
+
+def _parse_shard(text):
+    try:
+        i, n = (int(x) for x in text.split("/"))
+    except ValueError:
+        raise UsageError(f"--shard expects I/N (e.g. 0/4), got {text!r}.") from None
+    if not (n >= 1 and 0 <= i < n):
+        raise UsageError(f"--shard {text}: need 0 <= I < N.")
+    return i, n
+
+
+def run(args) -> int:
+    import jax
+
+    import gaitgeo
+    from gaitgeo import _sweep
+
+    path = args.input
+    if not os.path.isfile(path):
+        raise UsageError(f"{path}: no such file.")
+    ext_in = os.path.splitext(path)[1].lower()
+    if ext_in not in (".csv", ".npz"):
+        raise UsageError(f"{path}: INPUT must be a .csv or .npz file.")
+    fmt = os.path.splitext(args.out)[1].lower()
+    if fmt not in FORMATS:
+        raise UsageError(f"--out {args.out}: the extension must be one of {', '.join(FORMATS)}.")
+    if fmt == ".parquet":
+        try:
+            import pyarrow  # noqa: F401
+        except ImportError:
+            raise UsageError("--out .parquet needs pyarrow (pip install pyarrow).") from None
+    if args.chunk_size < 1:
+        raise UsageError(f"--chunk-size must be positive, got {args.chunk_size}.")
+    if args.path_nodes < 0 or args.path_nodes == 1:
+        raise UsageError(f"--path-nodes must be 0 or at least 2, got {args.path_nodes}.")
+    shard = _parse_shard(args.shard) if args.shard else None
+
+    spec_grid = parse_grid(args.param)
+    fixed = {k: v[0] for k, v in spec_grid.items() if len(v) == 1}
+    swept = {k: v for k, v in spec_grid.items() if len(v) > 1}
+    model = build_model(args.model, fixed)  # validates model and parameter names
+    if swept:
+        build_model(args.model, {**fixed, **{k: v[0] for k, v in swept.items()}})
+    joints = model.joint_names
+
+    parts_dir = args.out + ".parts"
+    if os.path.exists(args.out) and not (args.resume or args.overwrite):
+        raise UsageError(
+            f"--out {args.out} already exists; pass --overwrite to replace it or --resume "
+            "to continue an interrupted sweep."
+        )
+    if os.path.exists(parts_dir) and not (args.resume or args.overwrite):
+        raise UsageError(
+            f"{parts_dir} holds the parts of an interrupted sweep; pass --resume to "
+            "continue it or --overwrite to start again."
+        )
+
+    qa, qb, extra = (read_csv if ext_in == ".csv" else read_npz)(path, args.model, joints)
+
+    if args.resume and os.path.exists(args.out) and not os.path.exists(parts_dir):
+        print(f"{args.out} is already complete; nothing to do.")
+        return 0
+    if args.overwrite:
+        shutil.rmtree(parts_dir, ignore_errors=True)
+        if os.path.exists(args.out):
+            os.remove(args.out)
+
+    if args.distributed:
+        jax.distributed.initialize()
+    process_index, process_count = shard if shard else (None, None)
+
+    params_grid = None
+    combos = []
+    if swept:
+        names = list(swept)
+        combos = [dict(zip(names, vals)) for vals in itertools.product(*swept.values())]
+        params_grid = [build_model(args.model, {**fixed, **c}) for c in combos]
+
+    method = make_method(args.method)
+    n_sets = max(len(combos), 1)
+    print(
+        f"gaitgeo sweep: {qa.shape[0]} pairs x {n_sets} parameter set(s) = "
+        f"{qa.shape[0] * n_sets} rows, model {args.model}, method {args.method}, "
+        f"chunk {args.chunk_size}, {len(jax.local_devices())} device(s)",
+        file=sys.stderr,
+    )
+    start = time.perf_counter()
+    try:
+        result = gaitgeo.sweep(
+            model,
+            qa,
+            qb,
+            method=method,
+            params_grid=params_grid,
+            chunk_size=args.chunk_size,
+            progress=not args.no_progress,
+            path_nodes=args.path_nodes,
+            checkpoint_dir=parts_dir,
+            resume=args.resume,
+            process_index=process_index,
+            process_count=process_count,
+        )
+    except _sweep.SweepCheckpointError as e:
+        raise UsageError(str(e)) from None
+    except KeyboardInterrupt:
+        saved = sum(1 for f in os.listdir(parts_dir) if f.startswith("part-"))
+        print(
+            f"\ninterrupted: {saved} chunk(s) are saved in {parts_dir}; continue with --resume.",
+            file=sys.stderr,
+        )
+        return 130
+    elapsed = time.perf_counter() - start
+
+    rows = qa.shape[0] * n_sets
+    if len(result) != rows:  # a shard of a multi-process sweep
+        print(
+            f"this process computed {len(result)} of {rows} rows into {parts_dir}; when every "
+            "process has finished, run the same command with --resume (no --shard) to "
+            "assemble the output.",
+            file=sys.stderr,
+        )
+        return 0
+
+    # Identify every row: carried input columns, the inputs, the parameter values.
+    pair = result["pair"]
+    front = {k: v[pair] for k, v in extra.items()}
+    for j, name in enumerate(joints):
+        front[f"start_{name}"] = qa[pair, j]
+    for j, name in enumerate(joints):
+        front[f"end_{name}"] = qb[pair, j]
+    if combos:
+        pset = result["param_set"]
+        for name in swept:
+            front[f"param_{name}"] = np.array([c[name] for c in combos])[pset]
+    result.extra = front
+    write_output(args.out, result, fmt)
+    shutil.rmtree(parts_dir, ignore_errors=True)
+
+    counts = result.counts()
+    print(f"wrote {args.out}: {rows} rows in {elapsed:.1f} s ({rows / elapsed:.0f} rows/s)")
+    for name, count in sorted(counts.items(), key=lambda kv: -kv[1]):
+        print(f"  {name:32s} {count}")
+    return 0
