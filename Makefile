@@ -13,7 +13,7 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(PY) -m gaitgeo.cli paper --out paper-out
+	$(PY) -m gaitgeo paper --out paper-out
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check gaitgeo tests benchmarks

@@ -11,7 +11,7 @@ import time
 
 import numpy as np
 
-from .cli import METHODS, UsageError, build_model, make_method
+from ._cli_common import METHODS, UsageError, build_model, make_method
 
 FORMATS = (".csv", ".npz", ".parquet")
 

@@ -5,16 +5,14 @@ import os
 import sys
 import time
 
+from ._cli_common import METHODS, UsageError, build_model, make_method, parse_params
+
 EXAMPLES = """\
 examples:
   gaitgeo paper --out paper-out --duration 0.5
   gaitgeo plan swing-leg --start -0.50,1.03,-0.49 --end -0.80,1.24,-0.41 --out geo.csv
   gaitgeo sweep pairs.csv --model swing-leg --out results.npz --param m3=3.5
 """
-
-
-class UsageError(Exception):
-    """Bad input from the user: reported on stderr with exit status 2."""
 
 
 def _enable_x64():
@@ -119,44 +117,6 @@ def _parse_state(text: str, option: str, names, units) -> list[float]:
             raise UsageError(f"{option}: value for joint {name!r} is not finite: {p!r}.")
         out.append(x)
     return out
-
-
-def parse_params(items) -> dict[str, float]:
-    params = {}
-    for item in items or []:
-        name, sep, value = item.partition("=")
-        if not sep or not name:
-            raise UsageError(f"--param expects name=value, got {item!r}.")
-        try:
-            params[name.strip()] = float(value)
-        except ValueError:
-            raise UsageError(f"--param {name}: {value!r} is not a number.") from None
-    return params
-
-
-def build_model(name: str, params: dict[str, float]):
-    import gaitgeo
-
-    try:
-        return gaitgeo.models.get_model(name, **params)
-    except ValueError as e:
-        raise UsageError(str(e)) from None
-
-
-METHODS = ("default", "shooting", "energy")
-
-
-def make_method(name: str, nodes: int | None = None):
-    import gaitgeo
-
-    kw = {} if nodes is None else {"nodes": nodes}
-    if name == "default":
-        return gaitgeo.WarmStartShooting(shooting=gaitgeo.Shooting(**kw))
-    if name == "shooting":
-        return gaitgeo.Shooting(**kw)
-    if name == "energy":
-        return gaitgeo.EnergyMinimisation(**kw)
-    raise UsageError(f"Unknown method {name!r}; valid: {', '.join(METHODS)}.")
 
 
 def _plan(args) -> int:

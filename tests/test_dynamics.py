@@ -4,11 +4,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from helpers import QA_LEG, finite_difference
 
 import gaitgeo
 from gaitgeo.models import PlanarChain, paper_swing_leg_metric, swing_foot_state, swing_leg
-
-from helpers import QA_LEG, finite_difference
 
 pin = pytest.importorskip("pinocchio")
 

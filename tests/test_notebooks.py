@@ -24,7 +24,10 @@ def test_notebook_executes(path, tmp_path):
     os.environ.setdefault("MPLBACKEND", "Agg")
     client.execute()
     errors = [
-        o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", [])
+        o
+        for c in nb.cells
+        if c.cell_type == "code"
+        for o in c.get("outputs", [])
         if o.get("output_type") == "error"
     ]
     assert not errors
