@@ -24,9 +24,11 @@ test: $(STAMP) lint
 
 bench: $(STAMP)
 	$(PY) benchmarks/bvp_throughput.py
+	$(PY) benchmarks/sweep_scaling.py
 
 bench-quick: $(STAMP)
 	$(PY) benchmarks/bvp_throughput.py --sizes 1 64 1024 --scipy-rows 16
+	$(PY) benchmarks/sweep_scaling.py --sizes 1000 10000
 
 clean:
 	rm -rf $(VENV) .pytest_cache .ruff_cache
