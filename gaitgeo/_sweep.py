@@ -264,6 +264,16 @@ def part_path(directory, k):
     return os.path.join(directory, f"part-{k:08d}.npz")
 
 
+def count_parts(directory) -> int:
+    """Number of finished part files in a checkpoint folder."""
+    if not os.path.isdir(directory):
+        return 0
+    return sum(
+        f.startswith("part-") and f.endswith(".npz") and ".tmp-" not in f
+        for f in os.listdir(directory)
+    )
+
+
 def _load_part(path):
     try:
         with np.load(path) as z:

@@ -363,7 +363,7 @@ def run(args) -> int:
     except _sweep.SweepCheckpointError as e:
         raise UsageError(str(e)) from None
     except KeyboardInterrupt:
-        saved = sum(1 for f in os.listdir(parts_dir) if f.startswith("part-"))
+        saved = _sweep.count_parts(parts_dir)
         print(
             f"\ninterrupted: {saved} chunk(s) are saved in {parts_dir}; continue with --resume.",
             file=sys.stderr,

@@ -272,6 +272,9 @@ def main(argv=None) -> int:
     except UsageError as e:
         print(f"gaitgeo {args.command}: error: {e}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print(f"gaitgeo {args.command}: interrupted.", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

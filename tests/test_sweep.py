@@ -246,6 +246,14 @@ def test_cli_sweep_with_grid_carries_identifiers(tmp_path, capsys):
         np.testing.assert_array_equal(z["start_h"][::2], qa[:, 1])
     assert "successful" in capsys.readouterr().out
     assert not os.path.exists(str(out) + ".parts")  # cleaned up once complete
+    pq = pytest.importorskip("pyarrow.parquet")
+    pout = tmp_path / "out.parquet"
+    argv = ["sweep", str(src), "--model", "lipm", "--out", str(pout), "--method", "shooting"]
+    assert cli.main(argv + ["--param", "mass=1,4", "--chunk-size", "4", "--no-progress"]) == 0
+    table = pq.read_table(pout).to_pydict()
+    with np.load(out) as z:
+        np.testing.assert_array_equal(table["length"], z["length"])
+        assert table["id"] == list(z["id"])
 
 
 def _run_cli(args, env=None, **kw):
@@ -262,9 +270,8 @@ def _run_cli(args, env=None, **kw):
 def _wait_for_parts(parts_dir, count, proc, timeout=120):
     start = time.time()
     while time.time() - start < timeout:
-        if os.path.isdir(parts_dir):
-            if sum(f.startswith("part-") for f in os.listdir(parts_dir)) >= count:
-                return
+        if _sweep.count_parts(parts_dir) >= count:
+            return
         if proc.poll() is not None:
             raise AssertionError(f"sweep ended before it could be killed: {proc.stderr.read()}")
         time.sleep(0.02)
@@ -287,7 +294,7 @@ def test_cli_killed_sweep_resumes_to_identical_output(tmp_path):
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err
     assert "--resume" in err and not out.exists()
-    n_after_sigint = sum(f.startswith("part-") for f in os.listdir(parts))
+    n_after_sigint = _sweep.count_parts(parts)
     # 2. Without --resume, an interrupted sweep is not silently restarted.
     proc = _run_cli(["sweep", str(src), "--out", str(out), *args])
     _, err = proc.communicate(timeout=60)
@@ -298,7 +305,7 @@ def test_cli_killed_sweep_resumes_to_identical_output(tmp_path):
     proc.kill()
     proc.wait(timeout=60)
     assert not out.exists()
-    n_after_kill = sum(f.startswith("part-") for f in os.listdir(parts))
+    n_after_kill = _sweep.count_parts(parts)
     assert n_after_kill < 375  # 3000 rows / 8: the sweep really was interrupted
     # 4. Resume to the end: only the missing chunks are computed.
     proc = _run_cli(["sweep", str(src), "--out", str(out), "--resume", *args])

@@ -22,6 +22,25 @@ def _as_vector(name: str, x, n: int | None) -> Array:
     return x
 
 
+_UNROLL = 16
+
+
+def _prefix_sum(x: Array) -> Array:
+    """Cumulative sum along the last axis.
+
+    Written out for short chains: XLA lowers `cumsum` to a reduce-window and a
+    triangular matmul to a batched dot under `vmap`, both slow on CPU inside the
+    differentiated geodesic right-hand side. Long chains use the matmul.
+    """
+    n = x.shape[-1]
+    if n > _UNROLL:
+        return x @ jnp.triu(jnp.ones((n, n), dtype=x.dtype))
+    out = [x[..., 0]]
+    for i in range(1, n):
+        out.append(out[-1] + x[..., i])
+    return jnp.stack(out, axis=-1)
+
+
 class PlanarChain(eqx.Module):
     """An n-link planar serial chain hanging from a fixed base (the hip), in the sagittal plane.
 
@@ -85,18 +104,14 @@ class PlanarChain(eqx.Module):
     # -- kinematics ---------------------------------------------------------------
     def absolute_angles(self, q: Config) -> Array:
         """`φ_i = θ_1 + … + θ_i`, the angle of each link from the downward vertical."""
-        # A triangular matmul rather than `cumsum`: XLA lowers `cumsum` to a
-        # reduce-window that is slow on CPU inside the (differentiated) hot loop.
-        n = q.shape[-1]
-        return q @ jnp.triu(jnp.ones((n, n), dtype=q.dtype))
+        return _prefix_sum(q)
 
     def joint_positions(self, q: Config) -> Array:
         """Positions `(x, z)` of the base, every joint and the chain's end, shape `(n+1, 2)`."""
         phi = self.absolute_angles(q)
         steps = self.lengths[:, None] * jnp.stack([-jnp.sin(phi), -jnp.cos(phi)], axis=-1)
-        n = steps.shape[0]
-        lower = jnp.tril(jnp.ones((n, n), dtype=steps.dtype))
-        return jnp.concatenate([jnp.zeros((1, 2), steps.dtype), lower @ steps])
+        ends = _prefix_sum(steps.T).T
+        return jnp.concatenate([jnp.zeros((1, 2), steps.dtype), ends])
 
     def com_positions(self, q: Config) -> Array:
         """Positions `(x, z)` of each link's centre of mass, shape `(n, 2)` (Eq. 8: link 3)."""
@@ -117,24 +132,46 @@ class PlanarChain(eqx.Module):
         of ones up to joint `i`) that of its angle, so `½ q̇ᵀ M q̇` is the kinetic energy.
 
         With `autodiff=True`, `J_i` is `jax.jacfwd` of [`com_positions`][]: the
-        definition. By default the same sum is formed from the geometric Jacobian of a
-        planar chain, `∂p_i/∂θ_k = R(−90°)(p_i − p_{k−1})` for `k ≤ i`, so that
-        `J_ikᵀ J_il = (p_i − p_{k−1})·(p_i − p_{l−1})`: identical to rounding (the test
-        suite checks both, and against Pinocchio's CRBA), and about 2.5x cheaper
-        inside the geodesic right-hand side, where `M` is differentiated again.
+        definition. By default the same sum is formed in closed form from the
+        kinematics: the arm from joint `k` to the centre of mass of link `i` is
+        `Σ_a w_ika u_a` over link directions `u_a = (−sin φ_a, −cos φ_a)` with
+        constant weights (`l_a` for the links in between, `g_i` for link `i`), and
+        `u_a · u_b = cos(φ_a − φ_b)`, so `M = D + Σ_{a<b} C_ab cos(θ_{a+1} + … + θ_b)`
+        with coefficient matrices `D`, `C_ab` built from the physical parameters
+        (differentiable in them). This is how the paper's Eq. 9 is written, for any
+        `n`: it needs `n(n−1)/2` cosines of relative angles and one small matrix
+        product, and makes the geodesic right-hand side ~7x cheaper on CPU than the
+        Jacobian form. The tests check it against the autodiff definition, the
+        paper's closed form and Pinocchio's CRBA.
         """
         n = q.shape[0]
-        mask = jnp.tril(jnp.ones((n, n), dtype=q.dtype))  # mask[i, k] = [k <= i]
-        rot = jnp.einsum("i,ik,il->kl", self.inertias, mask, mask)
         if autodiff:
+            mask = jnp.tril(jnp.ones((n, n), dtype=q.dtype))  # mask[i, k] = [k <= i]
+            rot = jnp.einsum("i,ik,il->kl", self.inertias, mask, mask)
             jac = jax.jacfwd(self.com_positions)(q)  # (n, 2, n)
             return jnp.einsum("i,iak,ial->kl", self.masses, jac, jac) + rot
-        com = self.com_positions(q)  # (n, 2)
-        joints = self.joint_positions(q)[:-1]  # p_{k-1} for k = 1..n
-        arm = com[:, None, :] - joints[None, :, :]  # arm[i, k] = p_i − p_{k−1}
-        arm = arm * mask[:, :, None]
-        trans = jnp.einsum("i,ika,ila->kl", self.masses, arm, arm)
-        return trans + rot
+        constant, per_pair, pairs = self._mass_matrix_coefficients(n)
+        if not pairs:
+            return constant.astype(q.dtype)
+        cosines = jnp.stack([jnp.cos(jnp.sum(q[a + 1 : b + 1])) for a, b in pairs])
+        return constant + jnp.tensordot(cosines, per_pair, axes=1)
+
+    def _mass_matrix_coefficients(self, n: int):
+        idx = np.arange(n)
+        i, k, a = np.meshgrid(idx, idx, idx, indexing="ij")
+        # w[i, k, a]: weight of link direction u_a in the arm p_i − p_{k−1}.
+        w = jnp.where((k <= a) & (a < i), self.lengths[a], 0.0) + jnp.where(
+            (a == i) & (k <= i), self.com_offsets[i], 0.0
+        )
+        coef = jnp.einsum("i,ika,ilb->klab", self.masses, w, w)
+        mask = (idx[None, :] <= idx[:, None]).astype(coef.dtype)  # mask[i, k] = [k <= i]
+        rot = jnp.einsum("i,ik,il->kl", self.inertias, mask, mask)
+        constant = jnp.einsum("klaa->kl", coef) + rot
+        pairs = [(a, b) for a in range(n) for b in range(a + 1, n)]
+        if not pairs:
+            return constant, None, pairs
+        per_pair = jnp.stack([coef[:, :, a, b] + coef[:, :, b, a] for a, b in pairs])
+        return constant, per_pair, pairs
 
     def potential_energy(self, q: Config) -> Scalar:
         """`V(q) = Σ_i m_i g z_i` (J), with `z` measured up from the base."""
