@@ -4,6 +4,7 @@ import diffrax as dfx
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from ._custom_types import Array, BoolScalar, Config, IntScalar, Scalar
 
@@ -29,7 +30,7 @@ class RESULTS(dfx.RESULTS):  # pyright: ignore[reportGeneralTypeIssues]
     )
 
 
-_HERMITE = jnp.array(
+_HERMITE = np.array(  # NumPy: importing gaitgeo must not start a JAX backend
     [
         # coefficients of t^0..t^5 for the six quintic Hermite basis functions
         [1.0, 0.0, 0.0, -10.0, 15.0, -6.0],
@@ -119,7 +120,7 @@ class Geodesic(eqx.Module):
         h = nodes[k + 1] - nodes[k]
         t = (s - nodes[k]) / h
         powers = _powers(t, 6)
-        basis = _HERMITE.astype(t.dtype) @ powers
+        basis = jnp.asarray(_HERMITE, dtype=t.dtype) @ powers
         return (
             basis[0] * self.q[k]
             + basis[1] * h * self.v[k]

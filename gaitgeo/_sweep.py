@@ -18,6 +18,8 @@ Design:
 import hashlib
 import json
 import os
+import re
+import socket
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -109,8 +111,28 @@ class SweepResult:
         return pd.DataFrame(self.flat_columns())
 
 
+def tmp_suffix() -> str:
+    """Suffix of a file being written: host and process, so that processes sharing a
+    folder (shards, hosts) never touch each other's writes in flight."""
+    return f".tmp-{socket.gethostname()}-{os.getpid()}"
+
+
+def _is_stale_tmp(name: str) -> bool:
+    """A temporary file left by a process of this host that is no longer running."""
+    m = re.search(r"\.tmp-(.+)-(\d+)", name)
+    if m is None or m.group(1) != socket.gethostname():
+        return False
+    try:
+        os.kill(int(m.group(2)), 0)
+    except ProcessLookupError:
+        return True
+    except OSError:
+        return False
+    return False
+
+
 def _atomic_savez(path, arrays, joint_names=None):
-    tmp = f"{path}.tmp-{os.getpid()}.npz"
+    tmp = f"{path}{tmp_suffix()}.npz"
     extra = {} if joint_names is None else {"joint_names": np.asarray(joint_names)}
     np.savez(tmp, **arrays, **extra)
     os.replace(tmp, path)
@@ -128,7 +150,7 @@ def write_csv(path: str, columns: dict[str, np.ndarray]) -> None:
     """Write 1-D columns to CSV through a temporary file and an atomic rename."""
     import csv
 
-    tmp = f"{path}.tmp-{os.getpid()}"
+    tmp = f"{path}{tmp_suffix()}"
     names = list(columns)
     with open(tmp, "w", newline="") as f:
         w = csv.writer(f)
@@ -248,12 +270,12 @@ def _prepare_checkpoint(directory, manifest, resume):
                 "pass resume=True (--resume) to continue it."
             )
     else:
-        tmp = f"{path}.tmp-{os.getpid()}"
+        tmp = f"{path}{tmp_suffix()}"
         with open(tmp, "w") as f:
             json.dump(manifest, f, indent=1)
         os.replace(tmp, path)
-    for name in os.listdir(directory):  # leftovers of a write that was killed
-        if ".tmp-" in name:
+    for name in os.listdir(directory):  # leftovers of writes that were killed
+        if _is_stale_tmp(name):
             try:
                 os.remove(os.path.join(directory, name))
             except OSError:

@@ -11,6 +11,7 @@ import time
 
 import numpy as np
 
+from . import _sweep
 from ._cli_common import METHODS, UsageError, build_model, make_method
 
 FORMATS = (".csv", ".npz", ".parquet")
@@ -91,9 +92,13 @@ def add_parser(sub):
     p.add_argument(
         "--distributed",
         action="store_true",
-        help="call jax.distributed.initialize() (multi-host; coordinator from the "
-        "environment: SLURM, Open MPI, or JAX_COORDINATOR_ADDRESS etc.)",
+        help="multi-host: call jax.distributed.initialize(); process p of P computes "
+        "chunks k %% P == p. Without the three options below, JAX detects the cluster "
+        "(SLURM, Open MPI, ...)",
     )
+    p.add_argument("--coordinator", metavar="HOST:PORT", help="with --distributed: coordinator")
+    p.add_argument("--num-processes", type=int, metavar="P", help="with --distributed")
+    p.add_argument("--process-id", type=int, metavar="p", help="with --distributed")
     p.set_defaults(func=run)
     return p
 
@@ -254,7 +259,7 @@ def write_output(path, result, fmt):
         import pyarrow.parquet as pq
 
         table = pa.table({k: np.asarray(v) for k, v in result.flat_columns().items()})
-        tmp = f"{path}.tmp-{os.getpid()}"
+        tmp = f"{path}{_sweep.tmp_suffix()}"
         pq.write_table(table, tmp)
         os.replace(tmp, path)
 
@@ -272,8 +277,17 @@ def _parse_shard(text):
 def run(args) -> int:
     import jax
 
+    try:
+        return _run(args)
+    finally:
+        if args.distributed and jax.process_count() > 1:
+            jax.distributed.shutdown()  # a barrier: the coordinator waits for every process
+
+
+def _run(args) -> int:
+    import jax
+
     import gaitgeo
-    from gaitgeo import _sweep
 
     path = args.input
     if not os.path.isfile(path):
@@ -295,6 +309,24 @@ def run(args) -> int:
         raise UsageError(f"--path-nodes must be 0 or at least 2, got {args.path_nodes}.")
     shard = _parse_shard(args.shard) if args.shard else None
 
+    # Before anything touches a JAX backend.
+    if args.distributed:
+        kw = {
+            k: v
+            for k, v in (
+                ("coordinator_address", args.coordinator),
+                ("num_processes", args.num_processes),
+                ("process_id", args.process_id),
+            )
+            if v is not None
+        }
+        try:
+            jax.distributed.initialize(**kw)
+        except (RuntimeError, ValueError) as e:
+            raise UsageError(f"--distributed: jax.distributed.initialize failed: {e}") from None
+    elif args.coordinator or args.num_processes is not None or args.process_id is not None:
+        raise UsageError("--coordinator, --num-processes and --process-id need --distributed.")
+
     spec_grid = parse_grid(args.param)
     fixed = {k: v[0] for k, v in spec_grid.items() if len(v) == 1}
     swept = {k: v for k, v in spec_grid.items() if len(v) > 1}
@@ -309,7 +341,12 @@ def run(args) -> int:
             f"--out {args.out} already exists; pass --overwrite to replace it or --resume "
             "to continue an interrupted sweep."
         )
-    if os.path.exists(parts_dir) and not (args.resume or args.overwrite):
+    # Shards of one sweep (--shard, --distributed) share the parts folder: joining it
+    # is not a restart, so an existing folder with the same manifest is expected.
+    joining = shard is not None or args.distributed
+    if args.overwrite and joining:
+        raise UsageError("--overwrite cannot be combined with --shard or --distributed.")
+    if os.path.exists(parts_dir) and not (args.resume or args.overwrite or joining):
         raise UsageError(
             f"{parts_dir} holds the parts of an interrupted sweep; pass --resume to "
             "continue it or --overwrite to start again."
@@ -325,8 +362,6 @@ def run(args) -> int:
         if os.path.exists(args.out):
             os.remove(args.out)
 
-    if args.distributed:
-        jax.distributed.initialize()
     process_index, process_count = shard if shard else (None, None)
 
     params_grid = None
@@ -356,7 +391,7 @@ def run(args) -> int:
             progress=not args.no_progress,
             path_nodes=args.path_nodes,
             checkpoint_dir=parts_dir,
-            resume=args.resume,
+            resume=args.resume or joining,
             process_index=process_index,
             process_count=process_count,
         )
@@ -375,7 +410,8 @@ def run(args) -> int:
     if len(result) != rows:  # a shard of a multi-process sweep
         print(
             f"this process computed {len(result)} of {rows} rows into {parts_dir}; when every "
-            "process has finished, run the same command with --resume (no --shard) to "
+            "process has finished, run the same command with --resume (without --shard or "
+            "--distributed) to "
             "assemble the output.",
             file=sys.stderr,
         )

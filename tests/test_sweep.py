@@ -111,6 +111,15 @@ def test_checkpoint_resume_recomputes_only_missing_chunks(tmp_path, monkeypatch)
     parts = sorted(f for f in os.listdir(ckpt) if f.startswith("part-"))
     assert parts == ["part-00000000.npz", "part-00000001.npz", "part-00000002.npz"]
     os.remove(os.path.join(ckpt, parts[1]))
+    # Leftovers of killed writers on this host are removed; writes in flight are not.
+    dead = subprocess.run(
+        [sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True
+    ).stdout.strip()
+    host = __import__("socket").gethostname()
+    stale = os.path.join(ckpt, f"part-00000001.npz.tmp-{host}-{dead}.npz")
+    live = os.path.join(ckpt, f"part-00000009.npz{_sweep.tmp_suffix()}.npz")
+    for f in (stale, live):
+        open(f, "w").close()
     written = []
     original = _sweep._atomic_savez
     monkeypatch.setattr(
@@ -118,6 +127,8 @@ def test_checkpoint_resume_recomputes_only_missing_chunks(tmp_path, monkeypatch)
     )
     again = gaitgeo.sweep(LIPM, qa, qb, resume=True, **kw)
     assert [os.path.basename(p) for p in written] == [parts[1]]
+    assert not os.path.exists(stale) and os.path.exists(live)
+    os.remove(live)
     for key in first.columns:
         np.testing.assert_array_equal(again[key], first[key])
     with pytest.raises(_sweep.SweepCheckpointError, match="resume"):
@@ -254,6 +265,55 @@ def test_cli_sweep_with_grid_carries_identifiers(tmp_path, capsys):
     with np.load(out) as z:
         np.testing.assert_array_equal(table["length"], z["length"])
         assert table["id"] == list(z["id"])
+
+
+def test_cli_shards_write_their_parts_and_resume_assembles(tmp_path, capsys):
+    qa, qb = lipm_pairs(20, seed=7)
+    src = tmp_path / "pairs.csv"
+    write_pairs_csv(src, qa, qb)
+    args = ["--model", "lipm", "--method", "shooting", "--chunk-size", "4", "--no-progress"]
+    ref = tmp_path / "ref.csv"
+    assert cli.main(["sweep", str(src), "--out", str(ref), *args]) == 0
+    out = tmp_path / "out.csv"
+    parts = str(out) + ".parts"
+    assert cli.main(["sweep", str(src), "--out", str(out), "--shard", "1/2", *args]) == 0
+    assert sorted(os.listdir(parts))[:2] == ["manifest.json", "part-00000001.npz"]
+    assert _sweep.count_parts(parts) == 2 and not out.exists()  # chunks 1 and 3 of 5
+    assert "--resume" in capsys.readouterr().err
+    assert cli.main(["sweep", str(src), "--out", str(out), "--shard", "0/2", *args]) == 0
+    assert _sweep.count_parts(parts) == 5 and not out.exists()
+    assert cli.main(["sweep", str(src), "--out", str(out), "--resume", *args]) == 0
+    assert out.read_bytes() == ref.read_bytes()
+    assert cli.main(["sweep", str(src), "--out", str(out), "--shard", "2/2", *args]) == 2
+    assert "0 <= I < N" in capsys.readouterr().err
+
+
+def test_cli_two_jax_processes_with_distributed_initialize(tmp_path):
+    """Two real JAX processes (jax.distributed, localhost coordinator) split the chunks."""
+    import socket
+
+    qa, qb = lipm_pairs(12, seed=8)
+    src = tmp_path / "pairs.csv"
+    write_pairs_csv(src, qa, qb)
+    args = ["--model", "lipm", "--method", "shooting", "--chunk-size", "4", "--no-progress"]
+    ref = tmp_path / "ref.csv"
+    assert cli.main(["sweep", str(src), "--out", str(ref), *args]) == 0
+    with socket.socket() as s:
+        s.bind(("localhost", 0))
+        port = s.getsockname()[1]
+    out = tmp_path / "out.csv"
+    dist = ["--distributed", "--coordinator", f"localhost:{port}", "--num-processes", "2"]
+    procs = [
+        _run_cli(["sweep", str(src), "--out", str(out), *args, *dist, "--process-id", str(i)])
+        for i in (0, 1)
+    ]
+    for proc in procs:
+        _, err = proc.communicate(timeout=300)
+        assert proc.returncode == 0, err
+        assert "this process computed" in err
+    assert _sweep.count_parts(str(out) + ".parts") == 3
+    assert cli.main(["sweep", str(src), "--out", str(out), "--resume", *args]) == 0
+    assert out.read_bytes() == ref.read_bytes()
 
 
 def _run_cli(args, env=None, **kw):
