@@ -267,13 +267,19 @@ def test_cli_sweep_with_grid_carries_identifiers(tmp_path, capsys):
         assert table["id"] == list(z["id"])
 
 
-def test_cli_shards_write_their_parts_and_resume_assembles(tmp_path, capsys):
-    qa, qb = lipm_pairs(20, seed=7)
+def reference_sweep(tmp_path, rows, seed, chunk):
+    """A pairs CSV, the CLI options for it, and the output of an uninterrupted run."""
+    qa, qb = lipm_pairs(rows, seed=seed)
     src = tmp_path / "pairs.csv"
     write_pairs_csv(src, qa, qb)
-    args = ["--model", "lipm", "--method", "shooting", "--chunk-size", "4", "--no-progress"]
+    args = ["--model", "lipm", "--method", "shooting", "--chunk-size", str(chunk), "--no-progress"]
     ref = tmp_path / "ref.csv"
     assert cli.main(["sweep", str(src), "--out", str(ref), *args]) == 0
+    return src, args, ref
+
+
+def test_cli_shards_write_their_parts_and_resume_assembles(tmp_path, capsys):
+    src, args, ref = reference_sweep(tmp_path, rows=20, seed=7, chunk=4)
     out = tmp_path / "out.csv"
     parts = str(out) + ".parts"
     assert cli.main(["sweep", str(src), "--out", str(out), "--shard", "1/2", *args]) == 0
@@ -292,12 +298,7 @@ def test_cli_two_jax_processes_with_distributed_initialize(tmp_path):
     """Two real JAX processes (jax.distributed, localhost coordinator) split the chunks."""
     import socket
 
-    qa, qb = lipm_pairs(12, seed=8)
-    src = tmp_path / "pairs.csv"
-    write_pairs_csv(src, qa, qb)
-    args = ["--model", "lipm", "--method", "shooting", "--chunk-size", "4", "--no-progress"]
-    ref = tmp_path / "ref.csv"
-    assert cli.main(["sweep", str(src), "--out", str(ref), *args]) == 0
+    src, args, ref = reference_sweep(tmp_path, rows=12, seed=8, chunk=4)
     with socket.socket() as s:
         s.bind(("localhost", 0))
         port = s.getsockname()[1]
@@ -339,12 +340,7 @@ def _wait_for_parts(parts_dir, count, proc, timeout=120):
 
 
 def test_cli_killed_sweep_resumes_to_identical_output(tmp_path):
-    qa, qb = lipm_pairs(3000, seed=5)
-    src = tmp_path / "pairs.csv"
-    write_pairs_csv(src, qa, qb)
-    args = ["--model", "lipm", "--method", "shooting", "--chunk-size", "8", "--no-progress"]
-    ref = tmp_path / "ref.csv"
-    assert cli.main(["sweep", str(src), "--out", str(ref), *args]) == 0
+    src, args, ref = reference_sweep(tmp_path, rows=3000, seed=5, chunk=8)
     out = tmp_path / "out.csv"
     parts = str(out) + ".parts"
     # 1. Ctrl-C: the sweep stops cleanly and says how to continue.
