@@ -221,6 +221,39 @@ def check_config(name: str, x, n: int | None = None) -> Array:
     return x
 
 
+def check_pair(metric: Metric, names: tuple[str, str], a, b) -> tuple[Array, Array]:
+    """Check that `a` is a configuration of the metric's dimension and `b` matches it;
+    convert both to their common floating dtype."""
+    a = check_config(names[0], a)
+    n = metric.dimension(a)
+    b = check_config(names[1], b, n)
+    dtype = jnp.result_type(a, b)
+    return a.astype(dtype), b.astype(dtype)
+
+
+def screen_inputs(metric: Metric, q: Config, other: Array, *, other_is_config: bool):
+    """Screen one problem's inputs before any work is done on them.
+
+    Returns `(q, other, finite, admissible)`: NaN/inf inputs (or metric parameters)
+    are replaced by zeros so that the element can run harmlessly under `vmap`;
+    `admissible` says whether `q` (and `other`, if it is a configuration too) lies
+    where the metric is positive definite and inside its domain.
+    """
+    finite = inputs_finite(metric, q, other)
+    q = jnp.where(finite, q, 0.0)
+    other = jnp.where(finite, other, 0.0)
+    admissible = metric.is_admissible(q)
+    if other_is_config:
+        admissible = admissible & metric.is_admissible(other)
+    return q, other, finite, admissible
+
+
+def screened_result(result: RESULTS, finite: BoolScalar, admissible: BoolScalar) -> RESULTS:
+    """Override a solver's result for inputs that [`screen_inputs`][] rejected."""
+    result = RESULTS.where(admissible, result, RESULTS.metric_not_positive_definite)
+    return RESULTS.where(finite, result, RESULTS.nonfinite)
+
+
 def exp_map(
     metric: Metric,
     q0: Config,
@@ -261,11 +294,8 @@ def exp_map(
     from ._metric import as_metric
 
     metric = as_metric(metric)
-    q0 = check_config("q0", q0)
-    n = metric.dimension(q0)
-    v0 = check_config("v0", v0, n)
-    dtype = jnp.result_type(q0, v0)
-    q0, v0 = q0.astype(dtype), v0.astype(dtype)
+    q0, v0 = check_pair(metric, ("q0", "v0"), q0, v0)
+    dtype = q0.dtype
     if nodes < 2:
         raise ValueError(f"`nodes` must be at least 2, got {nodes}.")
     integrator = Integrator(
@@ -276,15 +306,10 @@ def exp_map(
         max_steps=max_steps,
     )
     ts = jnp.linspace(0.0, 1.0, nodes, dtype=dtype)
-    finite = inputs_finite(metric, q0, v0)
-    q0_safe = jnp.where(finite, q0, 0.0)
-    v0_safe = jnp.where(finite, v0, 0.0)
-    admissible = metric.is_admissible(q0_safe)
+    q0_safe, v0_safe, finite, admissible = screen_inputs(metric, q0, v0, other_is_config=False)
     active = finite & admissible
     qs, vs, ode_result, _ = flow(metric, q0_safe, v0_safe, active, ts=ts, integrator=integrator)
-    result = flow_result(ode_result, qs, vs)
-    result = RESULTS.where(admissible, result, RESULTS.metric_not_positive_definite)
-    result = RESULTS.where(finite, result, RESULTS.nonfinite)
+    result = screened_result(flow_result(ode_result, qs, vs), finite, admissible)
     geo = geodesic_from_flow(metric, ts, qs, vs, v0, jnp.zeros((), dtype), 0, result)
     if throw:
         geo = result.error_if(geo, jnp.invert(geo.success))

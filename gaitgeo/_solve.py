@@ -5,7 +5,7 @@ import jax.numpy as jnp
 
 from ._base import AbstractGeodesicSolver
 from ._custom_types import Config, Velocity
-from ._ivp import check_config, inputs_finite
+from ._ivp import check_config, check_pair, screen_inputs, screened_result
 from ._metric import Metric, as_metric
 from ._solution import RESULTS, Geodesic
 
@@ -69,21 +69,13 @@ def solve_geodesic(
             f"`method` must be a gaitgeo solver (Shooting, EnergyMinimisation, "
             f"WarmStartShooting), got {type(method).__name__}."
         )
-    qa = check_config("qa", qa)
-    n = metric.dimension(qa)
-    qb = check_config("qb", qb, n)
+    qa, qb = check_pair(metric, ("qa", "qb"), qa, qb)
     if v_guess is not None:
-        v_guess = check_config("v_guess", v_guess, n)
-    dtype = jnp.result_type(qa, qb)
-    qa, qb = qa.astype(dtype), qb.astype(dtype)
-    finite = inputs_finite(metric, qa, qb)
-    qa_safe = jnp.where(finite, qa, 0.0)
-    qb_safe = jnp.where(finite, qb, 0.0)
-    admissible = metric.is_admissible(qa_safe) & metric.is_admissible(qb_safe)
+        v_guess = check_config("v_guess", v_guess, qa.shape[0])
+    qa_safe, qb_safe, finite, admissible = screen_inputs(metric, qa, qb, other_is_config=True)
     active = finite & admissible
     geo = method.solve(metric, qa_safe, qb_safe, active, v_guess)
-    result = RESULTS.where(admissible, geo.result, RESULTS.metric_not_positive_definite)
-    result = RESULTS.where(finite, result, RESULTS.nonfinite)
+    result = screened_result(geo.result, finite, admissible)
     geo = eqx.tree_at(lambda g: (g.result, g.success), geo, (result, result == RESULTS.successful))
     if throw:
         geo = result.error_if(geo, jnp.invert(geo.success))
