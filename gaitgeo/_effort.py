@@ -125,14 +125,20 @@ def effort(
     tr = trajectory
     metric = as_metric(model)
 
-    def per_sample(q, qd, qdd, qddd):
-        def tau(q, qd, qdd, gravity):
-            return inverse_dynamics(model, q, qd, qdd, gravity=gravity)
+    potential = getattr(model, "potential_energy", None)
 
-        torque, rate = jax.jvp(lambda *x: tau(*x, True), (q, qd, qdd), (qd, qdd, qddd))
-        inertial, rate_i = jax.jvp(lambda *x: tau(*x, False), (q, qd, qdd), (qd, qdd, qddd))
+    def per_sample(q, qd, qdd, qddd):
+        # Inertial torques M q̈ + C q̇ and their rate, by one JVP of the inverse
+        # dynamics; gravity G(q) and Ġ = (∂G/∂q) q̇ are added, not recomputed.
+        inertial, rate_i = jax.jvp(
+            lambda *x: inverse_dynamics(model, *x, gravity=False), (q, qd, qdd), (qd, qdd, qddd)
+        )
+        if potential is None:
+            grav, grav_rate = jnp.zeros_like(q), jnp.zeros_like(q)
+        else:
+            grav, grav_rate = jax.jvp(jax.grad(potential), (q,), (qd,))
         ke = metric.kinetic_energy(q, qd)
-        return ke, torque, rate, inertial, rate_i
+        return ke, inertial + grav, rate_i + grav_rate, inertial, rate_i
 
     ke, torque, rate, inertial, rate_i = jax.vmap(per_sample)(tr.q, tr.qd, tr.qdd, tr.qddd)
     current = motor.current(torque)

@@ -18,8 +18,6 @@ Design:
 import hashlib
 import json
 import os
-import re
-import socket
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -30,6 +28,8 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding
 from jax.sharding import PartitionSpec as P
 
+from ._io import atomic_savez, atomic_write, is_stale_tmp, write_csv
+from ._io import tmp_suffix as tmp_suffix
 from ._metric import Metric, as_metric
 from ._solution import RESULTS
 from ._solve import solve_geodesic
@@ -111,63 +111,17 @@ class SweepResult:
         return pd.DataFrame(self.flat_columns())
 
 
-def tmp_suffix() -> str:
-    """Suffix of a file being written: host and process, so that processes sharing a
-    folder (shards, hosts) never touch each other's writes in flight."""
-    return f".tmp-{socket.gethostname()}-{os.getpid()}"
-
-
-def _is_stale_tmp(name: str) -> bool:
-    """A temporary file left by a process of this host that is no longer running."""
-    m = re.search(r"\.tmp-(.+)-(\d+)", name)
-    if m is None or m.group(1) != socket.gethostname():
-        return False
-    try:
-        os.kill(int(m.group(2)), 0)
-    except ProcessLookupError:
-        return True
-    except OSError:
-        return False
-    return False
-
-
 def _atomic_savez(path, arrays, joint_names=None):
-    tmp = f"{path}{tmp_suffix()}.npz"
     extra = {} if joint_names is None else {"joint_names": np.asarray(joint_names)}
-    np.savez(tmp, **arrays, **extra)
-    os.replace(tmp, path)
-
-
-def _cell(x) -> str:
-    if isinstance(x, (float, np.floating)):
-        return repr(float(x))
-    if isinstance(x, (bool, np.bool_)):
-        return "true" if x else "false"
-    return str(x)
-
-
-def write_csv(path: str, columns: dict[str, np.ndarray]) -> None:
-    """Write 1-D columns to CSV through a temporary file and an atomic rename."""
-    import csv
-
-    tmp = f"{path}{tmp_suffix()}"
-    names = list(columns)
-    with open(tmp, "w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(names)
-        cols = [columns[k].tolist() for k in names]
-        for row in zip(*cols):
-            w.writerow([_cell(x) for x in row])
-    os.replace(tmp, path)
+    atomic_savez(path, {**arrays, **extra})
 
 
 # -- the compiled chunk solver -------------------------------------------------------
 
 
 def _stack_param_sets(sets):
-    metrics = [as_metric(s) if not _is_params_pytree(s) else s for s in sets]
-    leaves = [m.params if isinstance(m, Metric) else m for m in metrics]
-    return jax.tree.map(lambda *xs: jnp.stack([jnp.asarray(x) for x in xs]), *leaves)
+    params = [s if _is_params_pytree(s) else as_metric(s).params for s in sets]
+    return jax.tree.map(lambda *xs: jnp.stack([jnp.asarray(x) for x in xs]), *params)
 
 
 def _is_params_pytree(x):
@@ -270,16 +224,18 @@ def _prepare_checkpoint(directory, manifest, resume):
                 "pass resume=True (--resume) to continue it."
             )
     else:
-        tmp = f"{path}{tmp_suffix()}"
-        with open(tmp, "w") as f:
-            json.dump(manifest, f, indent=1)
-        os.replace(tmp, path)
+        atomic_write(path, lambda tmp: _dump_json(manifest, tmp))
     for name in os.listdir(directory):  # leftovers of writes that were killed
-        if _is_stale_tmp(name):
+        if is_stale_tmp(name):
             try:
                 os.remove(os.path.join(directory, name))
             except OSError:
                 pass
+
+
+def _dump_json(obj, path):
+    with open(path, "w") as f:
+        json.dump(obj, f, indent=1)
 
 
 def part_path(directory, k):

@@ -3,7 +3,6 @@
 import argparse
 import csv
 import itertools
-import math
 import os
 import shutil
 import sys
@@ -12,7 +11,8 @@ import time
 import numpy as np
 
 from . import _sweep
-from ._cli_common import METHODS, UsageError, build_model, make_method
+from ._cli_common import METHODS, UsageError, build_model, make_method, parse_grid, parse_number
+from ._io import atomic_write
 
 FORMATS = (".csv", ".npz", ".parquet")
 
@@ -106,16 +106,6 @@ def add_parser(sub):
 # -- input ----------------------------------------------------------------------------
 
 
-def _finite(text, where):
-    try:
-        x = float(text)
-    except ValueError:
-        raise UsageError(f"{where}: {text!r} is not a number.") from None
-    if not math.isfinite(x):
-        raise UsageError(f"{where}: {text!r} is not a finite number.")
-    return x
-
-
 def _joint_columns(path, columns, model_name, joints):
     expected = [f"{side}_{j}" for side in ("start", "end") for j in joints]
     dup = sorted({c for c in columns if columns.count(c) > 1})
@@ -164,7 +154,7 @@ def read_csv(path, model_name, joints):
                     f"{path}, line {line_no}: {len(row)} fields, but the header has {len(header)}."
                 )
             for c, i in pos.items():
-                values[c].append(_finite(row[i], f"{path}, line {line_no}, column {c}"))
+                values[c].append(parse_number(row[i], f"{path}, line {line_no}, column {c}"))
             for c, i in zip(carried, cpos):
                 extra[c].append(row[i])
     if not values[expected[0]]:
@@ -229,23 +219,6 @@ def read_npz(path, model_name, joints):
     return qa.astype(float), qb.astype(float), extra
 
 
-def parse_grid(items):
-    """`--param` values: `{name: [values]}`."""
-    grid = {}
-    for item in items or []:
-        name, sep, value = item.partition("=")
-        name = name.strip()
-        if not sep or not name:
-            raise UsageError(f"--param expects NAME=VALUE[,VALUE...], got {item!r}.")
-        vals = []
-        for v in value.split(","):
-            vals.append(_finite(v.strip(), f"--param {name}"))
-        if name in grid:
-            raise UsageError(f"--param {name} given twice.")
-        grid[name] = vals
-    return grid
-
-
 # -- output ---------------------------------------------------------------------------
 
 
@@ -259,9 +232,7 @@ def write_output(path, result, fmt):
         import pyarrow.parquet as pq
 
         table = pa.table({k: np.asarray(v) for k, v in result.flat_columns().items()})
-        tmp = f"{path}{_sweep.tmp_suffix()}"
-        pq.write_table(table, tmp)
-        os.replace(tmp, path)
+        atomic_write(path, lambda tmp: pq.write_table(table, tmp))
 
 
 def _parse_shard(text):

@@ -125,6 +125,7 @@ def _plan(args) -> int:
     import numpy as np
 
     import gaitgeo
+    from gaitgeo._io import atomic_savez
     from gaitgeo.paper import trajectory_columns, write_columns_csv
 
     model = build_model(args.model, parse_params(args.param))
@@ -153,17 +154,17 @@ def _plan(args) -> int:
         if ext == ".csv":
             write_columns_csv(args.out, cols)
         else:
-            tmp = args.out + ".tmp.npz"
-            np.savez(
-                tmp,
-                **{n: v for n, _, v in cols},
-                units=np.array([f"{n}:{u}" for n, u, _ in cols]),
-                length=float(geo.length),
-                energy=float(geo.energy),
-                success=bool(geo.success),
-                result=str(gaitgeo.RESULTS[geo.result]),
+            atomic_savez(
+                args.out,
+                {
+                    **{n: v for n, _, v in cols},
+                    "units": np.array([f"{n}:{u}" for n, u, _ in cols]),
+                    "length": float(geo.length),
+                    "energy": float(geo.energy),
+                    "success": bool(geo.success),
+                    "result": str(gaitgeo.RESULTS[geo.result]),
+                },
             )
-            os.replace(tmp, args.out)
         print(
             f"wrote {args.out} ({args.samples} samples, {args.timing} timing over "
             f"{args.duration:g} s)"

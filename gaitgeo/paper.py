@@ -15,6 +15,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._effort import MEASURES, Effort, MotorModel, effort
+from ._io import atomic_savez, write_csv
 from ._solve import solve_geodesic
 from ._trajectory import AbstractTrajectory, CubicSpline, GeodesicTrajectory, MinimumJerk
 from .gait import LIPM_SEGMENTS, WalkingCycle, lipm_walking_cycle
@@ -52,6 +53,7 @@ class Comparison:
 
 
 _effort = eqx.filter_jit(effort)
+_solve = eqx.filter_jit(solve_geodesic)
 
 
 def swing_leg_comparison(
@@ -81,7 +83,7 @@ def swing_leg_comparison(
     leg = swing_leg() if leg is None else leg
     qa = jnp.asarray(SWING_LEG_STATE_0 if qa is None else qa, dtype=float)
     qb = jnp.asarray(SWING_LEG_STATE_1 if qb is None else qb, dtype=float)
-    geo = eqx.filter_jit(solve_geodesic)(leg, qa, qb, method)
+    geo = _solve(leg, qa, qb, method)
     T = jnp.asarray(duration, dtype=qa.dtype)
     trajectories = {
         GEODESIC: GeodesicTrajectory(geo, T),
@@ -184,13 +186,7 @@ def trajectory_columns(joint_names, joint_units, samples, effort: Effort | None 
 
 def write_columns_csv(path: str, cols) -> None:
     """CSV with a header row `name [unit]` and full-precision values."""
-    tmp = path + ".tmp"
-    with open(tmp, "w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow([f"{n} [{u}]" if u else n for n, u, _ in cols])
-        for row in zip(*(v for _, _, v in cols)):
-            w.writerow([repr(float(x)) for x in row])
-    os.replace(tmp, path)
+    write_csv(path, {f"{n} [{u}]" if u else n: np.asarray(v, dtype=float) for n, u, v in cols})
 
 
 def write_reproduction(out: str, duration: float = DEFAULT_DURATION, *, step_duration=0.8):
@@ -241,7 +237,7 @@ def write_reproduction(out: str, duration: float = DEFAULT_DURATION, *, step_dur
         tcols = trajectory_columns(leg.joint_names, leg.joint_units, samples, eff)
         write_columns_csv(path(f"swing_leg_{_slug(name)}.csv"), tcols)
         arrays.update({f"{_slug(name)}/{n}": v for n, _, v in tcols})
-    np.savez(path("trajectories.npz"), **arrays)
+    atomic_savez(path("trajectories.npz"), arrays)
     return cycle, cmp, files
 
 

@@ -10,7 +10,7 @@ from .chain import (
     SWING_LEG_COM_OFFSETS,
     SWING_LEG_LENGTHS,
     SWING_LEG_MASSES,
-    PlanarChain,
+    swing_leg,
 )
 from .lipm import LIPM2D
 
@@ -26,17 +26,16 @@ class ModelSpec:
     build: Callable[..., object]
 
 
-def _leg(inertia: bool):
+def _leg(inertia: str):
     def build(l1, l2, l3, g1, g2, g3, m1, m2, m3, gravity):
-        lengths = jnp.stack([jnp.asarray(x, float) for x in (l1, l2, l3)])
-        masses = jnp.stack([jnp.asarray(x, float) for x in (m1, m2, m3)])
-        inertias = masses * lengths**2 / 12.0 if inertia else None
-        return PlanarChain(
-            lengths,
-            jnp.stack([jnp.asarray(x, float) for x in (g1, g2, g3)]),
-            masses,
-            inertias,
-            joint_names=("hip", "knee", "ankle"),
+        def vec(*xs):
+            return jnp.stack([jnp.asarray(x, float) for x in xs])
+
+        return swing_leg(
+            inertia,
+            lengths=vec(l1, l2, l3),
+            com_offsets=vec(g1, g2, g3),
+            masses=vec(m1, m2, m3),
             gravity=gravity,
         )
 
@@ -64,14 +63,14 @@ MODELS: dict[str, ModelSpec] = {
             "RoboErectus AdultSize swing leg (paper §4), point masses: hip, knee, ankle",
             _LEG_DEFAULTS,
             _LEG_UNITS,
-            _leg(inertia=False),
+            _leg("point"),
         ),
         ModelSpec(
             "swing-leg-rod",
             "the swing leg with uniform-rod link inertias m l^2 / 12",
             _LEG_DEFAULTS,
             _LEG_UNITS,
-            _leg(inertia=True),
+            _leg("rod"),
         ),
         ModelSpec(
             "lipm",

@@ -22,25 +22,6 @@ def _as_vector(name: str, x, n: int | None) -> Array:
     return x
 
 
-_UNROLL = 16
-
-
-def _prefix_sum(x: Array) -> Array:
-    """Cumulative sum along the last axis.
-
-    Written out for short chains: XLA lowers `cumsum` to a reduce-window and a
-    triangular matmul to a batched dot under `vmap`, both slow on CPU inside the
-    differentiated geodesic right-hand side. Long chains use the matmul.
-    """
-    n = x.shape[-1]
-    if n > _UNROLL:
-        return x @ jnp.triu(jnp.ones((n, n), dtype=x.dtype))
-    out = [x[..., 0]]
-    for i in range(1, n):
-        out.append(out[-1] + x[..., i])
-    return jnp.stack(out, axis=-1)
-
-
 class PlanarChain(eqx.Module):
     """An n-link planar serial chain hanging from a fixed base (the hip), in the sagittal plane.
 
@@ -104,14 +85,18 @@ class PlanarChain(eqx.Module):
     # -- kinematics ---------------------------------------------------------------
     def absolute_angles(self, q: Config) -> Array:
         """`φ_i = θ_1 + … + θ_i`, the angle of each link from the downward vertical."""
-        return _prefix_sum(q)
+        # A triangular matmul rather than `cumsum`: XLA lowers `cumsum` to a
+        # reduce-window that is slow on CPU inside differentiated code.
+        n = q.shape[-1]
+        return q @ jnp.triu(jnp.ones((n, n), dtype=q.dtype))
 
     def joint_positions(self, q: Config) -> Array:
         """Positions `(x, z)` of the base, every joint and the chain's end, shape `(n+1, 2)`."""
         phi = self.absolute_angles(q)
         steps = self.lengths[:, None] * jnp.stack([-jnp.sin(phi), -jnp.cos(phi)], axis=-1)
-        ends = _prefix_sum(steps.T).T
-        return jnp.concatenate([jnp.zeros((1, 2), steps.dtype), ends])
+        n = steps.shape[0]
+        lower = jnp.tril(jnp.ones((n, n), dtype=steps.dtype))
+        return jnp.concatenate([jnp.zeros((1, 2), steps.dtype), lower @ steps])
 
     def com_positions(self, q: Config) -> Array:
         """Positions `(x, z)` of each link's centre of mass, shape `(n, 2)` (Eq. 8: link 3)."""
@@ -315,7 +300,14 @@ SWING_LEG_STATE_0 = np.array([-0.50, 1.03, -0.49])
 SWING_LEG_STATE_1 = np.array([-0.80, 1.24, -0.41])
 
 
-def swing_leg(inertia: str = "point") -> PlanarChain:
+def swing_leg(
+    inertia: str = "point",
+    *,
+    lengths=SWING_LEG_LENGTHS,
+    com_offsets=SWING_LEG_COM_OFFSETS,
+    masses=SWING_LEG_MASSES,
+    gravity: float = GRAVITY,
+) -> PlanarChain:
     """The swing leg of the RoboErectus AdultSize robot (paper §4.1): hip, knee, ankle.
 
     Link lengths 0.2, 0.2, 0.105 m; centres of mass 0.1, 0.1, 0.07 m from the proximal
@@ -326,13 +318,15 @@ def swing_leg(inertia: str = "point") -> PlanarChain:
     - `inertia`: `"point"` (default) treats each link as a point mass at its centre of
         mass, which is what the paper's printed metric (Eq. 9) does; `"rod"` adds the
         inertia `m l² / 12` of a uniform rod about its centre.
+    - `lengths`, `com_offsets`, `masses`, `gravity`: override the paper's values
+        (design studies; `gaitgeo.models.get_model("swing-leg", m3=...)` calls this).
 
     With point masses its metric equals the paper's closed form with the `c23`
     correction described in the project notes: the paper prints `l₁g₃c₃` in `m₁₂`
     where the kinematics give `l₁g₃c₂₃`.
     """
-    lengths = jnp.asarray(SWING_LEG_LENGTHS)
-    masses = jnp.asarray(SWING_LEG_MASSES)
+    lengths = jnp.asarray(lengths, dtype=float)
+    masses = jnp.asarray(masses, dtype=float)
     if inertia == "point":
         inertias = jnp.zeros(3)
     elif inertia == "rod":
@@ -341,10 +335,11 @@ def swing_leg(inertia: str = "point") -> PlanarChain:
         raise ValueError(f"swing_leg(inertia=...) must be 'point' or 'rod', got {inertia!r}.")
     return PlanarChain(
         lengths,
-        SWING_LEG_COM_OFFSETS,
+        jnp.asarray(com_offsets, dtype=float),
         masses,
         inertias,
         joint_names=("hip", "knee", "ankle"),
+        gravity=gravity,
     )
 
 
