@@ -1,5 +1,6 @@
 """gaitgeo: smooth, energy-saving robot gaits as geodesics of the kinetic-energy metric."""
 
+from . import gait as gait
 from . import models as models
 from ._dynamics import coriolis_torques as coriolis_torques
 from ._dynamics import euler_lagrange as euler_lagrange
@@ -23,6 +24,7 @@ from ._energy import discrete_energy as discrete_energy
 from ._energy import discrete_length as discrete_length
 from ._shooting import Shooting as Shooting
 from ._shooting import midpoint_guess as midpoint_guess
+from ._solve import solve_batch as solve_batch
 from ._solve import solve_geodesic as solve_geodesic
 from ._sweep import SweepResult as SweepResult
 from ._sweep import sweep as sweep

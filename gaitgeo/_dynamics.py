@@ -3,11 +3,13 @@
 from collections.abc import Callable
 from typing import Any
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 
 from ._custom_types import Array, Config, Scalar, Velocity
 from ._metric import as_metric
+from ._misc import count_trace
 
 
 def euler_lagrange(
@@ -40,6 +42,12 @@ def inverse_dynamics(
     `jax.vmap` it over samples of a trajectory; it is differentiable in every
     argument and in the model's parameters.
     """
+    return _inverse_dynamics(model, q, qd, qdd, gravity)
+
+
+@eqx.filter_jit
+def _inverse_dynamics(model, q, qd, qdd, gravity):
+    count_trace("inverse_dynamics")
     metric = as_metric(model)
     potential = getattr(model, "potential_energy", None) if gravity else None
 

@@ -7,6 +7,7 @@ import jax.numpy as jnp
 from ._custom_types import Array, Scalar
 from ._dynamics import inverse_dynamics
 from ._metric import as_metric
+from ._misc import count_trace
 from ._trajectory import AbstractTrajectory, TrajectorySamples
 
 
@@ -120,6 +121,13 @@ def effort(
     torque rates `τ̇` are exact, by one more JVP along `(q̇, q̈, q⃛)`.
     """
     motor = MotorModel() if motor is None else motor
+    return _effort(model, trajectory, samples, motor)
+
+
+@eqx.filter_jit
+def _effort(model, trajectory, samples, motor) -> Effort:
+    """The compiled body of [`effort`][]: one trace per (model, trajectory type, shapes)."""
+    count_trace("effort")
     if isinstance(trajectory, AbstractTrajectory):
         trajectory = trajectory.sample(samples)
     tr = trajectory

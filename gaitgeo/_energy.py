@@ -11,8 +11,8 @@ import optimistix as optx
 from ._base import AbstractGeodesicSolver
 from ._custom_types import Array, BoolScalar, Config, Scalar, Velocity
 from ._geometry import geodesic_acceleration
-from ._ivp import default_tolerance, safe_sqrt
 from ._metric import Metric
+from ._misc import default_tolerance, safe_sqrt
 from ._solution import RESULTS, Geodesic
 
 
@@ -148,6 +148,7 @@ class EnergyMinimisation(AbstractGeodesicSolver):
             length=length,
             energy=energy,
             endpoint_error=jnp.zeros((), dtype),
+            error_estimate=jnp.zeros((), dtype),
             iterations=jnp.asarray(sol.stats["num_steps"], dtype=jnp.int32),
             result=result,
             success=result == RESULTS.successful,

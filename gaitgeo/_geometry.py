@@ -4,7 +4,7 @@ import jax
 import jax.numpy as jnp
 
 from ._custom_types import Christoffel, Config, Velocity
-from ._linalg import spd_solve
+from ._linalg import small_matvec, spd_solve
 from ._metric import Metric
 
 
@@ -43,9 +43,9 @@ def geodesic_acceleration(metric: Metric, q: Config, v: Velocity) -> Velocity:
 
     From the Euler–Lagrange equations of `½ vᵀ M(q) v`:
     `M q̈ = ½ ∇_q(vᵀ M v) − (∂_v M) v`, where `∂_v M` is one Jacobian-vector product of
-    `M` along `v` and `∇_q(vᵀ M v)` one vector-Jacobian product; then one Cholesky
-    solve. Cost: a few evaluations of `M`, against `n` for the full Christoffel
-    symbols.
+    `M` along `v` and `∇_q(vᵀ M v)` one vector-Jacobian product; then one `L D Lᵀ`
+    solve, written out. Cost: a few evaluations of `M`, against `n` for the full
+    Christoffel symbols.
 
     **Arguments:**
 
@@ -59,5 +59,5 @@ def geodesic_acceleration(metric: Metric, q: Config, v: Velocity) -> Velocity:
     """
     m, dm_v = jax.jvp(metric, (q,), (v,))
     _, vjp = jax.vjp(metric, q)
-    (grad_vmv,) = vjp(jnp.outer(v, v).astype(m.dtype))
-    return spd_solve(m, 0.5 * grad_vmv - dm_v @ v)
+    (grad_vmv,) = vjp((v[:, None] * v[None, :]).astype(m.dtype))
+    return spd_solve(m, 0.5 * grad_vmv - small_matvec(dm_v, v))

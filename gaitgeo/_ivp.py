@@ -14,15 +14,19 @@ import jax
 import jax.numpy as jnp
 import jax.tree_util as jtu
 
-from ._custom_types import Array, BoolScalar, Config, Velocity
+from ._custom_types import Array, Config, Velocity
 from ._geometry import geodesic_acceleration
-from ._metric import Metric
+from ._metric import Metric, as_metric
+from ._misc import (
+    check_pair,
+    count_trace,
+    default_tolerance,
+    raise_if_failed,
+    safe_sqrt,
+    screen_inputs,
+    screened_result,
+)
 from ._solution import RESULTS, Geodesic
-
-
-def default_tolerance(dtype, float64: float, float32: float) -> float:
-    """Pick a tolerance by the floating-point precision in use."""
-    return float64 if jnp.finfo(dtype).bits >= 64 else float32
 
 
 class Integrator(eqx.Module):
@@ -149,23 +153,6 @@ def _flow_known_jvp(primals, tangents, *, ts, integrator):
     return primals[4:6], (t_q, t_v)
 
 
-def safe_sqrt(x: Array) -> Array:
-    """`sqrt(x)` with a finite (zero) derivative at `x = 0`."""
-    positive = x > 0
-    return jnp.where(positive, jnp.sqrt(jnp.where(positive, x, 1.0)), 0.0)
-
-
-def inputs_finite(metric: Metric, *arrays: Array) -> BoolScalar:
-    """True if every array and every floating-point metric parameter is finite."""
-    ok = jnp.array(True)
-    for leaf in jtu.tree_leaves((metric, arrays)):
-        if isinstance(leaf, float) or (
-            eqx.is_array(leaf) and jnp.issubdtype(leaf.dtype, jnp.inexact)
-        ):
-            ok = ok & jnp.all(jnp.isfinite(leaf))
-    return ok
-
-
 def flow_result(status: Array, qs: Array, vs: Array) -> RESULTS:
     """Translate the status code of [`flow`][] into a gaitgeo result."""
     result = RESULTS.where(status == _OK, RESULTS.successful, RESULTS.nonfinite)
@@ -186,9 +173,12 @@ def geodesic_from_flow(
     endpoint_error: Array,
     iterations: Array,
     result: RESULTS,
+    error_estimate: Array | None = None,
+    accel: Array | None = None,
 ) -> Geodesic:
     """Assemble a `Geodesic` from nodes of an integrated (exact) geodesic."""
-    accel = jax.vmap(lambda q, v: geodesic_acceleration(metric, q, v))(qs, vs)
+    if accel is None:
+        accel = jax.vmap(lambda q, v: geodesic_acceleration(metric, q, v))(qs, vs)
     # Speed is constant along a geodesic, so E = v0ᵀ M(q0) v0 exactly.
     energy = jnp.dot(v0, metric(qs[0]) @ v0)
     return Geodesic(
@@ -200,58 +190,11 @@ def geodesic_from_flow(
         length=safe_sqrt(energy),
         energy=energy,
         endpoint_error=endpoint_error,
+        error_estimate=jnp.zeros_like(endpoint_error) if error_estimate is None else error_estimate,
         iterations=jnp.asarray(iterations, dtype=jnp.int32),
         result=result,
         success=result == RESULTS.successful,
     )
-
-
-def check_config(name: str, x, n: int | None = None) -> Array:
-    """Convert to a floating array and check it is one configuration of `n` joints."""
-    x = jnp.asarray(x)
-    if not jnp.issubdtype(x.dtype, jnp.inexact):
-        x = x.astype(jnp.result_type(float))
-    if x.ndim != 1:
-        raise ValueError(
-            f"`{name}` must be a 1-D array of joint values, got shape {x.shape}. "
-            "For batches of problems use jax.vmap (or gaitgeo.sweep)."
-        )
-    if n is not None and x.shape != (n,):
-        raise ValueError(f"`{name}` has shape {x.shape}, but the metric is {n} x {n}.")
-    return x
-
-
-def check_pair(metric: Metric, names: tuple[str, str], a, b) -> tuple[Array, Array]:
-    """Check that `a` is a configuration of the metric's dimension and `b` matches it;
-    convert both to their common floating dtype."""
-    a = check_config(names[0], a)
-    n = metric.dimension(a)
-    b = check_config(names[1], b, n)
-    dtype = jnp.result_type(a, b)
-    return a.astype(dtype), b.astype(dtype)
-
-
-def screen_inputs(metric: Metric, q: Config, other: Array, *, other_is_config: bool):
-    """Screen one problem's inputs before any work is done on them.
-
-    Returns `(q, other, finite, admissible)`: NaN/inf inputs (or metric parameters)
-    are replaced by zeros so that the element can run harmlessly under `vmap`;
-    `admissible` says whether `q` (and `other`, if it is a configuration too) lies
-    where the metric is positive definite and inside its domain.
-    """
-    finite = inputs_finite(metric, q, other)
-    q = jnp.where(finite, q, 0.0)
-    other = jnp.where(finite, other, 0.0)
-    admissible = metric.is_admissible(q)
-    if other_is_config:
-        admissible = admissible & metric.is_admissible(other)
-    return q, other, finite, admissible
-
-
-def screened_result(result: RESULTS, finite: BoolScalar, admissible: BoolScalar) -> RESULTS:
-    """Override a solver's result for inputs that [`screen_inputs`][] rejected."""
-    result = RESULTS.where(admissible, result, RESULTS.metric_not_positive_definite)
-    return RESULTS.where(finite, result, RESULTS.nonfinite)
 
 
 def exp_map(
@@ -291,9 +234,13 @@ def exp_map(
     A [`gaitgeo.Geodesic`][]; `endpoint_error` is zero (there is no target) and
     `iterations` is 0.
     """
-    from ._metric import as_metric
+    geo = _exp_map(as_metric(metric), q0, v0, nodes, solver, rtol, atol, dt0, max_steps)
+    return raise_if_failed(geo) if throw else geo
 
-    metric = as_metric(metric)
+
+@eqx.filter_jit
+def _exp_map(metric, q0, v0, nodes, solver, rtol, atol, dt0, max_steps) -> Geodesic:
+    count_trace("exp_map")
     q0, v0 = check_pair(metric, ("q0", "v0"), q0, v0)
     dtype = q0.dtype
     if nodes < 2:
@@ -310,7 +257,4 @@ def exp_map(
     active = finite & admissible
     qs, vs, ode_result, _ = flow(metric, q0_safe, v0_safe, active, ts=ts, integrator=integrator)
     result = screened_result(flow_result(ode_result, qs, vs), finite, admissible)
-    geo = geodesic_from_flow(metric, ts, qs, vs, v0, jnp.zeros((), dtype), 0, result)
-    if throw:
-        geo = result.error_if(geo, jnp.invert(geo.success))
-    return geo
+    return geodesic_from_flow(metric, ts, qs, vs, v0, jnp.zeros((), dtype), 0, result)

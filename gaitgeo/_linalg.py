@@ -5,7 +5,7 @@ the number of joints (2 to ~12). Under `vmap`, XLA on CPU lowers
 `jnp.linalg.cholesky` to one LAPACK call per matrix, which for 4096 3x3 systems is
 about 30x slower than the same factorisation written out element by element, where
 XLA fuses the whole batch into a few vectorised loops. For `n <= _UNROLL_MAX` we
-therefore write the Cholesky factorisation out; larger systems use LAPACK.
+therefore write an `L D Lᵀ` factorisation out; larger systems use LAPACK.
 """
 
 import jax.numpy as jnp
@@ -16,55 +16,75 @@ from ._custom_types import Array, BoolScalar, Matrix
 _UNROLL_MAX = 8
 
 
-def _cholesky_unrolled(m: Matrix) -> list[list[Array]]:
+def _ldl_unrolled(m: Matrix) -> tuple[list[list[Array]], list[Array], list[Array]]:
+    """`m = L D Lᵀ` written out: unit lower `L`, pivots `d` and their reciprocals.
+
+    No square roots and one division per pivot: under `vmap` XLA fuses this into far
+    fewer loops than a Cholesky factorisation (whose square roots and divisions each
+    feed several consumers, so each gets a loop of its own).
+    """
     n = m.shape[-1]
     lower: list[list[Array]] = [[None] * n for _ in range(n)]  # type: ignore[list-item]
+    d: list[Array] = [None] * n  # type: ignore[list-item]
+    dinv: list[Array] = [None] * n  # type: ignore[list-item]
     for j in range(n):
-        d = m[j, j]
+        dj = m[j, j]
         for k in range(j):
-            d = d - lower[j][k] ** 2
-        lower[j][j] = jnp.sqrt(d)
+            dj = dj - lower[j][k] * lower[j][k] * d[k]
+        d[j] = dj
+        dinv[j] = 1.0 / dj
         for i in range(j + 1, n):
             s = m[i, j]
             for k in range(j):
-                s = s - lower[i][k] * lower[j][k]
-            lower[i][j] = s / lower[j][j]
-    return lower
+                s = s - lower[i][k] * lower[j][k] * d[k]
+            lower[i][j] = s * dinv[j]
+    return lower, d, dinv
 
 
 def spd_solve(m: Matrix, b: Array) -> Array:
-    """Solve `m x = b` for a symmetric positive-definite `m` by Cholesky.
+    """Solve `m x = b` for a symmetric positive-definite `m` (`b` of shape `(n,)` or
+    `(n, k)`), by an `L D Lᵀ` factorisation written out for `n <= 8`, LAPACK above.
 
-    Where `m` is not positive definite the result contains NaN (a square root of a
-    negative pivot), which callers detect with [`is_positive_definite`][].
+    Where `m` is not positive definite the result is meaningless (it may be finite:
+    `L D Lᵀ` does not fail on indefinite matrices); callers check
+    [`is_positive_definite`][].
     """
     n = m.shape[-1]
     if n > _UNROLL_MAX:
         factor = jsl.cho_factor(m, lower=True)
         return jsl.cho_solve(factor, b)
-    lower = _cholesky_unrolled(m)
+    lower, _, dinv = _ldl_unrolled(m)
     y: list[Array] = [None] * n  # type: ignore[list-item]
     for i in range(n):
         s = b[i]
         for k in range(i):
             s = s - lower[i][k] * y[k]
-        y[i] = s / lower[i][i]
+        y[i] = s
     x: list[Array] = [None] * n  # type: ignore[list-item]
     for i in reversed(range(n)):
-        s = y[i]
+        s = y[i] * dinv[i]
         for k in range(i + 1, n):
             s = s - lower[k][i] * x[k]
-        x[i] = s / lower[i][i]
+        x[i] = s
     return jnp.stack(x)
 
 
+def small_matvec(a: Matrix, x: Array) -> Array:
+    """`a @ x` written out for small `a`: elementwise products XLA fuses with their
+    neighbours, where a batched `dot` of 3x3 blocks is a separate, slow kernel."""
+    rows, cols = a.shape
+    if cols > _UNROLL_MAX:
+        return a @ x
+    return jnp.stack([sum(a[i, j] * x[j] for j in range(cols)) for i in range(rows)])
+
+
 def is_positive_definite(m: Matrix) -> BoolScalar:
-    """True where every Cholesky pivot of `m` is finite and strictly positive."""
+    """True where every pivot of `m` is finite and strictly positive."""
     n = m.shape[-1]
     if n > _UNROLL_MAX:
         lower = jnp.linalg.cholesky(m)
         diag = jnp.diagonal(lower)
     else:
-        lower = _cholesky_unrolled(m)
-        diag = jnp.stack([lower[i][i] for i in range(n)])
+        _, d, _ = _ldl_unrolled(m)
+        diag = jnp.stack(d)
     return jnp.all(jnp.isfinite(diag) & (diag > 0))

@@ -77,7 +77,7 @@ def lipm_cycle(cycle, path):
 def swing_leg_geodesic(cmp, path):
     """Fig. 9: the three joint angles along the geodesic 0→1, and the leg's stick figure."""
     plt = _plt()
-    from .paper import CUBIC_R2R
+    from ._labels import CUBIC_R2R
 
     leg, geo = cmp.leg, cmp.geodesic
     s = np.linspace(0, 1, 201)
@@ -104,7 +104,7 @@ def swing_leg_geodesic(cmp, path):
 
 def _per_joint(cmp, path, key, ylabel, title):
     plt = _plt()
-    from .paper import CUBIC_R2R, GEODESIC
+    from ._labels import CUBIC_R2R, GEODESIC
 
     leg = cmp.leg
     n = len(leg.joint_names)

@@ -1,8 +1,26 @@
-"""Differentiable shooting: root-find `v0 ↦ exp_qa(v0) − qb` with optimistix."""
+"""Differentiable shooting: root-find `v0 ↦ exp_qa(v0) − qb`.
 
-import functools
+Two flows, one method:
+
+- **fixed steps** (default): `steps` equal steps of an explicit Runge–Kutta scheme
+  (diffrax's Dormand–Prince 8(7) tableau) as a `lax.scan`; the discretisation error is
+  measured by step halving and reported.
+- **adaptive** (`steps=None`): diffrax's `diffeqsolve` with a PID controller, through
+  [`gaitgeo._ivp.flow`][] (the flow with a transposable custom JVP).
+
+Both start from the same predictor, Newton's method on a cheap two-step flow written as a
+plain `lax.while_loop` (each element stops on its own criterion), and finish with chord
+iterations on the accurate flow preconditioned by the predictor's Jacobian: one
+integration per iteration, no Jacobian of the accurate flow in the forward pass.
+Gradients come from the implicit function theorem (a custom JVP on the fixed-step
+root; optimistix's `ImplicitAdjoint` on the adaptive fixed point).
+"""
+
+from collections.abc import Callable
+from typing import Any
 
 import diffrax as dfx
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import jax.tree_util as jtu
@@ -10,17 +28,18 @@ import optimistix as optx
 
 from ._base import AbstractGeodesicSolver
 from ._custom_types import Array, BoolScalar, Config, Velocity
+from ._fixed import RK4, GeodesicField, resample, rk_flow, tableau_of
 from ._geometry import geodesic_acceleration
 from ._ivp import (
     _OK,
     Integrator,
-    default_tolerance,
     flow,
     flow_known,
     flow_result,
     geodesic_from_flow,
 )
 from ._metric import Metric
+from ._misc import count_trace, default_float_norm, default_tolerance, small_inverse
 from ._solution import RESULTS, Geodesic
 
 
@@ -34,37 +53,161 @@ def midpoint_guess(metric: Metric, qa: Config, qb: Config) -> Velocity:
     return delta - 0.5 * geodesic_acceleration(metric, 0.5 * (qa + qb), delta)
 
 
-def _rk4_endpoint(metric: Metric, q0: Config, v0: Velocity, steps: int) -> Config:
-    """`q(1)` by `steps` fixed steps of the classical Runge–Kutta method (a cheap flow)."""
-    h = 1.0 / steps
+def gated(need: BoolScalar, fn: Callable[[], Any], default: Any) -> Any:
+    """`fn()` where `need`, `default` elsewhere, paying for `fn` only when it is needed.
 
-    def f(q, v):
-        return v, geodesic_acceleration(metric, q, v)
+    A one-iteration `lax.while_loop`: under `vmap` its body runs once if any element of
+    the batch needs it and not at all otherwise (a `lax.cond` would become a `select`
+    and always run both). Not reverse-differentiable: use it for searches whose
+    results are differentiated afterwards, not through.
+    """
 
-    def step(y, _):
-        q, v = y
-        k1q, k1v = f(q, v)
-        k2q, k2v = f(q + 0.5 * h * k1q, v + 0.5 * h * k1v)
-        k3q, k3v = f(q + 0.5 * h * k2q, v + 0.5 * h * k2v)
-        k4q, k4v = f(q + h * k3q, v + h * k3v)
-        q = q + h / 6.0 * (k1q + 2.0 * k2q + 2.0 * k3q + k4q)
-        v = v + h / 6.0 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v)
-        return (q, v), None
+    def body(carry):
+        return jnp.array(False), fn()
 
-    (q, _), _ = jax.lax.scan(step, (q0, v0), None, length=steps)
-    return q
+    _, out = jax.lax.while_loop(lambda c: c[0], body, (need, default))
+    return out
 
 
-def _predictor_residual(v, args, *, steps):
-    metric, qa, qb, active = args
-    r = _rk4_endpoint(metric, qa, v, steps) - qb
-    return jnp.where(active, r, 0.0)
+def _predictor(shooting, metric, qa, qb, active, v, restart=None):
+    """Newton on the cheap flow, a plain `lax.while_loop` stopping per element.
+
+    Returns `(v, J⁻¹, converged)`. The Jacobian is a forward difference of the cheap
+    flow, its `n + 1` integrations batched into one: a preconditioner only needs a few
+    digits (the corrector's fixed point does not depend on it), and one vmapped flow
+    compiles to a third of the code of its forward-mode derivative. Step
+    `sqrt(eps)·max(1, |v|)`: relative accuracy ~1e-8 in float64.
+
+    `restart` (optional, a function of nothing returning a new start) is called, gated,
+    for elements that fail (non-finite, or no convergence in `predictor_iterations`),
+    which then get `predictor_iterations` more Newton iterations from there.
+    """
+    field = GeodesicField(metric, active)
+    steps = shooting.predictor_steps
+    n = qa.shape[0]
+    dtype = qa.dtype
+    eye = jnp.eye(n, dtype=dtype)
+    step_tol = shooting.endpoint_tolerance(dtype) * 100.0
+    tab = tableau_of(shooting.solver) if isinstance(shooting.solver, dfx.AbstractERK) else RK4
+    sqrt_eps = float(jnp.finfo(dtype).eps) ** 0.5
+    budget = shooting.predictor_iterations
+
+    def endpoint(w):
+        return rk_flow(field, qa, w, steps, tab, save=False)[0]
+
+    def cond(carry):
+        _, _, it, converged, restarted = carry
+        more = it < budget
+        if restart is not None:
+            more = more | jnp.invert(restarted)
+        return active & jnp.invert(converged) & more
+
+    def body(carry):
+        w, inv, it, _, restarted = carry
+        if restart is not None:
+            need = active & (it >= budget) & jnp.invert(restarted)
+            w = gated(need, restart, w)
+            restarted = restarted | need
+            it = jnp.where(need, 0, it)
+        eps = sqrt_eps * jnp.maximum(1.0, jnp.max(jnp.abs(w)))
+        ends = jax.vmap(endpoint)(jnp.concatenate([w[None], w + eps * eye]))
+        r = ends[0] - qb
+        new_inv = small_inverse(((ends[1:] - ends[0]) / eps).T)
+        dw = new_inv @ r
+        ok = jnp.all(jnp.isfinite(dw)) & jnp.all(jnp.isfinite(new_inv))
+        w = jnp.where(ok, w - dw, w)
+        inv = jnp.where(ok, new_inv, inv)
+        # |dw| bounds the error of `w`; the next iterate's is ~|dw|², below anything
+        # the predictor flow can resolve.
+        converged = ok & (jnp.max(jnp.abs(dw)) <= step_tol)
+        # A failed step spends the budget at once (so a restart, if any, comes next).
+        it = jnp.where(ok, it + 1, budget)
+        return w, inv, it, converged, restarted
+
+    carry = (v, eye, jnp.array(0), jnp.array(False), jnp.array(False))
+    v, inv, _, converged, _ = jax.lax.while_loop(cond, body, carry)
+    return v, inv, converged
 
 
-def _default_float_norm(x) -> Array:
-    # optimistix starts FixedPointIteration's error at `jnp.array(inf)`, in the default
-    # float dtype; keep the norm in that dtype so float32 solves work with x64 enabled.
-    return optx.max_norm(x).astype(jnp.result_type(float))
+# -- fixed-step flow: the chord search, and the implicit function theorem as a JVP ----
+
+
+def _chord_search(shooting, metric, qa, qb, active, v_start, precond):
+    """Chord iterations `v ← v − J⁻¹ (q(1) − qb)` on the fixed-step flow from `v_start`.
+
+    Returns `(v0, (qs, vs, accs), estimate, residual, iterations)`: the last iterate,
+    the path integrated from it (so `endpoint_error` is measured), the embedded error
+    estimate and the residual of that path. Not differentiated: see `_implicit_path`.
+    """
+    field = GeodesicField(metric, active)
+    tab = tableau_of(shooting.solver)
+    ctol = 0.01 * shooting.endpoint_tolerance(qa.dtype)
+    n = qa.shape[0]
+
+    def cond(carry):
+        _, _, r, it = carry
+        ok = jnp.all(jnp.isfinite(r)) & active
+        return (it == 0) | (ok & (jnp.max(jnp.abs(r)) > ctol) & (it < shooting.max_steps))
+
+    def body(carry):
+        v, _, r, it = carry
+        v = jnp.where(it > 0, v - precond @ r, v)
+        path = rk_flow(field, qa, v, shooting.steps, tab, save=True, unroll=shooting.unroll_stages)
+        return v, path, path[0][-1] - qb, it + 1
+
+    k = shooting.steps + 1
+    zeros = jnp.zeros((k, n), qa.dtype)
+    inf = jnp.full((n,), jnp.inf, qa.dtype)
+    path = (zeros, zeros, zeros, jnp.zeros((), qa.dtype))
+    v, (qs, vs, accs, estimate), r, it = jax.lax.while_loop(
+        cond, body, (v_start, path, inf, jnp.array(0))
+    )
+    return v, (qs, vs, accs), estimate, r, it
+
+
+@eqx.filter_custom_jvp
+def _implicit_path(shooting, metric, qa, qb, active, v0, path):
+    """`(v0, path)`, promised to be the fixed-step geodesic from `qa` to `qb`, with the
+    derivative of that root (below)."""
+    del shooting, metric, qa, qb, active
+    return v0, path
+
+
+@_implicit_path.def_jvp
+def _implicit_path_jvp(primals, tangents):
+    """The implicit function theorem at the root `F(v0; θ, qa, qb) = q(1) − qb = 0`:
+    `dv0 = −J⁻¹ (∂F/∂θ dθ + ∂F/∂qa dqa − dqb)`, `J = ∂q(1)/∂v0`, and the path's tangent
+    `∂path/∂(θ, qa) · d + ∂path/∂v0 · dv0`.
+
+    `J` and `∂path/∂v0` come from one forward-mode Jacobian of the fixed-step path
+    (primal data only); the tangent is one JVP of the path along `(dθ, dqa)` and a
+    linear solve: linear in the input tangents, so JAX transposes it for `jax.grad`.
+    """
+    count_trace("shooting_jvp")
+    shooting, metric, qa, qb, active, v0, path = primals
+    _, t_metric, t_qa, t_qb, _, _, _ = tangents
+    tab = tableau_of(shooting.solver)
+
+    def path_fn(m, a, v):
+        return rk_flow(GeodesicField(m, active), a, v, shooting.steps, tab, save=True)[:3]
+
+    jac = jax.jacfwd(lambda v: path_fn(metric, qa, v))(v0)  # each (steps + 1, n, n)
+    t_in = tuple(
+        jtu.tree_map(lambda _: None, p) if t is None else t
+        for p, t in ((metric, t_metric), (qa, t_qa))
+    )
+    _, d_path = eqx.filter_jvp(lambda m, a: path_fn(m, a, v0), (metric, qa), t_in)
+    d_path = jtu.tree_map(
+        lambda d, p: jnp.zeros_like(p) if d is None else d, d_path, path, is_leaf=_is_none
+    )
+    d_end = d_path[0][-1] if t_qb is None else d_path[0][-1] - t_qb
+    t_v0 = -jnp.linalg.solve(jac[0][-1], d_end)
+    t_path = jtu.tree_map(lambda d, j: d + j @ t_v0, d_path, jac)
+    return (v0, path), (t_v0, t_path)
+
+
+def _is_none(x) -> bool:
+    return x is None
 
 
 def _corrector_step(v, args, *, ts, integrator):
@@ -82,50 +225,85 @@ class Shooting(AbstractGeodesicSolver):
 
     Solves `F(v0) = exp_qa(v0) − qb = 0` for the initial velocity in two stages:
 
-    1. **Predictor.** Newton's method (`optimistix.Newton`) on a cheap flow: a few fixed
-        steps of an eighth-order Runge–Kutta scheme, started from
-        [`gaitgeo.midpoint_guess`][] or from `v_guess`. This gives `v0` to roughly the
-        cheap flow's accuracy and its Jacobian `J`.
-    2. **Corrector.** Preconditioned fixed-point iteration (`optimistix.fixed_point`)
-        on the accurate adaptive diffrax flow, `v ← v − J⁻¹ (exp_qa(v) − qb)`. Each
-        iteration costs one integration (no Jacobians of the accurate flow) and
-        converges at the rate of the predictor's error, typically in two iterations.
+    1. **Predictor.** Newton's method on a cheap flow (`predictor_steps` steps of the
+        same Runge–Kutta scheme), started from
+        [`gaitgeo.midpoint_guess`][] or from `v_guess`, as a plain `lax.while_loop`
+        in which each element stops on its own criterion. It gives `v0` to roughly the
+        cheap flow's accuracy and the inverse `J⁻¹` of its Jacobian.
+    2. **Corrector.** Chord iterations `v ← v − J⁻¹ (exp_qa(v) − qb)` on the accurate
+        flow. Each iteration costs one integration (no Jacobian of the accurate flow)
+        and gains the predictor's relative accuracy, typically two iterations.
+
+    The accurate flow is, by default, `steps = 8` equal steps of `solver`
+    (Dormand–Prince 8(7)): for short smooth geodesics this is several times cheaper
+    than adaptive stepping at the same accuracy. Its error is measured, not assumed:
+    `Geodesic.error_estimate` is the sum over steps of the tableau's embedded local error
+    estimates (for Dormand–Prince 8(7), the error of the embedded seventh-order
+    solution: an overestimate of the eighth-order path's), and success requires it to
+    be within `tol`. The nodes between step points are Hermite–Birkhoff interpolants
+    of degree 7 (from `q`, `q'`, `q''` at the step points, error `O(h⁸)`). With
+    `steps=None` the accurate flow is diffrax's adaptive `diffeqsolve` at `rtol`/`atol`
+    (for long or strongly curved geodesics; slower, controlled by its tolerances).
 
     The path returned is the one integrated at the last corrector iteration, so
-    `endpoint_error` is measured, not estimated. Gradients of everything with respect
-    to `qa`, `qb` and the metric's parameters come from optimistix's implicit adjoint
-    on the corrector (the Jacobian of the accurate flow is computed only then), not
-    from unrolling the iterations.
+    `endpoint_error` is measured. Gradients with respect to `qa`, `qb` and the metric's
+    parameters come from the implicit function theorem on the accurate flow (its
+    Jacobian is computed only when a derivative is asked for).
 
     **Arguments:**
 
     - `nodes`: number of equally spaced nodes of the returned path (at least 2).
-    - `tol`: endpoint tolerance: `success` requires `max|q(1) − qb| <= tol`.
-        Default `1e-8` (float64) / `1e-3` (float32).
-    - `solver`: diffrax solver of the accurate flow; default `diffrax.Dopri8()`.
-    - `rtol`, `atol`: its step-size tolerances; default `1e-10` / `1e-6`.
+    - `tol`: endpoint tolerance: `success` requires `max|q(1) − qb| <= tol` (and, with
+        fixed steps, `error_estimate <= tol`). Default `1e-8` (float64) / `1e-3`
+        (float32).
+    - `steps`: fixed steps of the accurate flow (at least 1); `None` for adaptive
+        stepping. Default 8.
+    - `solver`: the diffrax Runge–Kutta solver of the accurate flow (its tableau, for
+        fixed steps); default `diffrax.Dopri8()`.
+    - `rtol`, `atol`: step-size tolerances of the adaptive flow; default `1e-10` /
+        `1e-6`.
     - `max_steps`: corrector iterations at most (each is one integration; under
         `vmap` the batch runs as long as its slowest element). Default 8.
-    - `ode_max_steps`: ODE steps at most per integration. Default 256.
-    - `predictor_steps`: fixed RK steps of the predictor's flow. Default 2.
-    - `predictor_iterations`: Newton iterations of the predictor. Default 3.
+    - `ode_max_steps`: ODE steps at most per adaptive integration. Default 256.
+    - `predictor_steps`: steps of the predictor's flow (the same Runge–Kutta scheme
+        as the accurate flow, or RK4 for a solver that is not explicit Runge–Kutta).
+        Default 2.
+    - `predictor_iterations`: Newton iterations of the predictor at most. Default 4.
+    - `unroll_stages`: write the Runge–Kutta stages of the fixed-step flow out instead
+        of looping over them: about 1.7x faster integrations, about 4x longer
+        compilation. Worth it for long sweeps; the default keeps first calls short.
     """
 
     nodes: int = 33
     tol: float | None = None
+    steps: int | None = 8
     solver: dfx.AbstractSolver = dfx.Dopri8()
     rtol: float | None = None
     atol: float | None = None
     max_steps: int = 8
     ode_max_steps: int = 256
-    predictor_steps: int = 8
-    predictor_iterations: int = 3
+    predictor_steps: int = 2
+    predictor_iterations: int = 4
+    unroll_stages: bool = False
 
     def __check_init__(self):
         if self.nodes < 2:
             raise ValueError(f"Shooting(nodes=...) must be at least 2, got {self.nodes}.")
-        if self.max_steps < 1 or self.predictor_steps < 1:
-            raise ValueError("Shooting(max_steps, predictor_steps) must be positive.")
+        if self.max_steps < 1 or self.predictor_steps < 1 or self.predictor_iterations < 1:
+            raise ValueError(
+                "Shooting(max_steps, predictor_steps, predictor_iterations) must be positive."
+            )
+        if self.steps is not None:
+            if self.steps < 1:
+                raise ValueError(
+                    f"Shooting(steps=...) must be a positive number of steps, or None for "
+                    f"adaptive stepping; got {self.steps}."
+                )
+            if tableau_of(self.solver).b_error is None:
+                raise ValueError(
+                    "Shooting(steps=...) needs a solver with an embedded error estimate "
+                    "(Dopri8, Tsit5, Dopri5, ...)."
+                )
 
     def integrator(self, dtype) -> Integrator:
         return Integrator(
@@ -146,26 +324,46 @@ class Shooting(AbstractGeodesicSolver):
         qb: Config,
         active: BoolScalar,
         v_guess: Velocity | None,
-    ) -> tuple[Velocity, Array]:
-        """Stage 1: `(v0, J⁻¹)` from Newton on the cheap flow (no gradients flow here)."""
+        restart: Callable[[], Velocity] | None = None,
+    ) -> tuple[Velocity, Array, BoolScalar]:
+        """Stage 1: `(v0, J⁻¹, converged)` from Newton on the cheap flow, started from
+        `v_guess` or [`gaitgeo.midpoint_guess`][] (no gradients flow here)."""
         metric, qa, qb = jtu.tree_map(jax.lax.stop_gradient, (metric, qa, qb))
         v = midpoint_guess(metric, qa, qb) if v_guess is None else jax.lax.stop_gradient(v_guess)
         v = jnp.where(active & jnp.all(jnp.isfinite(v)), v, 0.0)
-        residual = functools.partial(_predictor_residual, steps=self.predictor_steps)
-        tol = 0.01 * self.endpoint_tolerance(qa.dtype)
-        sol = optx.root_find(
-            residual,
-            optx.Newton(rtol=tol, atol=tol),
-            v,
-            args=(metric, qa, qb, active),
-            max_steps=self.predictor_iterations,
-            throw=False,
+        v, inv, converged = _predictor(self, metric, qa, qb, active, v, restart)
+        return v, jnp.where(jnp.all(jnp.isfinite(inv)), inv, 0.0), converged
+
+    def search(self, metric, qa, qb, active, v_start, precond):
+        """Stage 2 with fixed steps: the chord search (not differentiated)."""
+        metric, qa, qb = jtu.tree_map(jax.lax.stop_gradient, (metric, qa, qb))
+        return _chord_search(self, metric, qa, qb, active, v_start, precond)
+
+    def finish(self, metric, qa, qb, active, found) -> Geodesic:
+        """The `Geodesic` of a fixed-step search, differentiable by the implicit function
+        theorem, with its result code."""
+        dtype = qa.dtype
+        tol = self.endpoint_tolerance(dtype)
+        v0, path, estimate, r, iterations = found
+        v0, (qs, vs, accs) = _implicit_path(self, metric, qa, qb, active, v0, path)
+        q_out, v_out, a_out = resample(qs, vs, accs, self.nodes)
+        endpoint_error = jnp.max(jnp.abs(jax.lax.stop_gradient(qs[-1]) - qb))
+        admissible = jnp.all(jax.vmap(metric.is_admissible)(jax.lax.stop_gradient(q_out)))
+        finite = jnp.all(jnp.isfinite(qs)) & jnp.all(jnp.isfinite(vs))
+        result = RESULTS.where(finite, RESULTS.successful, RESULTS.nonfinite)
+        result = RESULTS.where(admissible, result, RESULTS.metric_not_positive_definite)
+        converged = jnp.max(jnp.abs(r)) <= 0.01 * tol
+        missed = (result == RESULTS.successful) & jnp.invert(endpoint_error <= tol)
+        why = RESULTS.where(
+            converged, RESULTS.endpoint_mismatch, RESULTS.nonlinear_max_steps_reached
         )
-        v = jnp.where(jnp.all(jnp.isfinite(sol.value)), sol.value, v)
-        jac = jax.jacfwd(lambda w: _rk4_endpoint(metric, qa, w, self.predictor_steps))(v)
-        n = qa.shape[0]
-        jac = jnp.where(active, jac, jnp.eye(n, dtype=jac.dtype))
-        return v, jnp.linalg.inv(jac)
+        result = RESULTS.where(missed, why, result)
+        rough = (result == RESULTS.successful) & jnp.invert(estimate <= tol)
+        result = RESULTS.where(rough, RESULTS.discretisation_error, result)
+        ts = jnp.linspace(0.0, 1.0, self.nodes, dtype=dtype)
+        return geodesic_from_flow(
+            metric, ts, q_out, v_out, v0, endpoint_error, iterations, result, estimate, a_out
+        )
 
     def solve(
         self,
@@ -175,16 +373,21 @@ class Shooting(AbstractGeodesicSolver):
         active: BoolScalar,
         v_guess: Velocity | None = None,
     ) -> Geodesic:
+        v_pred, precond, _ = self.predict(metric, qa, qb, active, v_guess)
+        if self.steps is None:
+            return self._solve_adaptive(metric, qa, qb, active, v_pred, precond)
+        found = self.search(metric, qa, qb, active, v_pred, precond)
+        return self.finish(metric, qa, qb, active, found)
+
+    def _solve_adaptive(self, metric, qa, qb, active, v_pred, precond) -> Geodesic:
         dtype = qa.dtype
         integrator = self.integrator(dtype)
         tol = self.endpoint_tolerance(dtype)
         ts = jnp.linspace(0.0, 1.0, self.nodes, dtype=dtype)
-        v_pred, precond = self.predict(metric, qa, qb, active, v_guess)
-        precond = jnp.where(jnp.all(jnp.isfinite(precond)), precond, 0.0)
-        step = functools.partial(_corrector_step, ts=ts, integrator=integrator)
+        step = eqx.Partial(_corrector_step, ts=ts, integrator=integrator)
         sol = optx.fixed_point(
             step,
-            optx.FixedPointIteration(rtol=0.0, atol=0.01 * tol, norm=_default_float_norm),
+            optx.FixedPointIteration(rtol=0.0, atol=0.01 * tol, norm=default_float_norm),
             v_pred,
             args=(metric, qa, qb, precond, active),
             has_aux=True,

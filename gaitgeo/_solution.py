@@ -23,6 +23,11 @@ class RESULTS(dfx.RESULTS):  # pyright: ignore[reportGeneralTypeIssues]
         "left the model's domain (for the inverted pendulum: leg length h <= 0). "
         "Check the boundary states, or the joint limits of the model."
     )
+    discretisation_error = (
+        "The path's estimated discretisation error (see `Geodesic.error_estimate`) "
+        "exceeds the tolerance. For shooting, use more steps (Shooting(steps=...)) or "
+        "adaptive stepping (Shooting(steps=None)); for the energy method, more nodes."
+    )
     endpoint_mismatch = (
         "The solver stopped, but the path misses the target configuration `qb` by more "
         "than the tolerance (see `Geodesic.endpoint_error`). Try a better initial "
@@ -70,6 +75,10 @@ class Geodesic(eqx.Module):
     - `endpoint_error`: max-norm distance between the path's end `q(1)` and the target
         `qb`, measured on the returned path (zero by construction for the energy
         method, whose end nodes are clamped; zero for [`gaitgeo.exp_map`][]).
+    - `error_estimate`: an estimate of the max-norm error of the nodes `q` against the
+        exact geodesic, from the method's own discretisation (step halving for
+        fixed-step shooting; zero where the flow is adaptive and controlled by its
+        tolerances instead).
     - `iterations`: outer iterations of the method (for shooting, the number of
         accurate integrations in the corrector; for the energy method, optimiser
         steps; 0 for `exp_map`).
@@ -86,6 +95,7 @@ class Geodesic(eqx.Module):
     length: Scalar
     energy: Scalar
     endpoint_error: Scalar
+    error_estimate: Scalar
     iterations: IntScalar
     result: RESULTS
     success: BoolScalar

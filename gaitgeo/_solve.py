@@ -1,12 +1,21 @@
 """`solve_geodesic`: the boundary value problem, with validation and error handling."""
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
+import numpy as np
 
 from ._base import AbstractGeodesicSolver
 from ._custom_types import Config, Velocity
-from ._ivp import check_config, check_pair, screen_inputs, screened_result
 from ._metric import Metric, as_metric
+from ._misc import (
+    check_config,
+    check_pair,
+    count_trace,
+    raise_if_failed,
+    screen_inputs,
+    screened_result,
+)
 from ._solution import RESULTS, Geodesic
 
 
@@ -59,9 +68,16 @@ def solve_geodesic(
         geo.v0, geo.length, geo.success
         ```
     """
+    geo = _solve_geodesic(as_metric(metric), qa, qb, method, v_guess)
+    return raise_if_failed(geo, "solve_geodesic") if throw else geo
+
+
+@eqx.filter_jit
+def _solve_geodesic(metric, qa, qb, method, v_guess) -> Geodesic:
+    """The compiled solve: one trace per (metric function, shapes, dtypes, method)."""
+    count_trace("solve_geodesic")
     from ._warm import WarmStartShooting
 
-    metric = as_metric(metric)
     if method is None:
         method = WarmStartShooting()
     if not isinstance(method, AbstractGeodesicSolver):
@@ -76,7 +92,63 @@ def solve_geodesic(
     active = finite & admissible
     geo = method.solve(metric, qa_safe, qb_safe, active, v_guess)
     result = screened_result(geo.result, finite, admissible)
-    geo = eqx.tree_at(lambda g: (g.result, g.success), geo, (result, result == RESULTS.successful))
-    if throw:
-        geo = result.error_if(geo, jnp.invert(geo.success))
-    return geo
+    return eqx.tree_at(lambda g: (g.result, g.success), geo, (result, result == RESULTS.successful))
+
+
+def solve_batch(
+    metric: Metric,
+    qa,
+    qb,
+    method: AbstractGeodesicSolver | None = None,
+    *,
+    devices=None,
+    throw: bool = False,
+) -> Geodesic:
+    """Solve a batch of boundary value problems in one compiled call, its rows split
+    over devices.
+
+    `qa`, `qb` have shape `(rows, n)`; the result is a batched [`gaitgeo.Geodesic`][]
+    (every field with a leading axis of `rows`). The same as
+    `jax.vmap(lambda a, b: solve_geodesic(metric, a, b, method, throw=False))`, except
+    that the rows are split over `devices` (default: all local devices) by a
+    `NamedSharding`, so that every device, and on CPU every core, gets a share.
+    XLA's CPU backend otherwise runs a vmapped batch of these small operations on one
+    core; to have one CPU device per core, start the program with
+
+    ```python
+    jax.config.update("jax_num_cpu_devices", os.cpu_count())  # before any JAX work
+    ```
+
+    (the `gaitgeo` command line does this itself). Rows are padded to a multiple of
+    the device count by repeating the last row; the padding is dropped before
+    returning. Compiled once per (metric function, shapes, method, devices).
+    """
+    from jax.sharding import Mesh, NamedSharding
+    from jax.sharding import PartitionSpec as P
+
+    metric = as_metric(metric)
+    qa, qb = jnp.asarray(qa), jnp.asarray(qb)
+    if qa.ndim != 2 or qa.shape != qb.shape:
+        raise ValueError(
+            f"solve_batch needs qa and qb of the same shape (rows, n); got {qa.shape} and "
+            f"{qb.shape}. For one problem use solve_geodesic."
+        )
+    devices = list(jax.local_devices() if devices is None else devices)
+    rows = qa.shape[0]
+    padded = -(-rows // len(devices)) * len(devices)
+    if padded != rows:
+        qa = jnp.concatenate([qa, jnp.repeat(qa[-1:], padded - rows, axis=0)])
+        qb = jnp.concatenate([qb, jnp.repeat(qb[-1:], padded - rows, axis=0)])
+    if len(devices) > 1:
+        sharding = NamedSharding(Mesh(np.asarray(devices), ("rows",)), P("rows"))
+        qa, qb = jax.device_put((qa, qb), sharding)
+    geo = _solve_rows(metric, qa, qb, method)
+    if padded != rows:
+        geo = jax.tree.map(lambda x: x[:rows], geo)
+    return raise_if_failed(geo, "solve_batch") if throw else geo
+
+
+@eqx.filter_jit
+def _solve_rows(metric, qa, qb, method) -> Geodesic:
+    count_trace("solve_batch")
+    return jax.vmap(lambda a, b: _solve_geodesic(metric, a, b, method, None))(qa, qb)

@@ -13,6 +13,7 @@ import jax
 import jax.numpy as jnp
 
 from ._custom_types import Array, Config, Scalar, Velocity
+from ._misc import count_trace
 from ._solution import Geodesic, _powers
 
 TIMINGS = ("uniform", "rest-to-rest")
@@ -58,10 +59,16 @@ class AbstractTrajectory(eqx.Module):
         """Sample `samples` equally spaced times from 0 to `duration` (ends included)."""
         if samples < 3:
             raise ValueError(f"sample() needs at least 3 samples, got {samples}.")
-        t = jnp.linspace(0.0, 1.0, samples, dtype=jnp.result_type(self.duration))
-        t = t * self.duration
-        q, qd, qdd, qddd = jax.vmap(self.derivatives)(t)
-        return TrajectorySamples(t, q, qd, qdd, qddd)
+        return _sample(self, samples)
+
+
+@eqx.filter_jit
+def _sample(trajectory: AbstractTrajectory, samples: int) -> TrajectorySamples:
+    count_trace("sample")
+    t = jnp.linspace(0.0, 1.0, samples, dtype=jnp.result_type(trajectory.duration))
+    t = t * trajectory.duration
+    q, qd, qdd, qddd = jax.vmap(trajectory.derivatives)(t)
+    return TrajectorySamples(t, q, qd, qdd, qddd)
 
 
 def _check_duration(duration) -> Array:

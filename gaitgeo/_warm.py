@@ -1,32 +1,63 @@
-"""The default method: a coarse energy minimisation warm-starts shooting."""
+"""The default method: shooting, with an energy warm start and a finer rescue where needed."""
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import jax.tree_util as jtu
 
 from ._base import AbstractGeodesicSolver
 from ._custom_types import BoolScalar, Config, Velocity
 from ._metric import Metric
-from ._shooting import Shooting
-from ._solution import Geodesic
+from ._shooting import Shooting, gated
+from ._solution import RESULTS, Geodesic
 
 
 class WarmStartShooting(AbstractGeodesicSolver):
-    """Shooting started from the initial velocity of a coarse discrete geodesic.
+    """Fixed-step shooting made robust where it needs to be, at no cost where it does not.
 
-    Newton-type shooting converges fast from a good guess but can miss from a poor
-    one (long paths, strongly curved metrics); minimising the discrete path energy
-    converges from a straight line in joint space but only to second order in the
-    node spacing. Used in series they give both: the energy method's `v0` (accurate
-    to a few per cent with 8 nodes) seeds the shooting predictor, and shooting
-    delivers the accurate geodesic and its gradients. This is the default of
-    [`gaitgeo.solve_geodesic`][].
+    Newton-type shooting converges fast from a good guess but can miss from a poor one
+    (long paths, strongly curved metrics), and a fixed number of steps can be too few
+    for a strongly curved path; minimising the discrete path energy converges from a
+    straight line in joint space but only to its discretisation error. So, per element:
+
+    1. shooting's predictor starts from [`gaitgeo.midpoint_guess`][]; where its Newton
+        iteration fails, it restarts from the initial velocity of the `warm` energy
+        minimisation;
+    2. the `shooting` chord search finishes on its fixed-step flow;
+    3. where that result is not accurate (its error estimate or endpoint misses the
+        tolerance), the `rescue` method (the same shooting with more steps) solves the
+        problem again from there.
+
+    Steps 1 and 3 are *gated*: under `vmap` they run only if some element of the batch
+    needs them, so on easy batches the default costs what plain [`gaitgeo.Shooting`][]
+    costs. (The derivative of a rescued element comes from the rescue's flow; in
+    gradient programs both flows' derivatives are evaluated and one is selected.)
+    This is the default of [`gaitgeo.solve_geodesic`][].
 
     **Arguments:**
 
     - `warm`: the warm-start method; default `EnergyMinimisation(nodes=8)` with loose
         tolerances.
-    - `shooting`: the polishing method; default `Shooting()`.
+    - `shooting`: the main method, a fixed-step [`gaitgeo.Shooting`][]; default
+        `Shooting()`.
+    - `rescue`: the finer method, or `None` for none; default the same shooting with
+        `steps=64` and `predictor_steps=8`.
     """
 
     warm: AbstractGeodesicSolver | None = None
     shooting: Shooting = Shooting()
+    rescue: Shooting | None = Shooting(steps=64, predictor_steps=8)
+
+    def __check_init__(self):
+        for name in ("shooting", "rescue"):
+            method = getattr(self, name)
+            if method is not None and method.steps is None:
+                raise ValueError(
+                    f"WarmStartShooting({name}=...) must be a fixed-step Shooting "
+                    "(steps=None has its own adaptive stepping: use it directly)."
+                )
+        if self.rescue is not None and self.rescue.nodes != self.shooting.nodes:
+            raise ValueError("WarmStartShooting: `shooting` and `rescue` need the same nodes.")
 
     def solve(
         self,
@@ -39,6 +70,40 @@ class WarmStartShooting(AbstractGeodesicSolver):
         from ._energy import EnergyMinimisation
 
         warm = EnergyMinimisation(nodes=8, tol=1e-6) if self.warm is None else self.warm
-        if v_guess is None:
-            v_guess = warm.solve(metric, qa, qb, active, None).v0
-        return self.shooting.solve(metric, qa, qb, active, v_guess)
+        fixed = jtu.tree_map(jax.lax.stop_gradient, (metric, qa, qb))
+
+        def restart():
+            return warm.solve(*fixed, active, None).v0
+
+        shooting = self.shooting
+        v, precond, _ = shooting.predict(metric, qa, qb, active, v_guess, restart)
+        found = shooting.search(metric, qa, qb, active, v, precond)
+        geo = shooting.finish(metric, qa, qb, active, found)
+        if self.rescue is None:
+            return geo
+        rescue = self.rescue
+        retry = RESULTS.where(
+            geo.result == RESULTS.discretisation_error,
+            RESULTS.successful,
+            RESULTS.where(
+                geo.result == RESULTS.nonlinear_max_steps_reached, RESULTS.successful, geo.result
+            ),
+        )
+        need = active & (retry == RESULTS.successful) & jnp.invert(geo.success)
+
+        def again():
+            w, p, _ = rescue.predict(metric, qa, qb, active, found[0])
+            return rescue.search(metric, qa, qb, active, w, p)
+
+        n = qa.shape[0]
+        zeros = jnp.zeros((rescue.steps + 1, n), qa.dtype)
+        idle = (
+            jax.lax.stop_gradient(found[0]),
+            (zeros, zeros, zeros),
+            jnp.zeros((), qa.dtype),
+            jnp.zeros((n,), qa.dtype),
+            jnp.array(0),
+        )
+        fine = rescue.finish(metric, qa, qb, active, gated(need, again, idle))
+        fine = eqx.tree_at(lambda g: g.iterations, fine, fine.iterations + geo.iterations)
+        return jtu.tree_map(lambda a, b: jnp.where(need, a, b), fine, geo)

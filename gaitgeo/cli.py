@@ -15,14 +15,33 @@ examples:
 """
 
 
-def _enable_x64():
+def _configure_process():
+    """The command line owns its process, so it sets what a library must not: float64,
+    one CPU device per core (XLA's CPU backend runs a vmapped batch on one core; the
+    sweep and `plan` shard rows over the devices), and a persistent compilation cache
+    under the user's cache directory (`GAITGEO_CACHE_DIR`, or `$XDG_CACHE_HOME/gaitgeo`,
+    or `~/.cache/gaitgeo`; `GAITGEO_CACHE_DIR=""` turns it off), so that a second run
+    of the same command loads its programs instead of compiling them. Must run before
+    anything creates an array."""
     import jax
 
     jax.config.update("jax_enable_x64", True)
+    if "xla_force_host_platform_device_count" not in os.environ.get("XLA_FLAGS", ""):
+        devices = int(os.environ.get("GAITGEO_CPU_DEVICES") or os.cpu_count() or 1)
+        try:
+            jax.config.update("jax_num_cpu_devices", devices)
+        except RuntimeError:  # a backend already exists (cli.main called in-process)
+            pass
+    cache = os.environ.get("GAITGEO_CACHE_DIR")
+    if cache is None:
+        base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+        cache = os.path.join(base, "gaitgeo", "jax")
+    if cache:
+        jax.config.update("jax_compilation_cache_dir", cache)
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
 
 
 def _demo(args) -> int:
-    import jax
     import jax.numpy as jnp
     import numpy as np
 
@@ -41,8 +60,7 @@ def _demo(args) -> int:
         ("shooting", gaitgeo.Shooting()),
         ("energy minimisation, 33 nodes", gaitgeo.EnergyMinimisation(nodes=33)),
     ]:
-        solve = jax.jit(lambda a, b, m=method: gaitgeo.solve_geodesic(leg, a, b, m, throw=False))
-        geo = solve(qa, qb)
+        geo = gaitgeo.solve_geodesic(leg, qa, qb, method, throw=False)
         rows.append((name, geo))
     for name, geo in rows:
         print(f"\n{name}:")
@@ -120,7 +138,6 @@ def _parse_state(text: str, option: str, names, units) -> list[float]:
 
 
 def _plan(args) -> int:
-    import equinox as eqx
     import jax.numpy as jnp
     import numpy as np
 
@@ -140,9 +157,7 @@ def _plan(args) -> int:
     if args.out and ext not in (".csv", ".npz"):
         raise UsageError(f"--out must end in .csv or .npz, got {args.out!r}.")
     method = make_method(args.method, args.nodes)
-    geo = eqx.filter_jit(gaitgeo.solve_geodesic)(
-        model, jnp.asarray(qa), jnp.asarray(qb), method, throw=False
-    )
+    geo = gaitgeo.solve_geodesic(model, jnp.asarray(qa), jnp.asarray(qb), method, throw=False)
     print(f"{args.model}: {', '.join(names)}")
     _print_geodesic(geo)
     if args.out:
@@ -264,7 +279,7 @@ def _join_negative_values(argv):
 
 
 def main(argv=None) -> int:
-    _enable_x64()  # before anything creates an array
+    _configure_process()  # before anything creates an array
     parser = build_parser()
     argv = sys.argv[1:] if argv is None else list(argv)
     args = parser.parse_args(_join_negative_values(argv))

@@ -10,12 +10,12 @@ import csv
 import os
 from dataclasses import dataclass
 
-import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
 from ._effort import MEASURES, Effort, MotorModel, effort
 from ._io import atomic_savez, write_csv
+from ._labels import CUBIC_MATCHED, CUBIC_R2R, GEODESIC, GEODESIC_R2R, MIN_JERK
 from ._solve import solve_geodesic
 from ._trajectory import AbstractTrajectory, CubicSpline, GeodesicTrajectory, MinimumJerk
 from .gait import LIPM_SEGMENTS, WalkingCycle, lipm_walking_cycle
@@ -24,12 +24,6 @@ from .models.chain import SWING_LEG_STATE_0, SWING_LEG_STATE_1, swing_leg
 #: Swing duration used when none is given (s). The paper does not state its own; 0.5 s
 #: is a typical single-support phase of an adult-size humanoid at about 1 step/s.
 DEFAULT_DURATION = 0.5
-
-GEODESIC = "geodesic (uniform)"
-GEODESIC_R2R = "geodesic (rest-to-rest timing)"
-CUBIC_R2R = "cubic spline (rest-to-rest)"
-CUBIC_MATCHED = "cubic spline (velocity-matched)"
-MIN_JERK = "minimum jerk (rest-to-rest)"
 
 
 @dataclass
@@ -50,10 +44,6 @@ class Comparison:
         """The trajectory with the smallest value of `measure` (ties: first in order)."""
         values = {k: float(getattr(e, measure)) for k, e in self.efforts.items()}
         return min(values, key=values.get)
-
-
-_effort = eqx.filter_jit(effort)
-_solve = eqx.filter_jit(solve_geodesic)
 
 
 def swing_leg_comparison(
@@ -83,7 +73,7 @@ def swing_leg_comparison(
     leg = swing_leg() if leg is None else leg
     qa = jnp.asarray(SWING_LEG_STATE_0 if qa is None else qa, dtype=float)
     qb = jnp.asarray(SWING_LEG_STATE_1 if qb is None else qb, dtype=float)
-    geo = _solve(leg, qa, qb, method)
+    geo = solve_geodesic(leg, qa, qb, method)
     T = jnp.asarray(duration, dtype=qa.dtype)
     trajectories = {
         GEODESIC: GeodesicTrajectory(geo, T),
@@ -92,7 +82,7 @@ def swing_leg_comparison(
         CUBIC_MATCHED: CubicSpline.between(qa, qb, T, geo.v[0] / T, geo.v[-1] / T),
         MIN_JERK: MinimumJerk(qa, qb, T),
     }
-    efforts = {k: _effort(leg, tr, samples=samples, motor=motor) for k, tr in trajectories.items()}
+    efforts = {k: effort(leg, tr, samples=samples, motor=motor) for k, tr in trajectories.items()}
     return Comparison(leg, float(duration), geo, trajectories, efforts)
 
 

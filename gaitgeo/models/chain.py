@@ -135,11 +135,7 @@ class PlanarChain(eqx.Module):
             rot = jnp.einsum("i,ik,il->kl", self.inertias, mask, mask)
             jac = jax.jacfwd(self.com_positions)(q)  # (n, 2, n)
             return jnp.einsum("i,iak,ial->kl", self.masses, jac, jac) + rot
-        constant, per_pair, pairs = self._mass_matrix_coefficients(n)
-        if not pairs:
-            return constant.astype(q.dtype)
-        cosines = jnp.stack([jnp.cos(jnp.sum(q[a + 1 : b + 1])) for a, b in pairs])
-        return constant + jnp.tensordot(cosines, per_pair, axes=1)
+        return _closed_form_mass_matrix(q, self._mass_matrix_coefficients(n))
 
     def _mass_matrix_coefficients(self, n: int):
         idx = np.arange(n)
@@ -152,11 +148,11 @@ class PlanarChain(eqx.Module):
         mask = (idx[None, :] <= idx[:, None]).astype(coef.dtype)  # mask[i, k] = [k <= i]
         rot = jnp.einsum("i,ik,il->kl", self.inertias, mask, mask)
         constant = jnp.einsum("klaa->kl", coef) + rot
-        pairs = [(a, b) for a in range(n) for b in range(a + 1, n)]
+        pairs = _pairs(n)
         if not pairs:
-            return constant, None, pairs
+            return constant, None
         per_pair = jnp.stack([coef[:, :, a, b] + coef[:, :, b, a] for a, b in pairs])
-        return constant, per_pair, pairs
+        return constant, per_pair
 
     def potential_energy(self, q: Config) -> Scalar:
         """`V(q) = Σ_i m_i g z_i` (J), with `z` measured up from the base."""
@@ -232,7 +228,13 @@ class PlanarChain(eqx.Module):
 
     @property
     def metric(self) -> Metric:
-        return Metric(_chain_metric, self)
+        """The kinetic-energy metric `M(q)`.
+
+        Its parameters are the closed form's coefficient matrices, computed here from
+        the chain's physical parameters (so derivatives flow back to those), once, not
+        at every evaluation of `M` inside a solver's loops.
+        """
+        return Metric(_coefficient_metric, self._mass_matrix_coefficients(self.n_joints))
 
 
 def _check_reach(reachable, dist, lo, hi, end):
@@ -287,8 +289,28 @@ def swing_foot_state(
     return chain.inverse_kinematics(end, foot_angle, knee=knee)
 
 
-def _chain_metric(q, chain: PlanarChain):
-    return chain.mass_matrix(q)
+def _pairs(n: int) -> tuple[tuple[int, int], ...]:
+    return tuple((a, b) for a in range(n) for b in range(a + 1, n))
+
+
+def _closed_form_mass_matrix(q: Config, coefficients) -> Array:
+    """`M(q) = D + Σ_{a<b} C_ab cos(θ_{a+1} + … + θ_b)` from `(D, C, pairs)`.
+
+    Partial sums and the weighted sum are written out: XLA fuses them with the
+    cosines, where `jnp.sum` of slices and a `tensordot` would each be a kernel.
+    """
+    constant, per_pair = coefficients
+    out = constant.astype(q.dtype)
+    for p, (a, b) in enumerate(_pairs(constant.shape[0])):
+        angle = q[a + 1]
+        for k in range(a + 2, b + 1):
+            angle = angle + q[k]
+        out = out + jnp.cos(angle) * per_pair[p]
+    return out
+
+
+def _coefficient_metric(q, coefficients):
+    return _closed_form_mass_matrix(q, coefficients)
 
 
 # RoboErectus AdultSize swing leg (Zhang & Zhou §4.1.2)

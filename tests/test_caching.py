@@ -1,0 +1,106 @@
+"""Compiled once, cached: repeated calls with new values must not re-trace.
+
+Every public entry point is an `equinox.filter_jit` program; gaitgeo counts the
+traces of each (`gaitgeo._misc.TRACES`, incremented only while tracing). These tests
+call the entry points eagerly, as a notebook user does, with new endpoints and new
+masses each time.
+"""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from helpers import QA_LEG, QB_LEG
+
+import gaitgeo
+from gaitgeo._misc import TRACES
+
+RNG = np.random.default_rng(1)
+
+
+def _legs(k):
+    return [gaitgeo.models.swing_leg(masses=4.0 + RNG.uniform(-1, 1, 3)) for _ in range(k)]
+
+
+def _pairs(k):
+    qa = QA_LEG + 0.05 * RNG.normal(size=(k, 3))
+    qb = QB_LEG + 0.05 * RNG.normal(size=(k, 3))
+    return jnp.asarray(qa), jnp.asarray(qb)
+
+
+@pytest.mark.parametrize("method", [None, gaitgeo.Shooting()], ids=["default", "shooting"])
+def test_solve_and_its_gradient_trace_once_over_ten_eager_calls(method):
+    legs = _legs(10)
+    qa, qb = _pairs(10)
+    before = dict(TRACES)
+    energies = []
+    for leg, a, b in zip(legs, qa, qb):
+        energies.append(float(gaitgeo.solve_geodesic(leg, a, b, method).energy))
+    assert TRACES["solve_geodesic"] - before.get("solve_geodesic", 0) == 1
+    assert len(set(energies)) == 10  # new values really were used
+
+    mid = dict(TRACES)
+    grads, after_first = [], None
+    for leg, a, b in zip(legs, qa, qb):
+
+        def energy(x, leg=leg, a=a):
+            return gaitgeo.solve_geodesic(leg, a, x, method).energy
+
+        grads.append(np.asarray(jax.grad(energy)(b)))
+        after_first = dict(TRACES) if after_first is None else after_first
+    # The gradient reuses the solve's trace; its implicit-function rule (one per shooting
+    # stage in the method) is traced during the first gradient only.
+    assert TRACES["solve_geodesic"] == mid["solve_geodesic"]
+    assert TRACES["shooting_jvp"] > mid.get("shooting_jvp", 0)
+    assert TRACES == after_first
+    # and it is the right gradient: dE/dqb = 2 M(qb) q'(1)
+    geo = gaitgeo.solve_geodesic(legs[-1], qa[-1], qb[-1], method)
+    np.testing.assert_allclose(grads[-1], 2 * legs[-1].metric(qb[-1]) @ geo.v[-1], atol=1e-7)
+
+
+def test_gradient_wrt_masses_traces_once():
+    qa, qb = jnp.asarray(QA_LEG), jnp.asarray(QB_LEG)
+
+    def energy(masses):
+        return gaitgeo.solve_geodesic(gaitgeo.models.swing_leg(masses=masses), qa, qb).energy
+
+    jax.grad(energy)(jnp.array([4.0, 4.0, 4.0]))  # warm
+    before = dict(TRACES)
+    for _ in range(3):
+        jax.grad(energy)(jnp.asarray(4.0 + RNG.uniform(-1, 1, 3)))
+    assert TRACES == before
+
+
+def test_other_entry_points_trace_once():
+    leg = _legs(1)[0]
+    qa, qb = _pairs(3)
+    geo = gaitgeo.solve_geodesic(leg, qa[0], qb[0])
+    spline = gaitgeo.CubicSpline.between(qa[0], qb[0], 0.5)
+    gaitgeo.effort(leg, spline, samples=101)
+    gaitgeo.exp_map(leg, qa[0], geo.v0)
+    gaitgeo.inverse_dynamics(leg, qa[0], geo.v0, geo.a[0])
+    gaitgeo.GeodesicTrajectory(geo, 0.5).sample(101)
+    before = dict(TRACES)
+    for i in (1, 2):
+        other = _legs(1)[0]
+        g = gaitgeo.solve_geodesic(other, qa[i], qb[i])
+        e = gaitgeo.effort(other, gaitgeo.CubicSpline.between(qa[i], qb[i], 0.7), samples=101)
+        assert float(e.torque_sq) > 0
+        gaitgeo.exp_map(other, qa[i], g.v0)
+        gaitgeo.inverse_dynamics(other, qa[i], g.v0, g.a[0])
+        gaitgeo.GeodesicTrajectory(g, 0.6).sample(101)
+    assert TRACES == before, {k: TRACES[k] - before.get(k, 0) for k in TRACES}
+
+
+def test_solve_batch_matches_vmap_and_caches():
+    leg = gaitgeo.models.swing_leg()
+    qa, qb = _pairs(5)
+    batch = gaitgeo.solve_batch(leg, qa, qb)
+    ref = jax.vmap(lambda a, b: gaitgeo.solve_geodesic(leg, a, b, throw=False))(qa, qb)
+    assert batch.q.shape == (5, 33, 3)
+    np.testing.assert_allclose(batch.q, ref.q, atol=1e-12)
+    before = dict(TRACES)
+    gaitgeo.solve_batch(gaitgeo.models.swing_leg(masses=[3.0, 4.0, 5.0]), *_pairs(5))
+    assert TRACES == before
+    with pytest.raises(ValueError, match="same shape"):
+        gaitgeo.solve_batch(leg, qa, qb[:3])
