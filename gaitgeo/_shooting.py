@@ -53,17 +53,22 @@ def midpoint_guess(metric: Metric, qa: Config, qb: Config) -> Velocity:
     return delta - 0.5 * geodesic_acceleration(metric, 0.5 * (qa + qb), delta)
 
 
-def gated(need: BoolScalar, fn: Callable[[], Any], default: Any) -> Any:
-    """`fn()` where `need`, `default` elsewhere, paying for `fn` only when it is needed.
+def gated(need: BoolScalar, fn: Callable[[Any], Any], operand: Any, default: Any) -> Any:
+    """`fn(operand)` where `need`, `default` elsewhere, paying for `fn` only when needed.
 
     A one-iteration `lax.while_loop`: under `vmap` its body runs once if any element of
     the batch needs it and not at all otherwise (a `lax.cond` would become a `select`
-    and always run both). Not reverse-differentiable: use it for searches whose
+    and always run both). Everything `fn` computes from must come in through
+    `operand`: it passes an optimisation barrier tied to the loop's predicate, without
+    which XLA hoists a body that depends only on loop-invariant values out of the loop
+    (and so runs it always). Not reverse-differentiable: use it for searches whose
     results are differentiated afterwards, not through.
     """
 
     def body(carry):
-        return jnp.array(False), fn()
+        pred, _ = carry
+        pred, args = jax.lax.optimization_barrier((pred, operand))
+        return jnp.zeros_like(pred), fn(args)
 
     _, out = jax.lax.while_loop(lambda c: c[0], body, (need, default))
     return out
@@ -78,8 +83,8 @@ def _predictor(shooting, metric, qa, qb, active, v, restart=None):
     compiles to a third of the code of its forward-mode derivative. Step
     `sqrt(eps)·max(1, |v|)`: relative accuracy ~1e-8 in float64.
 
-    `restart` (optional, a function of nothing returning a new start) is called, gated,
-    for elements that fail (non-finite, or no convergence in `predictor_iterations`),
+    `restart` (optional, `restart(metric, qa, qb, active) -> v`) is called, gated, for
+    elements that fail (non-finite, or no convergence in `predictor_iterations`),
     which then get `predictor_iterations` more Newton iterations from there.
     """
     field = GeodesicField(metric, active)
@@ -106,7 +111,7 @@ def _predictor(shooting, metric, qa, qb, active, v, restart=None):
         w, inv, it, _, restarted = carry
         if restart is not None:
             need = active & (it >= budget) & jnp.invert(restarted)
-            w = gated(need, restart, w)
+            w = gated(need, lambda args: restart(*args), (metric, qa, qb, active), w)
             restarted = restarted | need
             it = jnp.where(need, 0, it)
         eps = sqrt_eps * jnp.maximum(1.0, jnp.max(jnp.abs(w)))
@@ -196,10 +201,13 @@ def _implicit_path_jvp(primals, tangents):
         jtu.tree_map(lambda _: None, p) if t is None else t
         for p, t in ((metric, t_metric), (qa, t_qa))
     )
-    _, d_path = eqx.filter_jvp(lambda m, a: path_fn(m, a, v0), (metric, qa), t_in)
-    d_path = jtu.tree_map(
-        lambda d, p: jnp.zeros_like(p) if d is None else d, d_path, path, is_leaf=_is_none
-    )
+    if all(t is None for t in jtu.tree_leaves(t_in, is_leaf=_is_none)):
+        d_path = jtu.tree_map(jnp.zeros_like, path)  # only qb moves: no flow to differentiate
+    else:
+        _, d_path = eqx.filter_jvp(lambda m, a: path_fn(m, a, v0), (metric, qa), t_in)
+        d_path = jtu.tree_map(
+            lambda d, p: jnp.zeros_like(p) if d is None else d, d_path, path, is_leaf=_is_none
+        )
     d_end = d_path[0][-1] if t_qb is None else d_path[0][-1] - t_qb
     t_v0 = -jnp.linalg.solve(jac[0][-1], d_end)
     t_path = jtu.tree_map(lambda d, j: d + j @ t_v0, d_path, jac)
@@ -324,7 +332,7 @@ class Shooting(AbstractGeodesicSolver):
         qb: Config,
         active: BoolScalar,
         v_guess: Velocity | None,
-        restart: Callable[[], Velocity] | None = None,
+        restart: Callable[..., Velocity] | None = None,
     ) -> tuple[Velocity, Array, BoolScalar]:
         """Stage 1: `(v0, J⁻¹, converged)` from Newton on the cheap flow, started from
         `v_guess` or [`gaitgeo.midpoint_guess`][] (no gradients flow here)."""

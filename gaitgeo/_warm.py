@@ -36,17 +36,17 @@ class WarmStartShooting(AbstractGeodesicSolver):
 
     **Arguments:**
 
-    - `warm`: the warm-start method; default `EnergyMinimisation(nodes=8)` with loose
-        tolerances.
+    - `warm`: the warm-start method; default `EnergyMinimisation(nodes=17)` (structured
+        Newton, midpoint rule) with loose tolerances and no error estimate.
     - `shooting`: the main method, a fixed-step [`gaitgeo.Shooting`][]; default
         `Shooting()`.
     - `rescue`: the finer method, or `None` for none; default the same shooting with
-        `steps=64` and `predictor_steps=8`.
+        `steps=64`, `predictor_steps=8` and `max_steps=16`.
     """
 
     warm: AbstractGeodesicSolver | None = None
     shooting: Shooting = Shooting()
-    rescue: Shooting | None = Shooting(steps=64, predictor_steps=8)
+    rescue: Shooting | None = Shooting(steps=64, predictor_steps=8, max_steps=16)
 
     def __check_init__(self):
         for name in ("shooting", "rescue"):
@@ -69,11 +69,14 @@ class WarmStartShooting(AbstractGeodesicSolver):
     ) -> Geodesic:
         from ._energy import EnergyMinimisation
 
-        warm = EnergyMinimisation(nodes=8, tol=1e-6) if self.warm is None else self.warm
-        fixed = jtu.tree_map(jax.lax.stop_gradient, (metric, qa, qb))
+        warm = (
+            EnergyMinimisation(nodes=17, tol=1e-6, error_estimate=False)
+            if self.warm is None
+            else self.warm
+        )
 
-        def restart():
-            return warm.solve(*fixed, active, None).v0
+        def restart(metric, qa, qb, active):
+            return warm.solve(metric, qa, qb, active, None).v0
 
         shooting = self.shooting
         v, precond, _ = shooting.predict(metric, qa, qb, active, v_guess, restart)
@@ -91,8 +94,9 @@ class WarmStartShooting(AbstractGeodesicSolver):
         )
         need = active & (retry == RESULTS.successful) & jnp.invert(geo.success)
 
-        def again():
-            w, p, _ = rescue.predict(metric, qa, qb, active, found[0])
+        def again(args):
+            metric, qa, qb, active, v = args
+            w, p, _ = rescue.predict(metric, qa, qb, active, v)
             return rescue.search(metric, qa, qb, active, w, p)
 
         n = qa.shape[0]
@@ -104,6 +108,7 @@ class WarmStartShooting(AbstractGeodesicSolver):
             jnp.zeros((n,), qa.dtype),
             jnp.array(0),
         )
-        fine = rescue.finish(metric, qa, qb, active, gated(need, again, idle))
+        fixed = jtu.tree_map(jax.lax.stop_gradient, (metric, qa, qb, active, found[0]))
+        fine = rescue.finish(metric, qa, qb, active, gated(need, again, fixed, idle))
         fine = eqx.tree_at(lambda g: g.iterations, fine, fine.iterations + geo.iterations)
         return jtu.tree_map(lambda a, b: jnp.where(need, a, b), fine, geo)

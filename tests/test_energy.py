@@ -1,0 +1,204 @@
+"""The energy method: structured Newton, GEORCE, discretisation orders, a curved zoo."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from helpers import (
+    QA_LEG,
+    QB_LEG,
+    REF_LENGTH,
+    finite_difference,
+    sphere_distance,
+    sphere_metric,
+)
+
+import gaitgeo
+from gaitgeo._energy import block_tridiagonal_solve
+
+LEG = gaitgeo.models.swing_leg()
+LIPM = gaitgeo.models.lipm2d()
+QA, QB = jnp.asarray(QA_LEG), jnp.asarray(QB_LEG)
+TIGHT = gaitgeo.Shooting(steps=None, rtol=1e-13, atol=1e-13, tol=1e-12, max_steps=12)
+
+
+def _half_plane(q, params):
+    return jnp.eye(2) / q[1] ** 2
+
+
+def half_plane_metric():
+    return gaitgeo.Metric(_half_plane, None, domain=lambda q, p: q[1] > 0)
+
+
+def half_plane_distance(a, b):
+    return np.arccosh(1 + ((b[0] - a[0]) ** 2 + (b[1] - a[1]) ** 2) / (2 * a[1] * b[1]))
+
+
+def _conformal(q, params):
+    # c(q) M(q): the shape of a gravity-aware (Jacobi) metric; c varies 3.3x on the path
+    return jnp.exp(4.0 * (q[0] + 0.65)) * params.mass_matrix(q)
+
+
+def test_block_tridiagonal_solve_matches_dense():
+    rng = np.random.default_rng(0)
+    k, m = 6, 3
+    a = rng.normal(size=(k * m, k * m)) * 0.3
+    band = np.zeros_like(a)
+    for i in range(k):
+        for j in (i - 1, i, i + 1):
+            if 0 <= j < k:
+                band[i * m : (i + 1) * m, j * m : (j + 1) * m] = a[
+                    i * m : (i + 1) * m, j * m : (j + 1) * m
+                ]
+    spd = band @ band.T  # pentadiagonal in blocks: keep only the tridiagonal part, made SPD
+    tri = np.zeros_like(spd)
+    for i in range(k):
+        for j in (i - 1, i, i + 1):
+            if 0 <= j < k:
+                tri[i * m : (i + 1) * m, j * m : (j + 1) * m] = spd[
+                    i * m : (i + 1) * m, j * m : (j + 1) * m
+                ]
+    tri += 5 * np.eye(k * m)
+    diag = np.stack([tri[i * m : (i + 1) * m, i * m : (i + 1) * m] for i in range(k)])
+    upper = np.stack([tri[i * m : (i + 1) * m, (i + 1) * m : (i + 2) * m] for i in range(k - 1)])
+    rhs = rng.normal(size=(k, m))
+    x, ok = block_tridiagonal_solve(jnp.asarray(diag), jnp.asarray(upper), jnp.asarray(rhs))
+    assert bool(ok)
+    np.testing.assert_allclose(np.asarray(x).ravel(), np.linalg.solve(tri, rhs.ravel()), atol=1e-12)
+    _, bad = block_tridiagonal_solve(jnp.asarray(-diag), jnp.asarray(upper), jnp.asarray(rhs))
+    assert not bool(bad)
+
+
+def test_newton_converges_quadratically():
+    final = gaitgeo.solve_geodesic(LEG, QA, QB, gaitgeo.EnergyMinimisation(nodes=17))
+    errors = []
+    for k in range(1, 6):
+        method = gaitgeo.EnergyMinimisation(nodes=17, max_steps=k, error_estimate=False)
+        geo = gaitgeo.solve_geodesic(LEG, QA, QB, method, throw=False)
+        errors.append(float(jnp.max(jnp.abs(geo.q - final.q))))
+    errors = np.array(errors)
+    # e_{k+1} <= C e_k^2 while the error is above round-off
+    usable = [(a, b) for a, b in zip(errors[:-1], errors[1:]) if b > 1e-13]
+    assert len(usable) >= 2, errors
+    for a, b in usable:
+        assert b <= 10.0 * a**2, errors
+    assert errors[-1] < 1e-12
+
+
+def _reference(metric, qa, qb):
+    return gaitgeo.solve_geodesic(metric, qa, qb, TIGHT)
+
+
+@pytest.mark.parametrize(
+    "discretisation, nodes, slope", [("midpoint", (9, 17, 33), 2.0), ("hermite", (5, 9, 17), 4.0)]
+)
+def test_discretisation_orders(discretisation, nodes, slope):
+    ref = _reference(LEG, QA, QB)
+    hs, errors = [], []
+    for n in nodes:
+        method = gaitgeo.EnergyMinimisation(nodes=n, discretisation=discretisation)
+        geo = gaitgeo.solve_geodesic(LEG, QA, QB, method)
+        err = float(jnp.max(jnp.abs(geo.q - ref.evaluate(geo.s))))
+        errors.append(err)
+        hs.append(1.0 / (n - 1))
+        # the estimate is an estimate, not a bound, but it must be of the right size
+        assert err / 5 <= float(geo.error_estimate) <= 5 * err, (err, float(geo.error_estimate))
+    observed = np.polyfit(np.log(hs), np.log(errors), 1)[0]
+    assert abs(observed - slope) < 0.4, (observed, errors)
+
+
+ZOO = [
+    ("sphere, distance 2.77", sphere_metric(), (0.5, 0.0), (2.5, 2.5), None),
+    ("half-plane, height x10", half_plane_metric(), (0.0, 0.2), (1.5, 2.0), None),
+    ("LIPM swing at ±1.4 rad", LIPM.metric, (-1.4, 1.0), (1.4, 1.0), 2 * np.sin(1.4)),
+    ("conformal c(q)M(q)", gaitgeo.Metric(_conformal, LEG), tuple(QA_LEG), tuple(QB_LEG), None),
+]
+
+
+@pytest.mark.parametrize("name, metric, qa, qb, exact", ZOO, ids=[z[0] for z in ZOO])
+def test_curved_zoo_converges_to_its_discretisation_error(name, metric, qa, qb, exact):
+    qa, qb = jnp.asarray(qa), jnp.asarray(qb)
+    if name.startswith("sphere"):
+        exact = sphere_distance(np.asarray(qa), np.asarray(qb))
+    elif name.startswith("half"):
+        exact = half_plane_distance(np.asarray(qa), np.asarray(qb))
+    elif exact is None:
+        exact = float(gaitgeo.solve_geodesic(metric, qa, qb).length)
+    for disc in ("midpoint", "hermite"):
+        geo = gaitgeo.solve_geodesic(
+            metric, qa, qb, gaitgeo.EnergyMinimisation(nodes=33, discretisation=disc)
+        )
+        assert bool(geo.success), (name, disc)
+        # length error within the estimated node error (times the path's own scale)
+        err = abs(float(geo.length) - exact)
+        assert err <= 3 * float(geo.error_estimate) * max(1.0, exact) + 1e-10, (name, disc, err)
+
+
+def test_default_method_solves_the_hard_lipm_swing():
+    geo = gaitgeo.solve_geodesic(LIPM, jnp.array([-1.4, 1.0]), jnp.array([1.4, 1.0]))
+    assert float(geo.length) == pytest.approx(2 * np.sin(1.4), rel=1e-9)
+
+
+def test_vmapped_batch_and_failure_isolation():
+    rng = np.random.default_rng(3)
+    qa = QA_LEG + 0.05 * rng.normal(size=(8, 3))
+    qb = QB_LEG + 0.05 * rng.normal(size=(8, 3))
+    method = gaitgeo.EnergyMinimisation(nodes=17, discretisation="hermite")
+    solve = jax.jit(jax.vmap(lambda a, b: gaitgeo.solve_geodesic(LEG, a, b, method, throw=False)))
+    good = solve(jnp.asarray(qa), jnp.asarray(qb))
+    assert bool(jnp.all(good.success))
+    ref = jax.vmap(lambda a, b: gaitgeo.solve_geodesic(LEG, a, b, TIGHT))(
+        jnp.asarray(qa), jnp.asarray(qb)
+    )
+    np.testing.assert_allclose(good.length, ref.length, atol=1e-9)
+    bad_qa = qa.copy()
+    bad_qa[3] = np.nan
+    mixed = solve(jnp.asarray(bad_qa), jnp.asarray(qb))
+    assert mixed[3].result == gaitgeo.RESULTS.nonfinite
+    keep = np.arange(8) != 3
+    np.testing.assert_array_equal(np.asarray(mixed.q)[keep], np.asarray(good.q)[keep])
+
+
+def test_non_converged_path_is_reported():
+    method = gaitgeo.EnergyMinimisation(nodes=17, max_steps=1, error_estimate=False)
+    geo = gaitgeo.solve_geodesic(LEG, QA, QB, method, throw=False)
+    assert not bool(geo.success)
+    assert geo.result == gaitgeo.RESULTS.nonlinear_max_steps_reached
+
+
+@pytest.mark.parametrize("discretisation", ["midpoint", "left"])
+def test_georce_agrees_with_newton_on_its_discretisation(discretisation):
+    newton = gaitgeo.solve_geodesic(
+        LEG, QA, QB, gaitgeo.EnergyMinimisation(nodes=17, discretisation=discretisation)
+    )
+    georce = gaitgeo.solve_geodesic(
+        LEG,
+        QA,
+        QB,
+        gaitgeo.EnergyMinimisation(nodes=17, discretisation=discretisation, solver="georce"),
+    )
+    np.testing.assert_allclose(georce.q, newton.q, atol=1e-8)
+    if discretisation == "left":  # first order: visibly worse than the midpoint rule
+        assert abs(float(georce.length) - REF_LENGTH) > 1e-5
+
+
+@pytest.mark.parametrize("discretisation", ["midpoint", "hermite"])
+def test_gradients_first_variation_and_finite_differences(discretisation):
+    method = gaitgeo.EnergyMinimisation(nodes=17, discretisation=discretisation)
+
+    @jax.jit
+    def energy(qb, masses):
+        model = gaitgeo.models.swing_leg(masses=masses)
+        return gaitgeo.solve_geodesic(model, QA, qb, method).energy
+
+    masses = jnp.array([4.0, 4.0, 4.0])
+    d_qb, d_m = jax.jit(jax.grad(energy, argnums=(0, 1)))(QB, masses)
+    ref = _reference(LEG, QA, QB)
+    # first variation of the exact energy; the discrete one agrees to its order
+    tol = 2e-3 if discretisation == "midpoint" else 1e-6
+    np.testing.assert_allclose(d_qb, 2 * LEG.metric(QB) @ ref.v[-1], atol=tol)
+    np.testing.assert_allclose(
+        d_qb, finite_difference(lambda x: energy(x, masses), QB), rtol=1e-6, atol=1e-9
+    )
+    fd_m = finite_difference(lambda m: energy(QB, m), masses)
+    np.testing.assert_allclose(d_m, fd_m, rtol=1e-6, atol=1e-10)
