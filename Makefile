@@ -24,10 +24,12 @@ test: $(STAMP) lint
 
 bench: $(STAMP)
 	$(PY) benchmarks/bvp_throughput.py
+	$(PY) benchmarks/energy_methods.py
 	$(PY) benchmarks/sweep_scaling.py
 
 bench-quick: $(STAMP)
-	$(PY) benchmarks/bvp_throughput.py --sizes 1 64 1024 --scipy-rows 16
+	$(PY) benchmarks/bvp_throughput.py --sizes 1 64 1024 --grad-sizes 64 --scipy-rows 16
+	$(PY) benchmarks/energy_methods.py --segments 32 64 --batches 256
 	$(PY) benchmarks/sweep_scaling.py --sizes 1000 10000
 
 clean:

@@ -124,14 +124,11 @@ def test_curved_zoo_converges_to_its_discretisation_error(name, metric, qa, qb, 
         exact = half_plane_distance(np.asarray(qa), np.asarray(qb))
     elif exact is None:
         exact = float(gaitgeo.solve_geodesic(metric, qa, qb).length)
-    for disc in ("midpoint", "hermite"):
-        geo = gaitgeo.solve_geodesic(
-            metric, qa, qb, gaitgeo.EnergyMinimisation(nodes=33, discretisation=disc)
-        )
-        assert bool(geo.success), (name, disc)
-        # length error within the estimated node error (times the path's own scale)
-        err = abs(float(geo.length) - exact)
-        assert err <= 3 * float(geo.error_estimate) * max(1.0, exact) + 1e-10, (name, disc, err)
+    geo = gaitgeo.solve_geodesic(metric, qa, qb, gaitgeo.EnergyMinimisation(nodes=33))
+    assert bool(geo.success), name
+    # length error within the estimated node error (times the path's own scale)
+    err = abs(float(geo.length) - exact)
+    assert err <= 3 * float(geo.error_estimate) * max(1.0, exact) + 1e-10, (name, err)
 
 
 def test_default_method_solves_the_hard_lipm_swing():

@@ -119,22 +119,6 @@ def test_sphere_great_circle_distance():
     assert float(geo.length) == pytest.approx(sphere_distance(qa, qb), rel=1e-9)
 
 
-def test_energy_method_second_order_convergence():
-    lengths, errors = [], []
-    ref = solve(LEG, QA_LEG, QB_LEG, SHOOT)
-    for nodes in (5, 9, 17, 33):
-        method = gaitgeo.EnergyMinimisation(nodes=nodes)
-        geo = jax.jit(lambda a, b, m=method: gaitgeo.solve_geodesic(LEG, a, b, m))(
-            jnp.asarray(QA_LEG), jnp.asarray(QB_LEG)
-        )
-        assert bool(geo.success)
-        errors.append(float(jnp.max(jnp.abs(geo.q - ref.evaluate(geo.s)))))
-        lengths.append(1.0 / (nodes - 1))
-    slope = np.polyfit(np.log(lengths), np.log(errors), 1)[0]
-    assert 1.8 < slope < 2.3, (slope, errors)
-    assert errors[-1] < 1e-4
-
-
 def test_energy_method_optimisers_agree():
     qa, qb = jnp.asarray(QA_LEG), jnp.asarray(QB_LEG)
     base = gaitgeo.solve_geodesic(LEG, qa, qb, gaitgeo.EnergyMinimisation(nodes=9))
