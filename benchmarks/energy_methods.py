@@ -1,7 +1,9 @@
 """The energy method's solvers and discretisations, side by side (issue 9).
 
 Problems: the swing-leg states 0 and 1 with every joint perturbed by N(0, 0.05 rad),
-seed 0, float64, rows split over one CPU device per core (`gaitgeo.solve_batch`).
+seed 0, float64, one jitted `vmap` per configuration on one CPU device (the optimistix
+solvers' dense linear algebra partitions badly over several devices: see
+`benchmarks/README.md`).
 Solvers: the structured Newton (block-tridiagonal Hessian, the default), GEORCE
 (closed-form LQ step, on its own left-node rule and on the midpoint rule),
 `optimistix.BFGS`, and dense Newton (`optimistix.Newton` on the gradient), at 32, 64
@@ -20,7 +22,6 @@ from pathlib import Path
 import jax
 
 jax.config.update("jax_enable_x64", True)
-jax.config.update("jax_num_cpu_devices", os.cpu_count() or 1)
 
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
@@ -54,11 +55,16 @@ def problems(n, seed=0):
     return jnp.asarray(qa), jnp.asarray(qb)
 
 
+def batched(model, method):
+    return jax.jit(jax.vmap(lambda a, b: gaitgeo.solve_geodesic(model, a, b, method, throw=False)))
+
+
 def configurations(segments):
     nodes = segments + 1
     E = gaitgeo.EnergyMinimisation
     return {
         "structured Newton, midpoint": E(nodes=nodes),
+        "structured Newton, midpoint, no error estimate": E(nodes=nodes, error_estimate=False),
         "structured Newton, hermite (4th order)": E(nodes=nodes, discretisation="hermite"),
         "GEORCE, left rule (as published)": E(
             nodes=nodes, discretisation="left", solver="georce", error_estimate=False
@@ -84,28 +90,32 @@ def main():
         help="BFGS and dense Newton only up to this batch (at 4096 they run for tens of "
         "minutes: see benchmarks/README.md)",
     )
+    parser.add_argument("--only", nargs="+", default=None, help="solver names to run")
     parser.add_argument("--out", default=str(RESULTS_DIR / "energy_methods.json"))
     args = parser.parse_args()
 
     leg = gaitgeo.models.swing_leg()
     qa_all, qb_all = problems(max(args.batches))
     tight = gaitgeo.Shooting(steps=None, rtol=1e-13, atol=1e-13, tol=1e-12, max_steps=12)
-    ref = gaitgeo.solve_batch(leg, qa_all, qb_all, tight)
+    ref = batched(leg, tight)(qa_all, qb_all)
     print(f"reference solved: {float(ref.success.mean()):.4f}", flush=True)
     rows = []
     for segments in args.segments:
         for name, method in configurations(segments).items():
+            if args.only and name not in args.only:
+                continue
             slow = name.startswith(("BFGS", "dense"))
             for batch in args.batches:
                 if slow and batch > args.slow_max_batch:
                     continue
                 qa, qb = qa_all[:batch], qb_all[:batch]
+                solve = batched(leg, method)
                 reset_peak_rss()
                 t0 = time.perf_counter()
-                geo = jax.block_until_ready(gaitgeo.solve_batch(leg, qa, qb, method))
+                geo = jax.block_until_ready(solve(qa, qb))
                 first = time.perf_counter() - t0
                 t0 = time.perf_counter()
-                geo = jax.block_until_ready(gaitgeo.solve_batch(leg, qa, qb, method))
+                geo = jax.block_until_ready(solve(qa, qb))
                 steady = time.perf_counter() - t0
                 row = dict(
                     solver=name,

@@ -61,10 +61,14 @@ def make_method(name: str, nodes: int | None = None):
     import gaitgeo
 
     kw = {} if nodes is None else {"nodes": nodes}
-    if name == "default":
-        return gaitgeo.WarmStartShooting(shooting=gaitgeo.Shooting(**kw))
-    if name == "shooting":
-        return gaitgeo.Shooting(**kw)
-    if name == "energy":
-        return gaitgeo.EnergyMinimisation(**kw)
-    raise UsageError(f"Unknown method {name!r}; valid: {', '.join(METHODS)}.")
+    builders = {
+        "default": lambda: gaitgeo.WarmStartShooting(shooting=gaitgeo.Shooting(**kw)),
+        "shooting": lambda: gaitgeo.Shooting(**kw),
+        "energy": lambda: gaitgeo.EnergyMinimisation(**kw),
+    }
+    if name not in builders:
+        raise UsageError(f"Unknown method {name!r}; valid: {', '.join(METHODS)}.")
+    try:
+        return builders[name]()
+    except ValueError as e:  # e.g. an even --nodes for the energy method's estimate
+        raise UsageError(str(e)) from None

@@ -171,10 +171,11 @@ def _chord_search(shooting, metric, qa, qb, active, v_start, precond):
 
 
 @eqx.filter_custom_jvp
-def _implicit_path(shooting, metric, qa, qb, active, v0, path):
+def _implicit_path(shooting, metric, qa, qb, active, v0, path, gate=None):
     """`(v0, path)`, promised to be the fixed-step geodesic from `qa` to `qb`, with the
-    derivative of that root (below)."""
-    del shooting, metric, qa, qb, active
+    derivative of that root (below). With a `gate` (a boolean), the derivative's
+    primal work is gated: done only where `gate` is true (see `_gated_tangent`)."""
+    del shooting, metric, qa, qb, active, gate
     return v0, path
 
 
@@ -189,12 +190,15 @@ def _implicit_path_jvp(primals, tangents):
     linear solve: linear in the input tangents, so JAX transposes it for `jax.grad`.
     """
     count_trace("shooting_jvp")
-    shooting, metric, qa, qb, active, v0, path = primals
-    _, t_metric, t_qa, t_qb, _, _, _ = tangents
+    shooting, metric, qa, qb, active, v0, path, gate = primals
+    _, t_metric, t_qa, t_qb, _, _, _, _ = tangents
     tab = tableau_of(shooting.solver)
 
     def path_fn(m, a, v):
         return rk_flow(GeodesicField(m, active), a, v, shooting.steps, tab, save=True)[:3]
+
+    if gate is not None:
+        return (v0, path), _gated_tangent(path_fn, metric, qa, v0, gate, t_metric, t_qa, t_qb)
 
     jac = jax.jacfwd(lambda v: path_fn(metric, qa, v))(v0)  # each (steps + 1, n, n)
     t_in = tuple(
@@ -212,6 +216,48 @@ def _implicit_path_jvp(primals, tangents):
     t_v0 = -jnp.linalg.solve(jac[0][-1], d_end)
     t_path = jtu.tree_map(lambda d, j: d + j @ t_v0, d_path, jac)
     return (v0, path), (t_v0, t_path)
+
+
+def _gated_tangent(path_fn, metric, qa, v0, gate, t_metric, t_qa, t_qb):
+    """The same tangent as [`_implicit_path_jvp`][], for a solve that only some elements
+    of a batch use (the default method's rescue): every Jacobian of the path — in
+    `v0`, `qa` and each parameter of the metric — is formed inside [`gated`][], so a
+    batch in which no element needs it pays nothing, and the tangent is their
+    contraction with the input tangents (linear, so JAX transposes it)."""
+    diff_m, static_m = eqx.partition(metric, eqx.is_inexact_array)
+
+    def jacobians(args):
+        dm, a, v = args
+        return jax.jacfwd(
+            lambda dm, a, v: path_fn(eqx.combine(dm, static_m), a, v), argnums=(0, 1, 2)
+        )(dm, a, v)
+
+    shapes = jax.eval_shape(jacobians, (diff_m, qa, v0))
+    zeros = jtu.tree_map(lambda x: jnp.zeros(x.shape, x.dtype), shapes)
+    jac = gated(gate, jacobians, jtu.tree_map(jax.lax.stop_gradient, (diff_m, qa, v0)), zeros)
+    t_m_leaves = (
+        [None] * len(jtu.tree_leaves(diff_m, is_leaf=_is_none))
+        if t_metric is None
+        else jtu.tree_leaves(t_metric, is_leaf=_is_none)
+    )
+
+    def contract(j_out):
+        j_m, j_a, _ = j_out
+        total = 0.0
+        for jl, tl in zip(jtu.tree_leaves(j_m, is_leaf=_is_none), t_m_leaves, strict=True):
+            if jl is not None and tl is not None:
+                total = total + jnp.tensordot(jl, tl, axes=jnp.ndim(tl))
+        if t_qa is not None:
+            total = total + j_a @ t_qa
+        return total
+
+    n = qa.shape[0]
+    d_end = contract(jax.tree.map(lambda x: None if x is None else x[-1], jac[0], is_leaf=_is_none))
+    d_end = d_end - (0.0 if t_qb is None else t_qb)
+    j_end = jnp.where(gate, jac[0][2][-1], jnp.eye(n, dtype=qa.dtype))
+    t_v0 = -jnp.linalg.solve(j_end, jnp.zeros((n,), qa.dtype) + d_end)
+    t_path = tuple(contract(j) + j[2] @ t_v0 for j in jac)
+    return t_v0, t_path
 
 
 def _is_none(x) -> bool:
@@ -347,13 +393,13 @@ class Shooting(AbstractGeodesicSolver):
         metric, qa, qb = jtu.tree_map(jax.lax.stop_gradient, (metric, qa, qb))
         return _chord_search(self, metric, qa, qb, active, v_start, precond)
 
-    def finish(self, metric, qa, qb, active, found) -> Geodesic:
+    def finish(self, metric, qa, qb, active, found, gate=None) -> Geodesic:
         """The `Geodesic` of a fixed-step search, differentiable by the implicit function
-        theorem, with its result code."""
+        theorem, with its result code. `gate`: see `_implicit_path`."""
         dtype = qa.dtype
         tol = self.endpoint_tolerance(dtype)
         v0, path, estimate, r, iterations = found
-        v0, (qs, vs, accs) = _implicit_path(self, metric, qa, qb, active, v0, path)
+        v0, (qs, vs, accs) = _implicit_path(self, metric, qa, qb, active, v0, path, gate)
         q_out, v_out, a_out = resample(qs, vs, accs, self.nodes)
         endpoint_error = jnp.max(jnp.abs(jax.lax.stop_gradient(qs[-1]) - qb))
         admissible = jnp.all(jax.vmap(metric.is_admissible)(jax.lax.stop_gradient(q_out)))

@@ -1,5 +1,7 @@
 """The default method: shooting, with an energy warm start and a finer rescue where needed."""
 
+import dataclasses
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -30,8 +32,8 @@ class WarmStartShooting(AbstractGeodesicSolver):
 
     Steps 1 and 3 are *gated*: under `vmap` they run only if some element of the batch
     needs them, so on easy batches the default costs what plain [`gaitgeo.Shooting`][]
-    costs. (The derivative of a rescued element comes from the rescue's flow; in
-    gradient programs both flows' derivatives are evaluated and one is selected.)
+    costs. The derivative of a rescued element comes from the rescue's flow; its
+    Jacobians are gated too, so gradients of easy batches cost what shooting's do.
     This is the default of [`gaitgeo.solve_geodesic`][].
 
     **Arguments:**
@@ -41,7 +43,8 @@ class WarmStartShooting(AbstractGeodesicSolver):
     - `shooting`: the main method, a fixed-step [`gaitgeo.Shooting`][]; default
         `Shooting()`.
     - `rescue`: the finer method, or `None` for none; default the same shooting with
-        `steps=64`, `predictor_steps=8` and `max_steps=16`.
+        `steps=64`, `predictor_steps=8` and `max_steps=16` (it returns `shooting`'s
+        nodes).
     """
 
     warm: AbstractGeodesicSolver | None = None
@@ -56,8 +59,6 @@ class WarmStartShooting(AbstractGeodesicSolver):
                     f"WarmStartShooting({name}=...) must be a fixed-step Shooting "
                     "(steps=None has its own adaptive stepping: use it directly)."
                 )
-        if self.rescue is not None and self.rescue.nodes != self.shooting.nodes:
-            raise ValueError("WarmStartShooting: `shooting` and `rescue` need the same nodes.")
 
     def solve(
         self,
@@ -84,7 +85,8 @@ class WarmStartShooting(AbstractGeodesicSolver):
         geo = shooting.finish(metric, qa, qb, active, found)
         if self.rescue is None:
             return geo
-        rescue = self.rescue
+        # The rescue returns the same nodes as the main method.
+        rescue = dataclasses.replace(self.rescue, nodes=shooting.nodes)
         retry = RESULTS.where(
             geo.result == RESULTS.discretisation_error,
             RESULTS.successful,
@@ -109,6 +111,6 @@ class WarmStartShooting(AbstractGeodesicSolver):
             jnp.array(0),
         )
         fixed = jtu.tree_map(jax.lax.stop_gradient, (metric, qa, qb, active, found[0]))
-        fine = rescue.finish(metric, qa, qb, active, gated(need, again, fixed, idle))
+        fine = rescue.finish(metric, qa, qb, active, gated(need, again, fixed, idle), gate=need)
         fine = eqx.tree_at(lambda g: g.iterations, fine, fine.iterations + geo.iterations)
         return jtu.tree_map(lambda a, b: jnp.where(need, a, b), fine, geo)

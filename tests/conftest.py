@@ -7,5 +7,5 @@ jax.config.update("jax_enable_x64", True)
 
 @pytest.fixture(autouse=True)
 def _strict_promotion():
-    with jax.numpy_dtype_promotion("standard"):
+    with jax.numpy_dtype_promotion("strict"):
         yield

@@ -42,23 +42,10 @@ def _conformal(q, params):
 def test_block_tridiagonal_solve_matches_dense():
     rng = np.random.default_rng(0)
     k, m = 6, 3
+    block = np.arange(k * m) // m
+    tridiagonal = np.abs(block[:, None] - block[None, :]) <= 1
     a = rng.normal(size=(k * m, k * m)) * 0.3
-    band = np.zeros_like(a)
-    for i in range(k):
-        for j in (i - 1, i, i + 1):
-            if 0 <= j < k:
-                band[i * m : (i + 1) * m, j * m : (j + 1) * m] = a[
-                    i * m : (i + 1) * m, j * m : (j + 1) * m
-                ]
-    spd = band @ band.T  # pentadiagonal in blocks: keep only the tridiagonal part, made SPD
-    tri = np.zeros_like(spd)
-    for i in range(k):
-        for j in (i - 1, i, i + 1):
-            if 0 <= j < k:
-                tri[i * m : (i + 1) * m, j * m : (j + 1) * m] = spd[
-                    i * m : (i + 1) * m, j * m : (j + 1) * m
-                ]
-    tri += 5 * np.eye(k * m)
+    tri = (a @ a.T) * tridiagonal + 5 * np.eye(k * m)  # SPD (diagonally dominant)
     diag = np.stack([tri[i * m : (i + 1) * m, i * m : (i + 1) * m] for i in range(k)])
     upper = np.stack([tri[i * m : (i + 1) * m, (i + 1) * m : (i + 2) * m] for i in range(k - 1)])
     rhs = rng.normal(size=(k, m))
@@ -131,9 +118,20 @@ def test_curved_zoo_converges_to_its_discretisation_error(name, metric, qa, qb, 
     assert err <= 3 * float(geo.error_estimate) * max(1.0, exact) + 1e-10, (name, err)
 
 
-def test_default_method_solves_the_hard_lipm_swing():
-    geo = gaitgeo.solve_geodesic(LIPM, jnp.array([-1.4, 1.0]), jnp.array([1.4, 1.0]))
+def test_default_method_solves_the_hard_lipm_swing_and_differentiates_it():
+    qa = jnp.array([-1.4, 1.0])
+    geo = gaitgeo.solve_geodesic(LIPM, qa, jnp.array([1.4, 1.0]))
     assert float(geo.length) == pytest.approx(2 * np.sin(1.4), rel=1e-9)
+    assert int(geo.iterations) > 2  # the 8-step result was not accurate: rescued
+
+    @jax.jit
+    def energy(qb):
+        return gaitgeo.solve_geodesic(LIPM, qa, qb).energy
+
+    qb = jnp.array([1.4, 1.0])
+    grad = jax.grad(energy)(qb)  # through the rescue's gated Jacobians
+    np.testing.assert_allclose(grad, finite_difference(energy, qb), rtol=1e-6)
+    np.testing.assert_allclose(grad, 2 * LIPM.metric(qb) @ geo.v[-1], rtol=1e-7)
 
 
 def test_vmapped_batch_and_failure_isolation():

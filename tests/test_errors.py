@@ -113,3 +113,20 @@ def test_float32_works_with_default_tolerances():
     assert geo.q.dtype == jnp.float32
     assert bool(geo.success)
     np.testing.assert_allclose(geo.v0, [-0.3128468187, 0.3057369265, -0.1085659512], atol=1e-4)
+
+
+def test_method_options_are_checked_and_compose():
+    with pytest.raises(ValueError, match="nodes - 1 must be even"):
+        gaitgeo.EnergyMinimisation(nodes=8)
+    with pytest.raises(ValueError, match="discretisation"):
+        gaitgeo.EnergyMinimisation(discretisation="simpson")
+    with pytest.raises(ValueError, match="GEORCE works on node positions"):
+        gaitgeo.EnergyMinimisation(discretisation="hermite", solver="georce")
+    with pytest.raises(ValueError, match="positive number of steps"):
+        gaitgeo.Shooting(steps=0)
+    with pytest.raises(ValueError, match="fixed-step Shooting"):
+        gaitgeo.WarmStartShooting(shooting=gaitgeo.Shooting(steps=None))
+    # the default's rescue follows the main method's nodes
+    method = gaitgeo.WarmStartShooting(shooting=gaitgeo.Shooting(nodes=17))
+    geo = gaitgeo.solve_geodesic(LEG, jnp.asarray(QA_LEG), jnp.asarray(QB_LEG), method)
+    assert geo.q.shape == (17, 3)
