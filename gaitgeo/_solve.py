@@ -121,7 +121,9 @@ def solve_batch(
 
     (the `gaitgeo` command line does this itself). Rows are padded to a multiple of
     the device count by repeating the last row; the padding is dropped before
-    returning. Compiled once per (metric function, shapes, method, devices).
+    returning. Compiled once per (metric function, shapes, method, devices). With
+    the default `throw=False` every row carries its own `result`; `throw=True` raises
+    if any row failed.
     """
     from jax.sharding import Mesh, NamedSharding
     from jax.sharding import PartitionSpec as P
