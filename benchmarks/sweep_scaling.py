@@ -3,8 +3,9 @@
 Run with `python benchmarks/sweep_scaling.py` (`--sizes` to choose). Every size runs in
 a fresh subprocess so its peak RSS (VmHWM) is its own. In each subprocess:
 
-1. the in-memory batch throughput of the core benchmark: one jitted, vmapped
-   `solve_geodesic` over `--chunk-size` rows, steady state (best of 3);
+1. the in-memory batch throughput: `gaitgeo.solve_batch` over `--chunk-size` rows,
+   steady state (best of 3), on the same devices as the sweep (one CPU device per
+   core: the subprocess sets `jax_num_cpu_devices`, as the command line does);
 2. a warm-up sweep of one chunk (compiles the chunk program);
 3. the timed sweep of N rows, streamed in chunks, every chunk written as a part file
    to a checkpoint folder (the path `gaitgeo sweep` takes), no paths.
@@ -24,19 +25,16 @@ import tempfile
 import time
 from pathlib import Path
 
+from _rss import peak_rss_mib  # this folder is on sys.path
+
 RESULTS_DIR = Path(__file__).parent / "results"
-
-
-def peak_rss_mib() -> float:
-    from bvp_throughput import peak_rss_mib as peak  # this folder is on sys.path
-
-    return peak()
 
 
 def child(n: int, chunk: int) -> dict:
     import jax
 
     jax.config.update("jax_enable_x64", True)
+    jax.config.update("jax_num_cpu_devices", os.cpu_count() or 1)  # every core, as the CLI
     import jax.numpy as jnp
     import numpy as np
 
@@ -48,9 +46,9 @@ def child(n: int, chunk: int) -> dict:
     qa = gaitgeo.models.SWING_LEG_STATE_0 + 0.05 * rng.normal(size=(n, 3))
     qb = gaitgeo.models.SWING_LEG_STATE_1 + 0.05 * rng.normal(size=(n, 3))
 
-    solve = jax.jit(
-        jax.vmap(lambda a, b: gaitgeo.solve_geodesic(metric, a, b, method, throw=False))
-    )
+    def solve(a, b):  # the in-memory batch, over the same devices as the sweep
+        return gaitgeo.solve_batch(metric, a, b, method)
+
     m = min(chunk, n)
     a, b = jnp.asarray(qa[:m]), jnp.asarray(qb[:m])
     jax.block_until_ready(solve(a, b))

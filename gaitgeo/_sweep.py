@@ -31,6 +31,7 @@ from jax.sharding import PartitionSpec as P
 from ._io import atomic_savez, atomic_write, is_stale_tmp, write_csv
 from ._io import tmp_suffix as tmp_suffix
 from ._metric import Metric, as_metric
+from ._misc import count_trace
 from ._solution import RESULTS
 from ._solve import solve_geodesic
 
@@ -170,21 +171,17 @@ class _ChunkSolver(eqx.Module):
         return jax.vmap(self.one, in_axes=in_axes)(params, qa, qb)
 
 
-def _compile(solver: _ChunkSolver, mesh: Mesh | None):
-    if mesh is None:
-        return eqx.filter_jit(solver)
-    # The batch axis of every input and output is split over the mesh; XLA's SPMD
-    # partitioner gives each device its slice of the vmapped solve. (`shard_map`
-    # would let each device stop on its own rows, but lineax's structure checks fail
-    # under it in this JAX version.)
-    rows = NamedSharding(mesh, P("rows"))
-    replicated = NamedSharding(mesh, P())
-    params_sharding = rows if solver.batched_params else replicated
-    return jax.jit(
-        lambda params, qa, qb: solver(params, qa, qb),
-        in_shardings=(params_sharding, rows, rows),
-        out_shardings=rows,
-    )
+@eqx.filter_jit
+def _run_chunk(solver: _ChunkSolver, params, qa, qb):
+    """The chunk program: one module-level compiled function, so every sweep of the same
+    metric function, method and chunk shape reuses it (a `jit` of a lambda built per
+    sweep would compile anew each call). With several devices the inputs arrive split
+    over a `Mesh` by a `NamedSharding` of the row axis and XLA's SPMD partitioner gives
+    each device its slice of the vmapped solve (computation follows the data).
+    (`shard_map` would let each device stop on its own rows, but lineax's structure
+    checks fail under it in this JAX version.)"""
+    count_trace("sweep_chunk")
+    return solver(params, qa, qb)
 
 
 # -- the sweep -------------------------------------------------------------------------
@@ -336,7 +333,10 @@ def sweep(
     chunk = min(chunk, -(-rows // n_dev) * n_dev)
     mesh = Mesh(np.array(devices), ("rows",)) if n_dev > 1 else None
     solver = _ChunkSolver(metric, method, int(path_nodes), grid is not None)
-    run = _compile(solver, mesh)
+
+    def run(p, a, b):
+        return _run_chunk(solver, p, a, b)
+
     sharding = NamedSharding(mesh, P("rows")) if mesh is not None else devices[0]
 
     pidx = jax.process_index() if process_index is None else process_index

@@ -46,6 +46,9 @@ def test_sweep_rows_padding_failures_and_a_single_compilation(monkeypatch):
     monkeypatch.setattr(_sweep, "solve_geodesic", counting)
     res = gaitgeo.sweep(LIPM, qa, qb, method=METHOD, chunk_size=4, progress=False, path_nodes=5)
     assert len(traces) == 1  # three chunks (the last one padded), one trace
+    again = gaitgeo.sweep(LIPM, qa, qb, method=METHOD, chunk_size=4, progress=False, path_nodes=5)
+    assert len(traces) == 1  # a second sweep reuses the compiled chunk program
+    np.testing.assert_array_equal(again["result"], res["result"])
     assert len(res) == 11
     np.testing.assert_array_equal(res["row"], np.arange(11))
     np.testing.assert_array_equal(res["pair"], np.arange(11))
