@@ -112,9 +112,13 @@ def _blocks(metric, z, free, rule):
     def seg(pair):
         return _segment_energy(metric, pair[:m], pair[m:], h, rule)
 
+    def grad_twice(pair):
+        g = jax.grad(seg)(pair)
+        return g, g
+
     pairs = jnp.concatenate([z[:-1], z[1:]], axis=1)
-    g_seg = jax.vmap(jax.grad(seg))(pairs)  # (N, 2m)
-    h_seg = jax.vmap(jax.hessian(seg))(pairs)  # (N, 2m, 2m)
+    # One forward-over-reverse pass gives the Hessian and, as its primal, the gradient.
+    h_seg, g_seg = jax.vmap(jax.jacfwd(grad_twice, has_aux=True))(pairs)  # (N,2m,2m), (N,2m)
     zero = jnp.zeros((1, m), z.dtype)
     grad = jnp.concatenate([g_seg[:, :m], zero]) + jnp.concatenate([zero, g_seg[:, m:]])
     zero_m = jnp.zeros((1, m, m), z.dtype)

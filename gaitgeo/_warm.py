@@ -87,14 +87,12 @@ class WarmStartShooting(AbstractGeodesicSolver):
             return geo
         # The rescue returns the same nodes as the main method.
         rescue = dataclasses.replace(self.rescue, nodes=shooting.nodes)
-        retry = RESULTS.where(
-            geo.result == RESULTS.discretisation_error,
-            RESULTS.successful,
-            RESULTS.where(
-                geo.result == RESULTS.nonlinear_max_steps_reached, RESULTS.successful, geo.result
-            ),
+        # Retry only what more steps can mend: an inaccurate flow, or a corrector that
+        # ran out of iterations on it.
+        mendable = (geo.result == RESULTS.discretisation_error) | (
+            geo.result == RESULTS.nonlinear_max_steps_reached
         )
-        need = active & (retry == RESULTS.successful) & jnp.invert(geo.success)
+        need = active & mendable
 
         def again(args):
             metric, qa, qb, active, v = args
