@@ -17,11 +17,11 @@ __version__ = "0.1.0"
 from ._base import AbstractGeodesicSolver as AbstractGeodesicSolver
 from ._effort import MEASURES as MEASURES
 from ._effort import Effort as Effort
-from ._effort import MotorModel as MotorModel
 from ._effort import effort as effort
 from ._energy import EnergyMinimisation as EnergyMinimisation
 from ._energy import discrete_energy as discrete_energy
 from ._energy import discrete_length as discrete_length
+from ._motor import MotorModel as MotorModel
 from ._shooting import Shooting as Shooting
 from ._shooting import midpoint_guess as midpoint_guess
 from ._solve import solve_batch as solve_batch

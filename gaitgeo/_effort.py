@@ -8,32 +8,8 @@ from ._custom_types import Array, Scalar
 from ._dynamics import inverse_dynamics
 from ._metric import as_metric
 from ._misc import count_trace
+from ._motor import ActuatedModel, MotorModel
 from ._trajectory import AbstractTrajectory, TrajectorySamples
-
-
-class MotorModel(eqx.Module):
-    """A DC motor behind a gearbox at every joint: `i = τ / (k_t · N · η)`, loss `R i²`.
-
-    The paper reports motor currents without stating its motors. The defaults are
-    illustrative, of the class used in adult-size humanoids, and are not the
-    RoboErectus's: a Maxon RE 40 (24 V) brushed motor, torque constant
-    `k_t = 0.0302 N m/A`, terminal resistance `R = 0.299 Ω`, behind a 100:1 gearbox
-    of efficiency `η = 1` (ideal). Currents scale as `1/(k_t N η)`, so comparisons
-    between trajectories do not depend on these numbers; absolute currents do.
-
-    **Arguments:** `torque_constant` (N m/A), `gear_ratio` (–), `resistance` (Ω),
-    `efficiency` (0–1]; scalars or one per joint.
-    """
-
-    torque_constant: float | Array = 0.0302
-    gear_ratio: float | Array = 100.0
-    resistance: float | Array = 0.299
-    efficiency: float | Array = 1.0
-
-    def current(self, torque: Array) -> Array:
-        """Motor current (A) for a joint torque (N m)."""
-        return torque / (self.torque_constant * self.gear_ratio * self.efficiency)
-
 
 #: Names, units and descriptions of the scalar measures in an [`Effort`][] (table order).
 MEASURES = {
@@ -115,12 +91,14 @@ def effort(
     - `trajectory`: a trajectory ([`gaitgeo.GeodesicTrajectory`][],
         [`gaitgeo.CubicSpline`][], [`gaitgeo.MinimumJerk`][]) or its samples.
     - `samples`: number of equally spaced samples (odd: integrals by Simpson's rule).
-    - `motor`: a [`gaitgeo.MotorModel`][] for the currents; its defaults otherwise.
+    - `motor`: a [`gaitgeo.MotorModel`][] for the currents. By default, the motors of
+        a model built by [`gaitgeo.models.with_motors`][], otherwise `MotorModel()`.
 
     Torques come from [`gaitgeo.inverse_dynamics`][] (autodiff of the Lagrangian);
     torque rates `τ̇` are exact, by one more JVP along `(q̇, q̈, q⃛)`.
     """
-    motor = MotorModel() if motor is None else motor
+    if motor is None:
+        motor = model.motor if isinstance(model, ActuatedModel) else MotorModel()
     return _effort(model, trajectory, samples, motor)
 
 

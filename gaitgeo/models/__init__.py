@@ -4,6 +4,8 @@ Every model has a `.metric` ([`gaitgeo.Metric`][]), `joint_names` and `joint_uni
 and can be passed wherever a metric is expected.
 """
 
+from .._motor import ActuatedModel as ActuatedModel
+from .._motor import with_motors as with_motors
 from ._registry import MODELS as MODELS
 from ._registry import get_model as get_model
 from ._registry import model_spec as model_spec

@@ -8,8 +8,7 @@ import numpy as np
 from .._custom_types import Array, Config, Scalar, Velocity
 from .._dynamics import inverse_dynamics as _inverse_dynamics
 from .._metric import Metric
-
-GRAVITY = 9.80665  # m/s², standard gravity
+from .lipm import GRAVITY
 
 
 def _as_vector(name: str, x, n: int | None) -> Array:
@@ -181,7 +180,9 @@ class PlanarChain(eqx.Module):
         return _inverse_dynamics(self, q, qd, qdd, gravity=gravity)
 
     # -- inverse kinematics ---------------------------------------------------------
-    def inverse_kinematics(self, end: Array, end_angle=0.0, *, knee: int = 1) -> Config:
+    def inverse_kinematics(
+        self, end: Array, end_angle=0.0, *, knee: int = 1, check: bool = True
+    ) -> Config:
         """Joint angles that put the chain's end at `end = (x, z)` (m, relative to the base).
 
         Closed form for chains of two or three links. For three links, the last link
@@ -194,7 +195,8 @@ class PlanarChain(eqx.Module):
         under `jit`/`vmap`. A target out of reach (the wrist point further than
         `l_1 + l_2` from the base, or closer than `|l_1 − l_2|`) raises an error; with
         concrete inputs it is a `ValueError` naming the distance and the reachable
-        range.
+        range. With `check=False` it gives NaN joint angles instead, and no error:
+        for design studies, whose optimisers reject such a design and report it.
         """
         n = self.n_joints
         if n not in (2, 3):
@@ -215,7 +217,8 @@ class PlanarChain(eqx.Module):
         dist = jnp.hypot(wrist[0], wrist[1])
         lo, hi = jnp.abs(l1 - l2), l1 + l2
         reachable = (dist <= hi) & (dist >= lo)
-        dist = _check_reach(reachable, dist, lo, hi, end)
+        if check:
+            dist = _check_reach(reachable, dist, lo, hi, end)
         cos2 = (dist**2 - l1**2 - l2**2) / (2 * l1 * l2)
         theta2 = knee * jnp.arccos(jnp.clip(cos2, -1.0, 1.0))
         alpha = jnp.arctan2(-wrist[0], -wrist[1])
@@ -260,6 +263,7 @@ def swing_foot_state(
     foot_angle=0.0,
     *,
     knee: int = 1,
+    check: bool = True,
 ) -> Config:
     """Joint angles of a swing leg from the quantities a gait is specified in.
 
@@ -273,11 +277,12 @@ def swing_foot_state(
     - `foot_angle`: absolute angle of the last link from the downward vertical (rad).
 
     Equivalent to `chain.inverse_kinematics((forward, clearance − hip_height),
-    foot_angle)`, with the same out-of-reach error. Note that the paper's stated
-    clearances (0.017 m and 0.04 m at a hip height of 0.64 m) cannot be reproduced
-    with its own three-link model, whose full length is 0.505 m: its states 0 and 1
-    put the sole 0.453 m and 0.425 m below the hip. The real robot has more joints
-    than the planar model; gaitgeo uses the paper's joint angles as given.
+    foot_angle, check=check)`, with the same out-of-reach error (NaN with
+    `check=False`). Note that the paper's stated clearances (0.017 m and 0.04 m at a hip
+    height of 0.64 m) cannot be reproduced with its own three-link model, whose full
+    length is 0.505 m: its states 0 and 1 put the sole 0.453 m and 0.425 m below the
+    hip. The real robot has more joints than the planar model; gaitgeo uses the paper's
+    joint angles as given.
     """
     dtype = chain.lengths.dtype
     end = jnp.stack(
@@ -286,7 +291,7 @@ def swing_foot_state(
             jnp.asarray(clearance, dtype) - jnp.asarray(hip_height, dtype),
         ]
     )
-    return chain.inverse_kinematics(end, foot_angle, knee=knee)
+    return chain.inverse_kinematics(end, foot_angle, knee=knee, check=check)
 
 
 def _pairs(n: int) -> tuple[tuple[int, int], ...]:

@@ -1,10 +1,13 @@
 """The 2-D (linear) inverted pendulum of Zhang & Zhou §3."""
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 
-from .._custom_types import Array, BoolScalar, Config
+from .._custom_types import Array, BoolScalar, Config, Scalar
 from .._metric import Metric
+
+GRAVITY = 9.80665  # m/s², standard gravity (also gaitgeo.models.GRAVITY)
 
 
 def _lipm_metric(q: Config, params) -> Array:
@@ -29,12 +32,19 @@ class LIPM2D(eqx.Module):
     geodesics are straight lines in `x = h sin θ`, `z = h cos θ`. The domain is
     `h > 0`.
 
+    Gravity acts on the mass: `V = m g h cos θ`, so the generalised forces of
+    [`gaitgeo.inverse_dynamics`][] are the torque about the stance foot (N m) and the
+    leg's axial force (N). The geodesics do not depend on it (the paper's metric
+    has no gravity).
+
     **Arguments:**
 
     - `mass`: the mass `m` in kg (default 1, as in the paper).
+    - `gravity`: gravitational acceleration (m/s²).
     """
 
     mass: float | Array = 1.0
+    gravity: float | Array = GRAVITY
     joint_names: tuple[str, ...] = eqx.field(static=True, default=("theta", "h"))
     joint_units: tuple[str, ...] = eqx.field(static=True, default=("rad", "m"))
 
@@ -45,6 +55,14 @@ class LIPM2D(eqx.Module):
     @property
     def n_joints(self) -> int:
         return 2
+
+    def potential_energy(self, q: Config) -> Scalar:
+        """`V = m g h cos θ` (J), the height of the mass above the stance foot."""
+        return self.mass * self.gravity * q[1] * jnp.cos(q[0])
+
+    def gravity_torques(self, q: Config) -> Array:
+        """`G(q) = ∂V/∂q`: torque about the foot (N m) and axial leg force (N)."""
+        return jax.grad(self.potential_energy)(q)
 
     def cartesian(self, q: Config) -> Array:
         """Centre of mass `(x, z)` in m, for the pivot at the origin."""
@@ -57,6 +75,6 @@ class LIPM2D(eqx.Module):
         return jnp.stack([jnp.arctan2(x, z), jnp.hypot(x, z)], axis=-1)
 
 
-def lipm2d(mass: float = 1.0) -> LIPM2D:
+def lipm2d(mass: float = 1.0, gravity: float = GRAVITY) -> LIPM2D:
     """The paper's 2-D inverted pendulum model, metric `m · diag(h², 1)`; see [`LIPM2D`][]."""
-    return LIPM2D(mass=mass)
+    return LIPM2D(mass=mass, gravity=gravity)

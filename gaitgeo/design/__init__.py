@@ -1,0 +1,21 @@
+"""Gradient-based design studies through the geodesic solves.
+
+- [`gait_effort`][]: a scalar objective (an effort measure of planned gaits, averaged
+  over a batch of scenarios), jitted, vmapped over scenarios, and differentiable with
+  respect to every design variable.
+- [`optimise`][]: bounded, constrained minimisation with an optax optimiser
+  (L-BFGS with a line search by default), one compiled program per step, with
+  checkpoints that a killed run resumes from.
+- [`SwingLegDesign`][], [`LIPMStepDesign`][]: the paper's two models as design
+  parametrisations.
+"""
+
+from ._objective import PLANNERS as PLANNERS
+from ._objective import Evaluation as Evaluation
+from ._objective import GaitEffort as GaitEffort
+from ._objective import Scenarios as Scenarios
+from ._objective import gait_effort as gait_effort
+from ._optimise import DesignResult as DesignResult
+from ._optimise import optimise as optimise
+from ._studies import LIPMStepDesign as LIPMStepDesign
+from ._studies import SwingLegDesign as SwingLegDesign
