@@ -147,3 +147,19 @@ def swing_leg_torques(cmp, path):
         "torque (N m)",
         f"Inertial torques M q̈ + C q̇ (no gravity), T = {cmp.duration:g} s",
     )
+
+
+def design_convergence(path, history):
+    """A design study's convergence: objective and projected gradient per iteration."""
+    plt = _plt()
+    k = np.arange(len(history["value"]))
+    fig, (a, b) = plt.subplots(1, 2, figsize=(9, 3.5))
+    a.plot(k, history["value"], "o-", ms=3)
+    a.set_xlabel("iteration")
+    a.set_ylabel("objective")
+    a.set_title("objective")
+    b.semilogy(k, np.maximum(np.asarray(history["projected_gradient"], float), 1e-300), "o-", ms=3)
+    b.set_xlabel("iteration")
+    b.set_ylabel("max |projected gradient| (scaled)")
+    b.set_title("stationarity")
+    _save(fig, path)

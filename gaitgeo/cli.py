@@ -1,4 +1,4 @@
-"""The `gaitgeo` command line: `demo`, `paper`, `plan` and `sweep`."""
+"""The `gaitgeo` command line: `demo`, `paper`, `plan`, `sweep` and `design`."""
 
 import argparse
 import os
@@ -12,6 +12,7 @@ examples:
   gaitgeo paper --out paper-out --duration 0.5
   gaitgeo plan swing-leg --start -0.50,1.03,-0.49 --end -0.80,1.24,-0.41 --out geo.csv
   gaitgeo sweep pairs.csv --model swing-leg --out results.npz --param m3=3.5
+  gaitgeo design examples/design/swing_leg.toml --out design-leg
 """
 
 
@@ -259,6 +260,9 @@ def build_parser() -> argparse.ArgumentParser:
         _sweep_cli = None
     if _sweep_cli is not None:
         _sweep_cli.add_parser(sub)
+    from gaitgeo import _design_cli
+
+    _design_cli.add_parser(sub)
     return parser
 
 

@@ -122,6 +122,11 @@ class GaitEffort(eqx.Module):
         """`(value, ∂value/∂params)`; the gradient has the structure of `params`."""
         return _value_and_grad(self, params)
 
+    def _value_and_grad_traced(self, params):
+        """`value_and_grad` to be traced inside another compiled program (an
+        optimiser's step): the same computation without a nested jit."""
+        return jax.value_and_grad(lambda p: self._measures(p)[0])(params)
+
     def evaluate(self, params) -> Evaluation:
         """Every measure of every scenario, feasibility and success, and the value."""
         return _evaluate(self, params)
@@ -168,22 +173,22 @@ class GaitEffort(eqx.Module):
 #: XLA's expensive LLVM passes take a third of the compile time of these programs
 #: (the geodesic solve, its implicit derivative and the effort's reverse pass) and buy
 #: no run-time speed on them (benchmarks/design_study.py measures both).
-_COMPILER_OPTIONS = {"xla_llvm_disable_expensive_passes": True}
+COMPILER_OPTIONS = {"xla_llvm_disable_expensive_passes": True}
 
 
-@eqx.filter_jit(compiler_options=_COMPILER_OPTIONS)
+@eqx.filter_jit(compiler_options=COMPILER_OPTIONS)
 def _value(objective: GaitEffort, params) -> Array:
     count_trace("design_value")
     return objective._measures(params)[0]
 
 
-@eqx.filter_jit(compiler_options=_COMPILER_OPTIONS)
+@eqx.filter_jit(compiler_options=COMPILER_OPTIONS)
 def _value_and_grad(objective: GaitEffort, params):
     count_trace("design_value_and_grad")
-    return jax.value_and_grad(lambda p: objective._measures(p)[0])(params)
+    return objective._value_and_grad_traced(params)
 
 
-@eqx.filter_jit(compiler_options=_COMPILER_OPTIONS)
+@eqx.filter_jit(compiler_options=COMPILER_OPTIONS)
 def _evaluate(objective: GaitEffort, params) -> Evaluation:
     count_trace("design_evaluate")
     value, vals, feasible, success = objective._measures(params)

@@ -30,6 +30,7 @@ import optax
 
 from .._io import atomic_savez
 from .._misc import count_trace
+from ._objective import COMPILER_OPTIONS
 
 _BISECTIONS = 80  # halves a bracket of width ~1e3 to below float64 resolution
 _MAX_TRIALS = 30  # backtracking halvings of a step before the line search gives up
@@ -165,7 +166,10 @@ class _Problem(eqx.Module):
         return self.layout.unravel(z * self.scale)
 
     def value_and_grad(self, z):
-        value, grad = self.objective.value_and_grad(self.params(z))
+        # A GaitEffort is traced into the step program directly (a top-level program
+        # carries the compiler options); any other objective through its own method.
+        vg = getattr(self.objective, "_value_and_grad_traced", self.objective.value_and_grad)
+        value, grad = vg(self.params(z))
         g = self.layout.ravel(grad) * self.scale / self.value_scale
         return value / self.value_scale, g
 
@@ -194,16 +198,37 @@ class DesignResult(eqx.Module):
     message: str
 
 
-@eqx.filter_jit
-def _step(problem: _Problem, optimiser, line_search: bool, z, value, grad, opt_state, init):
+@eqx.filter_jit(compiler_options=COMPILER_OPTIONS)
+def _step(
+    problem: _Problem,
+    optimiser,
+    line_search: bool,
+    quasi_newton: bool,
+    z,
+    value,
+    grad,
+    opt_state,
+    prev_free,
+    reset,
+    init,
+):
     """One iteration: a direction from the optax optimiser, then points `P(z + α u)`,
     `α = 1, ½, ¼, …`, until one is acceptable. The objective is evaluated at one site
     only (the loop's body), so it is compiled once. With `init` the step is zero and
-    the first evaluation is accepted: the value and gradient at the start."""
+    the first evaluation is accepted: the value and gradient at the start.
+
+    With `quasi_newton` (the default L-BFGS), the optimiser's memory is cleared when
+    the active set changes (or on `reset`): curvature pairs from steps that moved
+    variables now held at a bound describe the wrong subspace."""
     count_trace("design_step")
     feas = problem.feasible
     free = feas.free(z, grad)
     r = feas.restrict(grad, free)
+    if quasi_newton:
+        fresh = reset | jnp.any(free != prev_free)
+        opt_state = jtu.tree_map(
+            lambda a, b: jnp.where(fresh, a, b), _strong(optimiser.init(z)), opt_state
+        )
     extra = {}
     if isinstance(optimiser, optax.GradientTransformationExtraArgs):
 
@@ -240,7 +265,7 @@ def _step(problem: _Problem, optimiser, line_search: bool, z, value, grad, opt_s
     g_new = jnp.where(keep, grad, g_new)
     new_state = jtu.tree_map(lambda a, b: jnp.where(keep, a, b), opt_state, new_state)
     pg = jnp.max(jnp.abs(feas.projected_gradient(z_new, g_new)))
-    return z_new, v_new, g_new, new_state, accepted, trials, pg
+    return z_new, v_new, g_new, new_state, accepted, trials, pg, free
 
 
 def _bound_vector(name, bound, params0, layout, default) -> jax.Array:
@@ -344,7 +369,8 @@ def optimise(
         the objective is not finite (an infeasible design: a key state out of reach,
         a failed solve) is always halved until it is finite.
     - `progress`: a progress bar with the objective. `callback(k, row)`: called
-        after every step with the history row.
+        with the history row of the start (`k = 0`, not when resuming) and after
+        every step `k`.
     - `checkpoint`: a `.npz` path, rewritten atomically after every step with
         everything needed to continue; with `resume=True` an existing checkpoint is
         continued from its last completed step (same history as an uninterrupted run).
@@ -398,16 +424,24 @@ def optimise(
 
     # The value scale comes from the first evaluation, made by the step program itself
     # (init mode) so that the objective is compiled once: run it with scale 1 first.
-    problem = _Problem(objective, layout, feasible, s, jnp.asarray(1.0))
-    opt_state = optimiser.init(z0)
-    z, value, grad, _, ok, _, _ = _step(
+    dtype = z0.dtype
+    problem = _Problem(objective, layout, feasible, s, jnp.ones((), dtype))
+    # Strong dtypes throughout: a weakly typed scalar here would make the next call
+    # a different program (a second compilation of the whole objective).
+    opt_state = _strong(optimiser.init(z0))
+    quasi_newton = optimiser is _DEFAULT
+    free = jnp.ones(z0.shape, bool)
+    z, value, grad, _, ok, _, _, free = _step(
         problem,
         optimiser,
         line_search,
+        quasi_newton,
         z0,
-        jnp.asarray(0.0),
+        jnp.zeros((), dtype),
         jnp.zeros_like(z0),
         opt_state,
+        free,
+        jnp.asarray(True),
         jnp.asarray(True),
     )
     f0 = float(value)
@@ -418,7 +452,7 @@ def optimise(
             "solve: see objective.evaluate(params0))."
         )
     vscale = abs(f0) if f0 != 0 else 1.0
-    problem = _Problem(objective, layout, feasible, s, jnp.asarray(vscale))
+    problem = _Problem(objective, layout, feasible, s, jnp.asarray(vscale, dtype))
     value, grad = value / vscale, grad / vscale
     pg0 = float(jnp.max(jnp.abs(feasible.projected_gradient(z, grad))))
     history = {
@@ -432,6 +466,8 @@ def optimise(
     fingerprint = np.asarray([layout.size, len(groups)] + list(np.asarray(x0)))
     if checkpoint is not None and resume and os.path.exists(checkpoint):
         z, value, grad, opt_state, history, start = _load(checkpoint, fingerprint, opt_state)
+    elif callback is not None:
+        callback(0, {key: v[0] for key, v in history.items()})
     message = "budget exhausted"
     bar = _progress(progress, steps, start)
     k = start
@@ -446,9 +482,12 @@ def optimise(
                     f"budget exhausted after {k} steps: projected gradient {pg:.2e} > tol {tol:g}"
                 )
                 break
-            z_new, value, grad, opt_state, accepted, trials, pg = _step(
-                problem, optimiser, line_search, z, value, grad, opt_state, jnp.asarray(False)
-            )
+            args = (problem, optimiser, line_search, quasi_newton, z, value, grad, opt_state)
+            out = _step(*args, free, jnp.asarray(False), jnp.asarray(False))
+            if quasi_newton and not bool(out[4]):
+                # The quasi-Newton direction failed: once more from steepest descent.
+                out = _step(*args, free, jnp.asarray(True), jnp.asarray(False))
+            z_new, value, grad, opt_state, accepted, trials, pg, free = out
             if not bool(accepted):
                 message = (
                     f"line search failed at step {k + 1}: no point along the step decreased the "
@@ -491,6 +530,11 @@ def optimise(
 
 
 _DEFAULT = None
+
+
+def _strong(tree):
+    """The same arrays without weak types (so that a program sees one signature)."""
+    return jtu.tree_map(lambda x: jnp.asarray(x, dtype=jnp.asarray(x).dtype), tree)
 
 
 def _default_optimiser():

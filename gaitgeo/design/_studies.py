@@ -43,31 +43,55 @@ def _merge(name: str, defaults: dict, params) -> dict:
 _PAPER_COM_RATIOS = tuple(g / l for g, l in zip(SWING_LEG_COM_OFFSETS, SWING_LEG_LENGTHS))
 
 
+#: Units of the swing-leg design variables (per joint `i = 1, 2, 3`: hip, knee, ankle).
+SWING_LEG_UNITS = {
+    **{f"l{i}": "m" for i in (1, 2, 3)},
+    **{f"g{i}": "m" for i in (1, 2, 3)},
+    **{f"r{i}": "-" for i in (1, 2, 3)},
+    **{f"m{i}": "kg" for i in (1, 2, 3)},
+    **{f"I{i}": "kg m^2" for i in (1, 2, 3)},
+    **{f"N{i}": "-" for i in (1, 2, 3)},
+    **{f"Jm{i}": "kg m^2" for i in (1, 2, 3)},
+    **{f"kt{i}": "N m/A" for i in (1, 2, 3)},
+    **{f"R{i}": "ohm" for i in (1, 2, 3)},
+    "hip_height": "m",
+    "clearance0": "m",
+    "clearance1": "m",
+    "foot_angle0": "rad",
+    "foot_angle1": "rad",
+    "forward_offset": "m",
+    "step_lengths": "m",
+    "durations": "s",
+}
+
+
 class SwingLegDesign(eqx.Module):
     """The paper's 3-link swing leg with geared motors, over a grid of steps.
 
-    Call it on a dict of design variables (any subset of [`variables`][]; the rest
+    Call it on a dict of design variables (any subset of `variables`; the others
     keep their defaults) for `(model, scenarios)`, as [`gait_effort`][] wants.
 
-    **Variables** (defaults: the paper's leg, §4.1, and `MotorModel()`):
+    **Variables** (`i = 1, 2, 3`: hip, knee, ankle; defaults: the paper's leg, §4.1,
+    and `MotorModel()`; units in `SWING_LEG_UNITS`):
 
-    - `lengths` (m, `(3,)`), `masses` (kg), `inertias` (kg m² about each link's
-        centre of mass; zero: point masses, as the paper), `com_ratios` (centre of
-        mass distance from the proximal joint as a fraction of the link length, so
-        that the centres of mass move with the lengths; the paper's 0.5, 0.5, 0.667),
-        or `com_offsets` (m) to set them directly instead (then they stay where they
-        are when the lengths change);
-    - `gear_ratio`, `rotor_inertia` (kg m²), `torque_constant` (N m/A),
-        `resistance` (Ω): per joint, `(3,)`;
-    - the gait: `hip_height` (m), `clearance` (sole height at the start and end of
-        the swing, m, `(2,)`), `foot_angle` (rad, `(2,)`), `forward_offset` (mean
-        horizontal position of the sole ahead of the hip, m), `step_lengths` (m) and
-        `durations` (s), whose grid is the scenarios.
+    - `l{i}` link lengths (m), `m{i}` masses (kg), `I{i}` moments of inertia about
+        the centres of mass (kg m²; zero: point masses, as the paper);
+    - `r{i}` centre-of-mass position as a fraction of the link length (the paper's
+        0.5, 0.5, 0.667), so that the centres of mass move with the lengths; or
+        `g{i}`, their distance from the proximal joint (m), to set them directly
+        instead (not both for one link);
+    - `N{i}` gear ratio, `Jm{i}` rotor inertia (kg m², motor side), `kt{i}` torque
+        constant (N m/A), `R{i}` winding resistance (Ω);
+    - the gait: `hip_height` (m), `clearance0`, `clearance1` (sole height above the
+        ground at the start and the end of the swing, m), `foot_angle0`,
+        `foot_angle1` (rad), `forward_offset` (mean horizontal position of the sole
+        ahead of the hip, m), and the arrays `step_lengths` (m) and `durations` (s),
+        whose grid is the scenarios.
 
     Scenario `(s, T)`: the sole moves from `forward_offset − s/2` to
-    `forward_offset + s/2` in `T` seconds, with the key states from inverse
-    kinematics (knee forward, as in the paper's states); a key state out of reach
-    makes the design infeasible (value NaN, rejected by the optimiser).
+    `forward_offset + s/2` in `T` seconds, between key states from inverse
+    kinematics (knee forward, as in the paper's states). A key state out of reach
+    makes the design infeasible: its value is NaN, which the optimiser rejects.
     """
 
     defaults: dict[str, Array]
@@ -86,23 +110,26 @@ class SwingLegDesign(eqx.Module):
         motor = MotorModel() if motor is None else motor
         f = jnp.result_type(float)
 
-        def vec3(x):
-            return jnp.broadcast_to(jnp.asarray(x, f), (3,))
+        def per_joint(prefix, values):
+            values = jnp.broadcast_to(jnp.asarray(values, f), (3,))
+            return {f"{prefix}{i + 1}": values[i] for i in range(3)}
 
         self.defaults = {
-            "lengths": jnp.asarray(SWING_LEG_LENGTHS, f),
-            "masses": jnp.asarray(SWING_LEG_MASSES, f),
-            "inertias": jnp.zeros(3, f),
-            "com_ratios": jnp.asarray(_PAPER_COM_RATIOS, f),
-            "com_offsets": jnp.asarray(SWING_LEG_COM_OFFSETS, f),
-            "gear_ratio": vec3(motor.gear_ratio),
-            "rotor_inertia": vec3(motor.rotor_inertia),
-            "torque_constant": vec3(motor.torque_constant),
-            "resistance": vec3(motor.resistance),
-            "efficiency": vec3(motor.efficiency),
+            **per_joint("l", SWING_LEG_LENGTHS),
+            **per_joint("g", SWING_LEG_COM_OFFSETS),
+            **per_joint("r", _PAPER_COM_RATIOS),
+            **per_joint("m", SWING_LEG_MASSES),
+            **per_joint("I", 0.0),
+            **per_joint("N", motor.gear_ratio),
+            **per_joint("Jm", motor.rotor_inertia),
+            **per_joint("kt", motor.torque_constant),
+            **per_joint("R", motor.resistance),
+            "efficiency": jnp.broadcast_to(jnp.asarray(motor.efficiency, f), (3,)),
             "hip_height": jnp.asarray(hip_height, f),
-            "clearance": jnp.broadcast_to(jnp.asarray(clearance, f), (2,)),
-            "foot_angle": jnp.broadcast_to(jnp.asarray(foot_angle, f), (2,)),
+            "clearance0": jnp.asarray(clearance[0], f),
+            "clearance1": jnp.asarray(clearance[1], f),
+            "foot_angle0": jnp.asarray(foot_angle[0], f),
+            "foot_angle1": jnp.asarray(foot_angle[1], f),
             "forward_offset": jnp.asarray(forward_offset, f),
             "step_lengths": jnp.atleast_1d(jnp.asarray(step_lengths, f)),
             "durations": jnp.atleast_1d(jnp.asarray(durations, f)),
@@ -110,23 +137,33 @@ class SwingLegDesign(eqx.Module):
 
     @property
     def variables(self) -> tuple[str, ...]:
-        return tuple(self.defaults)
+        return tuple(k for k in self.defaults if k != "efficiency")
 
     def model(self, params=None):
         """The leg with its motors attached, for design variables `params`."""
         p = _merge("SwingLegDesign", self.defaults, params)
-        com = jnp.where(
-            jnp.isnan(p["com_offsets"]), p["com_ratios"] * p["lengths"], p["com_offsets"]
+        params = {} if params is None else params
+        both = [i for i in (1, 2, 3) if f"g{i}" in params and f"r{i}" in params]
+        if both:
+            raise ValueError(
+                f"SwingLegDesign: give the centre of mass of link {both[0]} as "
+                f"`g{both[0]}` or as `r{both[0]}`, not both."
+            )
+
+        def vec(prefix):
+            return jnp.stack([p[f"{prefix}{i}"] for i in (1, 2, 3)])
+
+        lengths = vec("l")
+        com = jnp.stack(
+            [p[f"g{i}"] if f"g{i}" in params else p[f"r{i}"] * p[f"l{i}"] for i in (1, 2, 3)]
         )
-        chain = PlanarChain(
-            p["lengths"], com, p["masses"], p["inertias"], joint_names=("hip", "knee", "ankle")
-        )
+        chain = PlanarChain(lengths, com, vec("m"), vec("I"), joint_names=("hip", "knee", "ankle"))
         motor = MotorModel(
-            torque_constant=p["torque_constant"],
-            gear_ratio=p["gear_ratio"],
-            resistance=p["resistance"],
+            torque_constant=vec("kt"),
+            gear_ratio=vec("N"),
+            resistance=vec("R"),
             efficiency=p["efficiency"],
-            rotor_inertia=p["rotor_inertia"],
+            rotor_inertia=vec("Jm"),
         )
         return with_motors(chain, motor)
 
@@ -138,9 +175,13 @@ class SwingLegDesign(eqx.Module):
         s, t = s.ravel(), t.ravel()
 
         def state(forward, k):
-            fwd = p["forward_offset"] + forward
             return swing_foot_state(
-                chain, p["hip_height"], p["clearance"][k], fwd, p["foot_angle"][k], check=False
+                chain,
+                p["hip_height"],
+                p[f"clearance{k}"],
+                p["forward_offset"] + forward,
+                p[f"foot_angle{k}"],
+                check=False,
             )
 
         qa = jax.vmap(lambda x: state(-x / 2, 0))(s)
@@ -191,6 +232,10 @@ class LIPMStepDesign(eqx.Module):
     @property
     def variables(self) -> tuple[str, ...]:
         return tuple(self.defaults)
+
+    def model(self, params=None) -> LIPM2D:
+        p = _merge("LIPMStepDesign", self.defaults, params)
+        return LIPM2D(mass=p["mass"], gravity=p["gravity"])
 
     def __call__(self, params=None):
         p = _merge("LIPMStepDesign", self.defaults, params)
