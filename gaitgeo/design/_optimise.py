@@ -140,7 +140,7 @@ class _Feasible(eqx.Module):
         """Per variable, the mean of `x` over the free members of its group (0 outside
         groups)."""
         member = (self.groups > 0) & free[None, :]
-        count = jnp.maximum(jnp.sum(member, axis=1), 1)
+        count = jnp.maximum(jnp.sum(member, axis=1).astype(x.dtype), 1.0)
         mean = jnp.sum(jnp.where(member, x[None, :], 0.0), axis=1) / count
         return jnp.sum(jnp.where(self.groups > 0, mean[:, None], 0.0), axis=0)
 
@@ -226,9 +226,9 @@ def _step(
     r = feas.restrict(grad, free)
     if quasi_newton:
         fresh = reset | jnp.any(free != prev_free)
-        opt_state = jtu.tree_map(
-            lambda a, b: jnp.where(fresh, a, b), _strong(optimiser.init(z)), opt_state
-        )
+        with jax.numpy_dtype_promotion("standard"):
+            blank = _strong(optimiser.init(z))
+        opt_state = jtu.tree_map(lambda a, b: jnp.where(fresh, a, b), blank, opt_state)
     extra = {}
     if isinstance(optimiser, optax.GradientTransformationExtraArgs):
 
@@ -236,7 +236,12 @@ def _step(
             return problem.value_and_grad(y + jax.lax.stop_gradient(feas.project(y) - y))[0]
 
         extra = {"value": value, "grad": r, "value_fn": value_fn}
-    updates, new_state = optax.with_extra_args_support(optimiser).update(r, opt_state, z, **extra)
+    # optax's L-BFGS mixes int32 and int64 indices: give it the standard promotion
+    # rules even when the caller runs with strict ones.
+    with jax.numpy_dtype_promotion("standard"):
+        updates, new_state = optax.with_extra_args_support(optimiser).update(
+            r, opt_state, z, **extra
+        )
     u = feas.restrict(updates, free)
     # Not a descent direction (indefinite curvature pairs): fall back to −r.
     u = jnp.where(jnp.vdot(grad, u) < 0, u, -r)
@@ -249,7 +254,7 @@ def _step(
 
     def body(c):
         k, _, _, _, _ = c
-        alpha = 0.5**k
+        alpha = 0.5 ** k.astype(z.dtype)
         trial = feas.project(z + alpha * u)
         v, g = problem.value_and_grad(trial)
         finite = jnp.isfinite(v) & jnp.all(jnp.isfinite(g))
@@ -378,7 +383,7 @@ def optimise(
     **Returns:** a [`DesignResult`][]. Each step is one call of one compiled program.
 
     **Raises:** `ValueError` if `params0` is outside the bounds (naming the variable),
-    a constraint cannot be met, or the objective is not finite at `params0`.
+    a constraint is malformed, or the objective is not finite at `params0`.
     """
     layout = _layout(params0)
     x0 = layout.ravel(jtu.tree_map(lambda a: jnp.asarray(a, float), params0))
@@ -405,14 +410,6 @@ def optimise(
     targets = np.array([float(np.sum(np.asarray(x0)[idx])) for idx in groups]) / np.array(
         [s[idx[0]] for idx in groups]
     )
-    for k, idx in enumerate(groups):
-        lo_sum, hi_sum = float(np.sum(np.asarray(lo)[idx])), float(np.sum(np.asarray(hi)[idx]))
-        total = float(np.sum(np.asarray(x0)[idx]))
-        if not lo_sum <= total <= hi_sum:
-            raise ValueError(
-                f"optimise: fixed_sum group {k} cannot keep its sum {total:g} within bounds "
-                f"summing to [{lo_sum:g}, {hi_sum:g}]."
-            )
     s = jnp.asarray(s)
     feasible = _Feasible(lo / s, hi / s, jnp.asarray(member), jnp.asarray(targets))
     z0 = x0 / s
@@ -428,7 +425,8 @@ def optimise(
     problem = _Problem(objective, layout, feasible, s, jnp.ones((), dtype))
     # Strong dtypes throughout: a weakly typed scalar here would make the next call
     # a different program (a second compilation of the whole objective).
-    opt_state = _strong(optimiser.init(z0))
+    with jax.numpy_dtype_promotion("standard"):
+        opt_state = _strong(optimiser.init(z0))
     quasi_newton = optimiser is _DEFAULT
     free = jnp.ones(z0.shape, bool)
     z, value, grad, _, ok, _, _, free = _step(
@@ -465,7 +463,7 @@ def optimise(
     start = 0
     fingerprint = np.asarray([layout.size, len(groups)] + list(np.asarray(x0)))
     if checkpoint is not None and resume and os.path.exists(checkpoint):
-        z, value, grad, opt_state, history, start = _load(checkpoint, fingerprint, opt_state)
+        z, value, grad, opt_state, free, history, start = _load(checkpoint, fingerprint, opt_state)
     elif callback is not None:
         callback(0, {key: v[0] for key, v in history.items()})
     message = "budget exhausted"
@@ -506,7 +504,7 @@ def optimise(
             for key, v in row.items():
                 history[key].append(v)
             if checkpoint is not None:
-                _save(checkpoint, fingerprint, z, value, grad, opt_state, history, k)
+                _save(checkpoint, fingerprint, z, value, grad, opt_state, free, history, k)
             if callback is not None:
                 callback(k, row)
             if bar is not None:
@@ -553,7 +551,7 @@ def _progress(progress, steps, start):
     return tqdm(total=steps, initial=start, desc="design", unit="step", leave=False)
 
 
-def _save(path, fingerprint, z, value, grad, opt_state, history, k):
+def _save(path, fingerprint, z, value, grad, opt_state, free, history, k):
     leaves = jtu.tree_leaves(opt_state)
     data = {
         "fingerprint": fingerprint,
@@ -561,6 +559,7 @@ def _save(path, fingerprint, z, value, grad, opt_state, history, k):
         "value": np.asarray(value),
         "grad": np.asarray(grad),
         "k": np.asarray(k),
+        "free": np.asarray(free),
         **{f"state_{i}": np.asarray(x) for i, x in enumerate(leaves)},
         **{f"history_{key}": np.asarray(v) for key, v in history.items()},
     }
@@ -592,6 +591,7 @@ def _load(path, fingerprint, opt_state_template):
             jnp.asarray(f["value"]),
             jnp.asarray(f["grad"]),
             state,
+            jnp.asarray(f["free"]),
             history,
             int(f["k"]),
         )

@@ -24,7 +24,7 @@ from .._effort import MEASURES
 from .._io import atomic_write, write_csv
 from .._trajectory import TIMINGS
 from ._objective import PLANNERS, gait_effort
-from ._optimise import DesignResult, optimise
+from ._optimise import DesignResult, _layout, _names, optimise
 from ._studies import SWING_LEG_UNITS, LIPMStepDesign, SwingLegDesign
 
 
@@ -351,11 +351,8 @@ def _describe_scenario(spec: DesignSpec, i: int) -> str:
 
 
 def _flat_names(params) -> list[str]:
-    names = []
-    for k, v in params.items():
-        v = np.asarray(v)
-        names += [k] if v.ndim == 0 else [f"{k}[{i}]" for i in range(v.size)]
-    return names
+    """Column names of the flat variables, in the optimiser's (pytree) order."""
+    return _names(params, _layout(params))
 
 
 def write_history(path: str, history: dict, names: list[str]) -> None:

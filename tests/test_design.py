@@ -1,0 +1,292 @@
+"""Design studies: objective gradients against finite differences, the optimiser on
+known optima (a convex toy with active bounds, two problems solved by hand), bounds
+and constraints at every iterate, the command line's specs, errors and resume."""
+
+import json
+import math
+import os
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import gaitgeo
+from gaitgeo import cli, design
+from gaitgeo._misc import TRACES
+from gaitgeo.design import _optimise
+from gaitgeo.design._spec import load_spec, read_history
+
+EXAMPLES = os.path.join(os.path.dirname(__file__), "..", "examples", "design")
+LIPM_SPEC = os.path.join(EXAMPLES, "lipm_step.toml")
+
+# -- gradients -----------------------------------------------------------------------
+
+_LEG_STUDY = design.SwingLegDesign(step_lengths=(0.1, 0.2), durations=(0.5,))
+
+
+def _leg_with_key_state_offsets(p):
+    """The swing-leg study, with the start key states shifted by a design variable."""
+    model, scen = _LEG_STUDY({k: v for k, v in p.items() if k != "dqa"})
+    return model, design.Scenarios(scen.qa + p["dqa"], scen.qb, scen.duration)
+
+
+def _fd(objective, params, key, i):
+    """Fourth-order central difference (Richardson) of one element of one variable."""
+    x = np.asarray(params[key], float)
+    flat = x.ravel()
+    h = 1e-4 * abs(flat[i]) if flat[i] != 0 else 1e-5
+
+    def at(dx):
+        y = flat.copy()
+        y[i] += dx
+        return float(objective({**params, key: jnp.asarray(y.reshape(x.shape))}))
+
+    return (8 * (at(h / 2) - at(-h / 2)) - (at(h) - at(-h))) / (6 * h)
+
+
+def test_objective_gradient_matches_finite_differences_for_every_class_of_variable():
+    # Masses, lengths, COM offsets, inertias, gear ratio, rotor inertia, the gait's
+    # key states (through the IK parameters and directly) and the duration, through
+    # rest-to-rest geodesics (shooting, tight) and a weighted mix of two measures.
+    objective = design.gait_effort(
+        _leg_with_key_state_offsets,
+        measure={"copper_loss": 1.0, "torque_sq": 0.01},
+        timing="rest-to-rest",
+        method=gaitgeo.Shooting(steps=16, tol=1e-11),
+    )
+    d = _LEG_STUDY.defaults
+    keys = ["l1", "g2", "m3", "N2", "Jm3", "hip_height", "clearance0", "foot_angle1"]
+    params = {k: d[k] for k in keys}
+    params["I1"] = jnp.asarray(0.01)
+    params["durations"] = d["durations"]
+    params["dqa"] = jnp.array([0.01, -0.02, 0.03])
+    value, grad = objective.value_and_grad(params)
+    assert bool(jnp.all(objective.evaluate(params).success))
+    assert float(objective(params)) == pytest.approx(float(value), rel=1e-14)
+    for key in params:
+        for i in range(np.asarray(params[key]).size):
+            g = float(np.ravel(np.asarray(grad[key]))[i])
+            fd = _fd(objective, params, key, i)
+            assert abs(g - fd) <= 1e-6 * abs(fd), (key, i, g, fd)
+
+
+def test_motors_add_reflected_inertia_to_the_metric():
+    leg = gaitgeo.models.swing_leg()
+    motor = gaitgeo.MotorModel(gear_ratio=jnp.array([50.0, 80.0, 120.0]), rotor_inertia=2e-5)
+    actuated = gaitgeo.models.with_motors(leg, motor)
+    q = jnp.array([-0.5, 1.03, -0.49])
+    want = leg.mass_matrix(q) + jnp.diag(jnp.array([50.0, 80.0, 120.0]) ** 2 * 2e-5)
+    np.testing.assert_allclose(actuated.mass_matrix(q), want, rtol=1e-14)
+    qd, qdd = jnp.array([0.3, -0.2, 0.1]), jnp.array([1.0, 2.0, -1.0])
+    extra = actuated.inverse_dynamics(q, qd, qdd) - leg.inverse_dynamics(q, qd, qdd)
+    np.testing.assert_allclose(extra, jnp.array([50.0, 80.0, 120.0]) ** 2 * 2e-5 * qdd, atol=1e-12)
+    with pytest.raises(ValueError, match="one value per joint"):
+        gaitgeo.models.with_motors(leg, gaitgeo.MotorModel(gear_ratio=jnp.ones(2)))
+
+
+# -- the optimiser ---------------------------------------------------------------------
+
+
+class _Quadratic(eqx.Module):
+    """Σ w_i (x_i − c_i)² + (y − 2)²: convex, with known constrained minimisers."""
+
+    c: jax.Array
+
+    def value_and_grad(self, p):
+        return _quadratic_vg(self, p)
+
+
+@eqx.filter_jit
+def _quadratic_vg(obj, p):
+    def f(p):
+        w = jnp.arange(1.0, 4.0)
+        return jnp.sum(w * (p["x"] - obj.c) ** 2) + (p["y"] - 2.0) ** 2
+
+    return jax.value_and_grad(f)(p)
+
+
+_START = {"x": jnp.array([0.5, 0.5, 0.5]), "y": jnp.array(1.0)}
+
+
+def test_convex_toy_with_active_bounds_reaches_its_kkt_point():
+    toy = _Quadratic(jnp.array([1.0, -2.0, 3.0]))
+    before = TRACES["design_step"]
+    res = design.optimise(
+        toy, _START, lower={"x": 0.0}, upper={"y": 1.5}, tol=1e-10, progress=False
+    )
+    assert res.converged and res.projected_gradient <= 1e-10
+    np.testing.assert_allclose(res.params["x"], [1.0, 0.0, 3.0], atol=1e-9)
+    assert float(res.params["y"]) == 1.5  # on its bound, exactly
+    assert res.value == pytest.approx(8.25, rel=1e-12)
+    x = res.history["x"]
+    assert np.all(x[:, :3] >= 0.0) and np.all(x[:, 3] <= 1.5)  # every iterate feasible
+    assert np.all(np.diff(res.history["value"]) <= 1e-12)  # monotone (line search)
+    assert TRACES["design_step"] - before <= 1  # one program for every step
+
+
+def test_fixed_sum_with_bounds_is_kept_at_every_iterate():
+    toy = _Quadratic(jnp.array([1.0, -2.0, 3.0]))
+    res = design.optimise(toy, _START, lower={"x": 0.0}, fixed_sum=["x"], tol=1e-10, progress=False)
+    assert res.converged
+    # KKT by hand: with Σx = 1.5, x ≥ 0, all of it goes to x3 (its marginal cost is lowest).
+    np.testing.assert_allclose(res.params["x"], [0.0, 0.0, 1.5], atol=1e-12)
+    x = res.history["x"][:, :3]
+    np.testing.assert_allclose(x.sum(axis=1), 1.5, rtol=1e-13)
+    assert np.all(x >= 0.0)
+
+
+def test_converged_is_false_when_the_budget_runs_out():
+    toy = _Quadratic(jnp.array([1.0, -2.0, 3.0]))
+    res = design.optimise(toy, _START, steps=2, tol=1e-12, progress=False)
+    assert not res.converged and res.iterations == 2
+    assert res.projected_gradient > 1e-12 and "budget" in res.message
+
+
+def test_bad_starts_and_constraints_are_refused_with_the_variable_named():
+    toy = _Quadratic(jnp.array([1.0, -2.0, 3.0]))
+    with pytest.raises(ValueError, match=r"x\[0\] = 0.5 is not in \[0.6, inf\]"):
+        design.optimise(toy, _START, lower={"x": 0.6}, progress=False)
+    with pytest.raises(ValueError, match="unknown design variable.*z"):
+        design.optimise(toy, _START, upper={"z": 1.0}, progress=False)
+    with pytest.raises(ValueError, match="has one element"):
+        design.optimise(toy, _START, fixed_sum=["y"], progress=False)
+    with pytest.raises(ValueError, match="overlap"):
+        design.optimise(toy, _START, fixed_sum=["x", ("x", "y")], progress=False)
+
+
+def _single_link_on_a_motor(p):
+    """A pendulum without gravity, geared to a motor: the design variable is the ratio."""
+    link = gaitgeo.models.PlanarChain([0.3], [0.15], [2.0], [0.01], gravity=0.0)
+    motor = gaitgeo.MotorModel(gear_ratio=p["N"], rotor_inertia=3e-5)
+    model = gaitgeo.models.with_motors(link, motor)
+    qa, qb = jnp.array([[0.0], [0.2]]), jnp.array([[1.0], [-0.5]])
+    return model, design.Scenarios(qa, qb, jnp.array([0.5, 0.8]))
+
+
+def test_gear_ratio_optimum_is_inertia_matching():
+    # By hand: the motor torque is (J_m N + J_L / N) q̈, so the copper loss ∝ that
+    # squared is least at N* = sqrt(J_L / J_m), for any motion (J_L = m g² + I).
+    objective = design.gait_effort(_single_link_on_a_motor, planner="cubic")
+    res = design.optimise(
+        objective, {"N": jnp.array(100.0)}, lower={"N": 1.0}, tol=1e-9, progress=False
+    )
+    want = math.sqrt((2.0 * 0.15**2 + 0.01) / 3e-5)
+    assert res.converged
+    assert float(res.params["N"]) == pytest.approx(want, rel=1e-6)
+
+
+# -- the shipped LIPM study, its optimum by hand, and the command line --------------------
+
+
+def _lipm_step_length_by_hand(z):
+    """argmin_s of s²/12 + (2z/s) atan(s/2z): the torque² per metre of the LIPM step
+    (straight line at height z, constant speed) divided by (m g)²/v."""
+
+    def slope(s):
+        u = s / (2 * z)
+        return s / 6 - (2 * z / s**2) * math.atan(u) + (1 / s) / (1 + u**2)
+
+    lo, hi = 0.3, 3.0
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if slope(mid) < 0 else (lo, mid)
+    return 0.5 * (lo + hi)
+
+
+def test_lipm_study_finds_the_optimum_derived_by_hand_with_its_active_bound():
+    spec = load_spec(LIPM_SPEC)
+    objective = spec.objective()
+    res = design.optimise(
+        objective, spec.params0, lower=spec.lower, upper=spec.upper, tol=spec.tol, progress=False
+    )
+    assert res.converged
+    z_min = spec.lower["com_height"]
+    assert float(res.params["com_height"]) == z_min  # the active bound: lower is better
+    s_star = _lipm_step_length_by_hand(z_min)
+    assert float(res.params["step_length"]) == pytest.approx(s_star, rel=1e-7)
+    # A constrained stationary point: finite-difference probes around it do not descend.
+    best = float(objective(res.params))
+    for key, h in (("step_length", 1e-3), ("com_height", 1e-3)):
+        for sign in (1, -1):
+            probe = {**res.params, key: res.params[key] + sign * h}
+            if key == "com_height" and sign < 0:
+                continue  # outside the bounds
+            assert float(objective(probe)) >= best
+
+
+def _design(tmp_path, spec, out, *extra):
+    return cli.main(["design", str(spec), "--out", str(out), "--no-progress", *extra])
+
+
+def test_design_cli_kill_and_resume_gives_the_uninterrupted_history(tmp_path, monkeypatch):
+    monkeypatch.setenv("GAITGEO_CACHE_DIR", "")
+    ref = tmp_path / "ref"
+    assert _design(tmp_path, LIPM_SPEC, ref) == 0
+    for name in ("history.csv", "best.json", "before_after.md", "before_after.csv"):
+        assert (ref / name).exists(), name
+    best = json.loads((ref / "best.json").read_text())
+    assert best["converged"]
+    table = (ref / "before_after.csv").read_text()
+    assert "copper_loss" in table and "objective (tight re-solve)" in table
+
+    # Killed right after the checkpoint of step 3 (what Ctrl-C or a kill leaves).
+    save, calls = _optimise._save, []
+
+    def killed(*args):
+        save(*args)
+        calls.append(1)
+        if len(calls) == 3:
+            raise KeyboardInterrupt
+
+    out = tmp_path / "run"
+    monkeypatch.setattr(_optimise, "_save", killed)
+    assert _design(tmp_path, LIPM_SPEC, out) == 130
+    monkeypatch.setattr(_optimise, "_save", save)
+    # The kill came after step 3's checkpoint and before its history row was written:
+    # history.csv has the start and steps 1-2; the checkpoint has step 3 too.
+    assert len(read_history(out / "history.csv")["objective"]) == 3
+    assert not (out / "best.json").exists()
+    assert _design(tmp_path, LIPM_SPEC, out) == 2  # not without --resume
+    assert _design(tmp_path, LIPM_SPEC, out, "--resume") == 0
+    a, b = read_history(ref / "history.csv"), read_history(out / "history.csv")
+    assert a.keys() == b.keys()
+    for key in a:
+        np.testing.assert_array_equal(a[key], b[key], err_msg=key)
+
+
+_GOOD = """
+[study]
+name = "swing-leg"
+step_lengths = [0.1, 0.2]
+durations = [0.5]
+[variables]
+m1 = { lower = 1.0 }
+m2 = { lower = 1.0 }
+[constraints]
+fixed_sum = [["m1", "m2"]]
+[objective]
+measure = "copper_loss"
+"""
+
+
+@pytest.mark.parametrize(
+    "edit, expect",
+    [
+        (("[objective]", "[objective]\ncolour = 1"), "unknown key 'colour'"),
+        (("m2 = { lower = 1.0 }", "m9 = { lower = 1.0 }"), "variables.m9: unknown design variable"),
+        (('measure = "copper_loss"', 'measure = "comfort"'), "unknown effort measure 'comfort'"),
+        (("m1 = { lower = 1.0 }", "m1 = { lower = 5.0 }"), "variables.m1: the start"),
+        (("durations = [0.5]", "durations = [0.5]\nhip_height = 0.7"), "out of reach"),
+        (('name = "swing-leg"', 'name = "hexapod"'), "study.name"),
+        (('fixed_sum = [["m1", "m2"]]', 'fixed_sum = [["m1", "l2"]]'), "'l2' is not one of"),
+    ],
+)
+def test_bad_specs_exit_2_naming_the_key_and_write_nothing(tmp_path, capsys, edit, expect):
+    spec = tmp_path / "spec.toml"
+    spec.write_text(_GOOD.replace(*edit))
+    out = tmp_path / "out"
+    assert _design(tmp_path, spec, out) == 2
+    assert expect in capsys.readouterr().err
+    assert not out.exists()
