@@ -8,7 +8,8 @@ from ._cli_common import UsageError
 
 HELP = """\
 Run a gradient-based design study: optimise robot and gait parameters through the
-geodesic solves, from a TOML spec (see examples/design/*.toml).
+geodesic solves, from a TOML spec, or a shipped study by name: swing_leg, lipm_step
+(gaitgeo/design/specs/).
 
 DIR receives history.csv (one row per iteration, rewritten after every step, with a
 checkpoint beside it), and when the optimiser stops: best.json (the parameters),
@@ -21,8 +22,8 @@ and writes nothing.
 
 EPILOG = """\
 examples:
-  gaitgeo design examples/design/swing_leg.toml --out design-leg
-  gaitgeo design examples/design/swing_leg.toml --out design-leg --resume
+  gaitgeo design swing_leg --out design-leg
+  gaitgeo design my_study.toml --out design-mine --resume
 """
 
 _FINISHED = ("best.json", "before_after.md", "before_after.csv", "convergence.png")
@@ -36,7 +37,9 @@ def add_parser(sub):
         epilog=EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("spec", metavar="SPEC.toml", help="the design spec")
+    p.add_argument(
+        "spec", metavar="SPEC.toml", help="the design spec, or swing_leg / lipm_step (shipped)"
+    )
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument("--resume", action="store_true", help="continue an interrupted run in --out")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")

@@ -12,7 +12,7 @@ examples:
   gaitgeo paper --out paper-out --duration 0.5
   gaitgeo plan swing-leg --start -0.50,1.03,-0.49 --end -0.80,1.24,-0.41 --out geo.csv
   gaitgeo sweep pairs.csv --model swing-leg --out results.npz --param m3=3.5
-  gaitgeo design examples/design/swing_leg.toml --out design-leg
+  gaitgeo design swing_leg --out design-leg
 """
 
 

@@ -4,7 +4,6 @@ and constraints at every iterate, the command line's specs, errors and resume.""
 
 import json
 import math
-import os
 
 import equinox as eqx
 import jax
@@ -18,8 +17,7 @@ from gaitgeo._misc import TRACES
 from gaitgeo.design import _optimise
 from gaitgeo.design._spec import load_spec, read_history
 
-EXAMPLES = os.path.join(os.path.dirname(__file__), "..", "examples", "design")
-LIPM_SPEC = os.path.join(EXAMPLES, "lipm_step.toml")
+LIPM_SPEC = design.example_specs()["lipm_step"]
 
 # -- gradients -----------------------------------------------------------------------
 

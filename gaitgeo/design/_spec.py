@@ -2,23 +2,24 @@
 
 A spec names a study (`[study]`: the model and its scenarios), the design variables
 with bounds (`[variables]`), constraints (`[constraints]`), the objective
-(`[objective]`) and the optimiser (`[optimiser]`); see `examples/design/*.toml` and
-the README. Every key is checked: an unknown key, variable, measure or method, a
-bound that excludes the start, or an infeasible starting key state raises
-[`SpecError`][] naming the key and the reason, before anything is written.
+(`[objective]`) and the optimiser (`[optimiser]`); see the shipped specs
+(`gaitgeo/design/specs/*.toml`, [`example_specs`][]) and the README. Every key is
+checked: an unknown key, variable, measure or method, a bound that excludes the start,
+or an infeasible starting key state raises [`SpecError`][] naming the key and the
+reason, before anything is written.
 """
 
 import csv
 import json
 import math
 import os
+import tomllib
 from dataclasses import dataclass, field
 from typing import Any
 
 import jax.numpy as jnp
 import numpy as np
 import optax
-import tomllib
 
 from .._effort import MEASURES
 from .._io import atomic_write, write_csv
@@ -131,8 +132,26 @@ def _number(where: str, x) -> float:
     return float(x)
 
 
+SPECS_DIR = os.path.join(os.path.dirname(__file__), "specs")
+
+
+def example_specs() -> dict[str, str]:
+    """The design specs that ship with gaitgeo: `{name: path}` (`swing_leg`, `lipm_step`)."""
+    return {
+        os.path.splitext(f)[0]: os.path.join(SPECS_DIR, f)
+        for f in sorted(os.listdir(SPECS_DIR))
+        if f.endswith(".toml")
+    }
+
+
 def load_spec(path: str | os.PathLike) -> DesignSpec:
-    """Read and validate a TOML design spec; [`SpecError`][] on anything wrong."""
+    """Read and validate a TOML design spec; [`SpecError`][] on anything wrong.
+
+    `path` is a file, or the name of a shipped spec (see [`example_specs`][]).
+    """
+    shipped = example_specs()
+    if not os.path.exists(path) and str(path) in shipped:
+        path = shipped[str(path)]
     try:
         with open(path, "rb") as f:
             raw = tomllib.load(f)
@@ -419,17 +438,19 @@ def run_spec(spec: DesignSpec, out: str, *, resume: bool = False, progress: bool
         callback=on_step,
     )
     write_history(history_csv, result.history, names)
-    table = before_after(spec, spec.params0, result.params)
+    table = before_after(
+        spec, spec.params0, result.params, values=(result.history["value"][0], result.value)
+    )
     _write_report(out, spec, result, table, names)
     return result, table
 
 
-def before_after(spec: DesignSpec, params0, params) -> list[dict]:
+def before_after(spec: DesignSpec, params0, params, values=None) -> list[dict]:
     """Every effort measure (mean over the scenarios, as the objective) for two designs,
     re-solved with an independent tight-tolerance solver and 401 samples, beside the
-    objective as the study computed it."""
+    objective as the study computed it (`values`: those two numbers if known, e.g.
+    from the optimiser's history; computed otherwise)."""
     tight = spec.objective(tight=True)
-    study_obj = spec.objective()
     rows = []
     ev0, ev1 = tight.evaluate(params0), tight.evaluate(params)
     for name, (unit, desc) in MEASURES.items():
@@ -455,7 +476,10 @@ def before_after(spec: DesignSpec, params0, params) -> list[dict]:
             "description": "the study's objective, re-solved at tight tolerance",
         }
     )
-    v0, v1 = float(study_obj(params0)), float(study_obj(params))
+    if values is None:
+        study_obj = spec.objective()
+        values = (study_obj(params0), study_obj(params))
+    v0, v1 = float(values[0]), float(values[1])
     rows.append(
         {
             "measure": "objective (as optimised)",
