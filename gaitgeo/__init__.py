@@ -1,5 +1,6 @@
 """gaitgeo: smooth, energy-saving robot gaits as geodesics of the kinetic-energy metric."""
 
+from . import design as design
 from . import gait as gait
 from . import models as models
 from ._dynamics import coriolis_torques as coriolis_torques

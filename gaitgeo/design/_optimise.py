@@ -87,7 +87,7 @@ class _Feasible(eqx.Module):
     targets: jax.Array  # (n_groups,)
 
     def project(self, y: jax.Array) -> jax.Array:
-        box = jnp.clip(y, self.lower, self.upper)
+        box = optax.projections.projection_box(y, self.lower, self.upper)
         if self.groups.shape[0] == 0:
             return box
         member = self.groups
