@@ -18,3 +18,9 @@ from .chain import swing_foot_state as swing_foot_state
 from .chain import swing_leg as swing_leg
 from .lipm import LIPM2D as LIPM2D
 from .lipm import lipm2d as lipm2d
+from .urdf import ROBOT_PRESETS as ROBOT_PRESETS
+from .urdf import URDFError as URDFError
+from .urdf import URDFModel as URDFModel
+from .urdf import example_robots_dir as example_robots_dir
+from .urdf import from_urdf as from_urdf
+from .urdf import robot_preset as robot_preset
