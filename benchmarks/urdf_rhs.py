@@ -1,0 +1,122 @@
+"""URDF robots (issue 11, in progress): the geodesic right-hand side and shooting
+throughput for the paper's 3-link leg, a 6-joint humanoid leg (Unitree G1, left) and a
+12-joint lower body (G1, both legs), beside Pinocchio's own per-state evaluation.
+
+- JAX: `gaitgeo.geodesic_acceleration(model.metric, q, v)` jitted and vmapped over 4096
+  random states, ns per state (best of 5).
+- Pinocchio: what a user of Pinocchio alone would write, a NumPy loop over states of
+  `crba` + `rnea(q, v, 0)` (gravity off) + `numpy.linalg.solve`, ns per state.
+- Shooting: `gaitgeo.solve_batch(model, qa, qb, Shooting())` on every CPU device,
+  boundary states 0.15 rad around the middle of the joint ranges, BVP/s (second call).
+
+Results: `benchmarks/results/urdf_rhs.json`.
+"""
+
+import argparse
+import json
+import os
+import time
+from pathlib import Path
+
+import jax
+
+jax.config.update("jax_enable_x64", True)
+jax.config.update("jax_num_cpu_devices", os.cpu_count() or 1)
+
+import jax.numpy as jnp  # noqa: E402
+import numpy as np  # noqa: E402
+
+import gaitgeo  # noqa: E402
+
+RESULTS = Path(__file__).parent / "results" / "urdf_rhs.json"
+
+
+def models():
+    return {
+        "paper 3-link leg (PlanarChain)": (gaitgeo.models.swing_leg(), None),
+        "G1 left leg (6 joints)": (gaitgeo.models.robot_preset("g1-left-leg"), "g1-left-leg"),
+        "G1 legs (12 joints)": (gaitgeo.models.robot_preset("g1-legs"), "g1-legs"),
+    }
+
+
+def states(model, k, seed=0):
+    rng = np.random.default_rng(seed)
+    n = model.n_joints
+    lo = np.maximum(np.asarray(getattr(model, "lower", -np.ones(n))), -1.0)
+    hi = np.minimum(np.asarray(getattr(model, "upper", np.ones(n))), 1.0)
+    mid = 0.5 * (lo + hi)
+    return np.clip(mid + 0.15 * rng.normal(size=(k, n)), lo, hi), rng.normal(size=(k, n))
+
+
+def jax_rhs(model, q, v):
+    f = jax.jit(jax.vmap(lambda q, v: gaitgeo.geodesic_acceleration(model.metric, q, v)))
+    jax.block_until_ready(f(q, v))
+    best = np.inf
+    for _ in range(5):
+        t = time.perf_counter()
+        jax.block_until_ready(f(q, v))
+        best = min(best, time.perf_counter() - t)
+    return best / q.shape[0] * 1e9
+
+
+def pinocchio_rhs(preset, q, v, rows=512):
+    import pinocchio as pin
+
+    path, joints = gaitgeo.models.ROBOT_PRESETS[preset]
+    full = pin.buildModelFromUrdf(os.path.join(gaitgeo.models.example_robots_dir(), path))
+    lock = [j for j in range(1, full.njoints) if full.names[j] not in joints]
+    red = pin.buildReducedModel(full, lock, pin.neutral(full))
+    red.gravity.linear = np.zeros(3)
+    data = red.createData()
+    idx = [red.joints[red.getJointId(j)].idx_q for j in joints]
+    zero = np.zeros(red.nv)
+    qp, vp = np.tile(pin.neutral(red), (rows, 1)), np.zeros((rows, red.nv))
+    qp[:, idx], vp[:, idx] = q[:rows], v[:rows]
+    t = time.perf_counter()
+    for i in range(rows):
+        M = pin.crba(red, data, qp[i])
+        M = np.triu(M) + np.triu(M, 1).T
+        np.linalg.solve(M, -pin.rnea(red, data, qp[i], vp[i], zero))
+    return (time.perf_counter() - t) / rows * 1e9
+
+
+def shooting(model, batch):
+    qa, _ = states(model, batch, seed=1)
+    qb, _ = states(model, batch, seed=2)
+    qa, qb = jnp.asarray(qa), jnp.asarray(qb)
+    t = time.perf_counter()
+    geo = gaitgeo.solve_batch(model, qa, qb, gaitgeo.Shooting())
+    jax.block_until_ready(geo)
+    first = time.perf_counter() - t
+    t = time.perf_counter()
+    geo = gaitgeo.solve_batch(model, qa, qb, gaitgeo.Shooting())
+    jax.block_until_ready(geo)
+    steady = time.perf_counter() - t
+    return {
+        "batch": batch,
+        "first_s": first,
+        "bvp_per_s": batch / steady,
+        "solved": int(np.sum(np.asarray(geo.success))),
+    }
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--states", type=int, default=4096)
+    ap.add_argument("--batch", type=int, default=512)
+    args = ap.parse_args()
+    out = {"machine": f"{os.cpu_count()} CPU cores, no GPU", "devices": len(jax.devices())}
+    for name, (model, preset) in models().items():
+        q, v = states(model, args.states)
+        row = {"jax_rhs_ns_per_state": jax_rhs(model, jnp.asarray(q), jnp.asarray(v))}
+        if preset is not None:
+            row["pinocchio_rhs_ns_per_state"] = pinocchio_rhs(preset, q, v)
+        row["shooting"] = shooting(model, args.batch)
+        out[name] = row
+        print(name, json.dumps(row), flush=True)
+    RESULTS.write_text(json.dumps(out, indent=2) + "\n")
+    print(f"wrote {RESULTS}")
+
+
+if __name__ == "__main__":
+    main()
