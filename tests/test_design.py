@@ -63,11 +63,14 @@ def test_objective_gradient_matches_finite_differences_for_every_class_of_variab
     value, grad = objective.value_and_grad(params)
     assert bool(jnp.all(objective.evaluate(params).success))
     assert float(objective(params)) == pytest.approx(float(value), rel=1e-14)
+    traces = dict(TRACES)
     for key in params:
         for i in range(np.asarray(params[key]).size):
             g = float(np.ravel(np.asarray(grad[key]))[i])
             fd = _fd(objective, params, key, i)
             assert abs(g - fd) <= 1e-6 * abs(fd), (key, i, g, fd)
+    # Dozens of evaluations at new parameter values reused the one compiled program.
+    assert TRACES["design_value"] == traces["design_value"]
 
 
 def test_motors_add_reflected_inertia_to_the_metric():
@@ -214,14 +217,14 @@ def test_lipm_study_finds_the_optimum_derived_by_hand_with_its_active_bound():
             assert float(objective(probe)) >= best
 
 
-def _design(tmp_path, spec, out, *extra):
+def _design(spec, out, *extra):
     return cli.main(["design", str(spec), "--out", str(out), "--no-progress", *extra])
 
 
 def test_design_cli_kill_and_resume_gives_the_uninterrupted_history(tmp_path, monkeypatch):
     monkeypatch.setenv("GAITGEO_CACHE_DIR", "")
     ref = tmp_path / "ref"
-    assert _design(tmp_path, LIPM_SPEC, ref) == 0
+    assert _design(LIPM_SPEC, ref) == 0
     for name in ("history.csv", "best.json", "before_after.md", "before_after.csv"):
         assert (ref / name).exists(), name
     best = json.loads((ref / "best.json").read_text())
@@ -240,14 +243,14 @@ def test_design_cli_kill_and_resume_gives_the_uninterrupted_history(tmp_path, mo
 
     out = tmp_path / "run"
     monkeypatch.setattr(_optimise, "_save", killed)
-    assert _design(tmp_path, LIPM_SPEC, out) == 130
+    assert _design(LIPM_SPEC, out) == 130
     monkeypatch.setattr(_optimise, "_save", save)
     # The kill came after step 3's checkpoint and before its history row was written:
     # history.csv has the start and steps 1-2; the checkpoint has step 3 too.
     assert len(read_history(out / "history.csv")["objective"]) == 3
     assert not (out / "best.json").exists()
-    assert _design(tmp_path, LIPM_SPEC, out) == 2  # not without --resume
-    assert _design(tmp_path, LIPM_SPEC, out, "--resume") == 0
+    assert _design(LIPM_SPEC, out) == 2  # not without --resume
+    assert _design(LIPM_SPEC, out, "--resume") == 0
     a, b = read_history(ref / "history.csv"), read_history(out / "history.csv")
     assert a.keys() == b.keys()
     for key in a:
@@ -285,6 +288,6 @@ def test_bad_specs_exit_2_naming_the_key_and_write_nothing(tmp_path, capsys, edi
     spec = tmp_path / "spec.toml"
     spec.write_text(_GOOD.replace(*edit))
     out = tmp_path / "out"
-    assert _design(tmp_path, spec, out) == 2
+    assert _design(spec, out) == 2
     assert expect in capsys.readouterr().err
     assert not out.exists()

@@ -90,21 +90,21 @@ class _Feasible(eqx.Module):
         box = optax.projections.projection_box(y, self.lower, self.upper)
         if self.groups.shape[0] == 0:
             return box
-        member = self.groups
+        member = self.groups  # 0/1
         in_group = jnp.any(member > 0, axis=0)
-        big = jnp.where(member > 0, 1.0, 0.0)
 
         def clipped(lam):
-            shifted = y[None, :] - lam[:, None]
-            return jnp.clip(shifted, self.lower, self.upper)
+            return jnp.clip(y[None, :] - lam[:, None], self.lower, self.upper)
 
         def group_sum(lam):
-            return jnp.sum(big * clipped(lam), axis=1)
+            return jnp.sum(member * clipped(lam), axis=1)
 
-        span = jnp.max(jnp.abs(y)) + jnp.max(
-            jnp.where(jnp.isfinite(self.upper), jnp.abs(self.upper), 0.0)
-        )
-        span = span + jnp.max(jnp.where(jnp.isfinite(self.lower), jnp.abs(self.lower), 0.0)) + 1.0
+        def largest_finite(x):
+            return jnp.max(jnp.where(jnp.isfinite(x), jnp.abs(x), 0.0))
+
+        # A bracket of the multiplier: every element clipped to its upper (lam = lo)
+        # or its lower bound (lam = hi).
+        span = jnp.max(jnp.abs(y)) + largest_finite(self.upper) + largest_finite(self.lower) + 1.0
         lo = jnp.full(self.targets.shape, -2 * span)  # sum(lam = lo) >= target
         hi = jnp.full(self.targets.shape, 2 * span)  # sum(lam = hi) <= target
 
@@ -116,7 +116,7 @@ class _Feasible(eqx.Module):
 
         lo, hi = jax.lax.fori_loop(0, _BISECTIONS, body, (lo, hi))
         lam = 0.5 * (lo + hi)
-        grouped = jnp.sum(big * clipped(lam), axis=0)
+        grouped = jnp.sum(member * clipped(lam), axis=0)
         return jnp.where(in_group, grouped, box)
 
     def free(self, z: jax.Array, g: jax.Array) -> jax.Array:
@@ -429,7 +429,7 @@ def optimise(
         opt_state = _strong(optimiser.init(z0))
     quasi_newton = optimiser is _DEFAULT
     free = jnp.ones(z0.shape, bool)
-    z, value, grad, _, ok, _, _, free = _step(
+    z, value, grad, _, _, _, _, free = _step(
         problem,
         optimiser,
         line_search,
