@@ -146,3 +146,10 @@ TRACES: collections.Counter = collections.Counter()
 def count_trace(name: str) -> None:
     """Record one trace of the compiled entry point `name` (runs at trace time only)."""
     TRACES[name] += 1
+
+
+def strong_types(tree):
+    """The same arrays without weak types. A weakly typed leaf (from a Python number)
+    and a strongly typed one are two signatures of a compiled program, so entry points
+    that take user values normalise them here (one compilation, not two)."""
+    return jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype=jnp.asarray(x).dtype), tree)

@@ -57,7 +57,7 @@ def test_objective_gradient_matches_finite_differences_for_every_class_of_variab
     d = _LEG_STUDY.defaults
     keys = ["l1", "g2", "m3", "N2", "Jm3", "hip_height", "clearance0", "foot_angle1"]
     params = {k: d[k] for k in keys}
-    params["I1"] = jnp.asarray(0.01)
+    params["I1"] = jnp.asarray(0.01)  # weakly typed: the FD inputs below are not
     params["durations"] = d["durations"]
     params["dqa"] = jnp.array([0.01, -0.02, 0.03])
     value, grad = objective.value_and_grad(params)

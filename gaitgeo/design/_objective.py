@@ -10,7 +10,7 @@ import jax.numpy as jnp
 from .._base import AbstractGeodesicSolver
 from .._custom_types import Array
 from .._effort import MEASURES, _effort
-from .._misc import count_trace
+from .._misc import count_trace, strong_types
 from .._motor import ActuatedModel, MotorModel
 from .._solve import _solve_geodesic
 from .._trajectory import TIMINGS, CubicSpline, GeodesicTrajectory, MinimumJerk
@@ -116,11 +116,11 @@ class GaitEffort(eqx.Module):
 
     def __call__(self, params) -> Array:
         """The objective's value at `params`."""
-        return _value(self, params)
+        return _value(self, strong_types(params))
 
     def value_and_grad(self, params):
         """`(value, ∂value/∂params)`; the gradient has the structure of `params`."""
-        return _value_and_grad(self, params)
+        return _value_and_grad(self, strong_types(params))
 
     def _value_and_grad_traced(self, params):
         """`value_and_grad` to be traced inside another compiled program (an
@@ -129,7 +129,7 @@ class GaitEffort(eqx.Module):
 
     def evaluate(self, params) -> Evaluation:
         """Every measure of every scenario, feasibility and success, and the value."""
-        return _evaluate(self, params)
+        return _evaluate(self, strong_types(params))
 
     def _measures(self, params):
         model, scen = self.build(params)

@@ -29,7 +29,7 @@ import numpy as np
 import optax
 
 from .._io import atomic_savez
-from .._misc import count_trace
+from .._misc import count_trace, strong_types
 from ._objective import COMPILER_OPTIONS
 
 _BISECTIONS = 80  # halves a bracket of width ~1e3 to below float64 resolution
@@ -227,7 +227,7 @@ def _step(
     if quasi_newton:
         fresh = reset | jnp.any(free != prev_free)
         with jax.numpy_dtype_promotion("standard"):
-            blank = _strong(optimiser.init(z))
+            blank = strong_types(optimiser.init(z))
         opt_state = jtu.tree_map(lambda a, b: jnp.where(fresh, a, b), blank, opt_state)
     extra = {}
     if isinstance(optimiser, optax.GradientTransformationExtraArgs):
@@ -426,7 +426,7 @@ def optimise(
     # Strong dtypes throughout: a weakly typed scalar here would make the next call
     # a different program (a second compilation of the whole objective).
     with jax.numpy_dtype_promotion("standard"):
-        opt_state = _strong(optimiser.init(z0))
+        opt_state = strong_types(optimiser.init(z0))
     quasi_newton = optimiser is _DEFAULT
     free = jnp.ones(z0.shape, bool)
     z, value, grad, _, _, _, _, free = _step(
@@ -528,11 +528,6 @@ def optimise(
 
 
 _DEFAULT = None
-
-
-def _strong(tree):
-    """The same arrays without weak types (so that a program sees one signature)."""
-    return jtu.tree_map(lambda x: jnp.asarray(x, dtype=jnp.asarray(x).dtype), tree)
 
 
 def _default_optimiser():
