@@ -1,4 +1,4 @@
-"""URDF robots (issue 11, in progress): the geodesic right-hand side and shooting
+"""URDF robots (issue 11): the geodesic right-hand side and shooting
 throughput for the paper's 3-link leg, a 6-joint humanoid leg (Unitree G1, left) and a
 12-joint lower body (G1, both legs), beside Pinocchio's own per-state evaluation.
 
@@ -7,7 +7,9 @@ throughput for the paper's 3-link leg, a 6-joint humanoid leg (Unitree G1, left)
 - Pinocchio: what a user of Pinocchio alone would write, a NumPy loop over states of
   `crba` + `rnea(q, v, 0)` (gravity off) + `numpy.linalg.solve`, ns per state.
 - Shooting: `gaitgeo.solve_batch(model, qa, qb, Shooting())` on every CPU device,
-  boundary states 0.15 rad around the middle of the joint ranges, BVP/s (second call).
+  boundary states 0.15 rad around the middle of the joint ranges (see `states`),
+  BVP/s (second call), with the count of each result code; `--default-method` adds
+  the default method (energy warm start, then shooting) on the same rows.
 
 Results: `benchmarks/results/urdf_rhs.json`.
 """
@@ -40,16 +42,24 @@ def models():
 
 
 def states(model, k, seed=0):
+    """Configurations 0.15 rad (standard deviation) around the middle of each joint's
+    range, kept 0.05 rad inside the limits; for the paper's leg (no limits), around
+    its swing state 0. Velocities standard normal."""
     rng = np.random.default_rng(seed)
     n = model.n_joints
-    lo = np.maximum(np.asarray(getattr(model, "lower", -np.ones(n))), -1.0)
-    hi = np.minimum(np.asarray(getattr(model, "upper", np.ones(n))), 1.0)
-    mid = 0.5 * (lo + hi)
+    limits = model.position_limits
+    if limits is None:
+        mid = np.asarray(gaitgeo.models.SWING_LEG_STATE_0)
+        lo, hi = mid - 1.0, mid + 1.0
+    else:
+        lo = np.maximum(np.asarray(limits[0]), -2.0) + 0.05
+        hi = np.minimum(np.asarray(limits[1]), 2.0) - 0.05
+        mid = 0.5 * (lo + hi)
     return np.clip(mid + 0.15 * rng.normal(size=(k, n)), lo, hi), rng.normal(size=(k, n))
 
 
-def jax_rhs(model, q, v):
-    f = jax.jit(jax.vmap(lambda q, v: gaitgeo.geodesic_acceleration(model.metric, q, v)))
+def jax_rhs(metric, q, v):
+    f = jax.jit(jax.vmap(lambda q, v: gaitgeo.geodesic_acceleration(metric, q, v)))
     jax.block_until_ready(f(q, v))
     best = np.inf
     for _ in range(5):
@@ -62,7 +72,7 @@ def jax_rhs(model, q, v):
 def pinocchio_rhs(preset, q, v, rows=512):
     import pinocchio as pin
 
-    path, joints = gaitgeo.models.ROBOT_PRESETS[preset]
+    path, joints, _ = gaitgeo.models.ROBOT_PRESETS[preset]
     full = pin.buildModelFromUrdf(os.path.join(gaitgeo.models.example_robots_dir(), path))
     lock = [j for j in range(1, full.njoints) if full.names[j] not in joints]
     red = pin.buildReducedModel(full, lock, pin.neutral(full))
@@ -80,41 +90,62 @@ def pinocchio_rhs(preset, q, v, rows=512):
     return (time.perf_counter() - t) / rows * 1e9
 
 
-def shooting(model, batch):
+def shooting(model, batch, method):
     qa, _ = states(model, batch, seed=1)
     qb, _ = states(model, batch, seed=2)
     qa, qb = jnp.asarray(qa), jnp.asarray(qb)
     t = time.perf_counter()
-    geo = gaitgeo.solve_batch(model, qa, qb, gaitgeo.Shooting())
+    geo = gaitgeo.solve_batch(model, qa, qb, method)
     jax.block_until_ready(geo)
     first = time.perf_counter() - t
     t = time.perf_counter()
-    geo = gaitgeo.solve_batch(model, qa, qb, gaitgeo.Shooting())
+    geo = gaitgeo.solve_batch(model, qa, qb, method)
     jax.block_until_ready(geo)
     steady = time.perf_counter() - t
+    codes, counts = np.unique(np.asarray(geo.result._value), return_counts=True)
     return {
         "batch": batch,
         "first_s": first,
         "bvp_per_s": batch / steady,
         "solved": int(np.sum(np.asarray(geo.success))),
+        "results": {gaitgeo._sweep.RESULT_NAMES[int(c)]: int(k) for c, k in zip(codes, counts)},
     }
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--states", type=int, default=4096)
-    ap.add_argument("--batch", type=int, default=512)
+    ap.add_argument("--batch", type=int, default=4096)
+    ap.add_argument("--only", nargs="*", help="model names to run (default: all)")
+    ap.add_argument(
+        "--default-method",
+        action="store_true",
+        help="also time the default method (energy warm start + shooting) at the same batch",
+    )
     args = ap.parse_args()
-    out = {"machine": f"{os.cpu_count()} CPU cores, no GPU", "devices": len(jax.devices())}
+    # Rows of earlier runs (of other --only selections) are kept; this run's replace theirs.
+    out = json.loads(RESULTS.read_text()) if args.only and RESULTS.exists() else {}
+    out.update(
+        machine=f"{os.cpu_count()} CPU cores, {jax.devices()[0].platform}",
+        devices=len(jax.devices()),
+    )
     for name, (model, preset) in models().items():
+        if args.only and not any(o in name for o in args.only):
+            continue
         q, v = states(model, args.states)
-        row = {"jax_rhs_ns_per_state": jax_rhs(model, jnp.asarray(q), jnp.asarray(v))}
+        row = {"jax_rhs_ns_per_state": jax_rhs(model.metric, jnp.asarray(q), jnp.asarray(v))}
         if preset is not None:
+            # The same metric without the tree's Newton–Euler C(q, v)v: autodiff of M.
+            plain = gaitgeo.Metric(gaitgeo.models.urdf._urdf_metric, model)
+            row["jax_autodiff_rhs_ns_per_state"] = jax_rhs(plain, jnp.asarray(q), jnp.asarray(v))
             row["pinocchio_rhs_ns_per_state"] = pinocchio_rhs(preset, q, v)
-        row["shooting"] = shooting(model, args.batch)
+        row["shooting"] = shooting(model, args.batch, gaitgeo.Shooting())
+        print(name, "shooting", json.dumps(row["shooting"]), flush=True)
+        if args.default_method:
+            row["default"] = shooting(model, args.batch, gaitgeo.WarmStartShooting())
         out[name] = row
         print(name, json.dumps(row), flush=True)
-    RESULTS.write_text(json.dumps(out, indent=2) + "\n")
+        RESULTS.write_text(json.dumps(out, indent=2) + "\n")  # after every row
     print(f"wrote {RESULTS}")
 
 

@@ -11,6 +11,7 @@ from ._geometry import geodesic_acceleration as geodesic_acceleration
 from ._ivp import exp_map as exp_map
 from ._metric import Metric as Metric
 from ._metric import as_metric as as_metric
+from ._model import AbstractRobotModel as AbstractRobotModel
 from ._solution import RESULTS as RESULTS
 from ._solution import Geodesic as Geodesic
 

@@ -8,8 +8,9 @@ import jax
 import jax.numpy as jnp
 
 from ._custom_types import Array, Config, Scalar, Velocity
-from ._metric import as_metric
+from ._metric import Metric, as_metric
 from ._misc import count_trace
+from ._model import AbstractRobotModel
 
 
 def euler_lagrange(
@@ -26,6 +27,21 @@ def euler_lagrange(
     return dp - jax.grad(lagrangian, argnums=0)(q, qd)
 
 
+def lagrangian_inverse_dynamics(
+    metric: Metric, potential, q: Config, qd: Velocity, qdd: Velocity, gravity: bool
+) -> Array:
+    """`τ` by [`euler_lagrange`][] of `L = ½ q̇ᵀ M q̇ − V` (`V` left out when `potential`
+    is `None` or `gravity` is false)."""
+
+    def lagrangian(q, qd):
+        ell = metric.kinetic_energy(q, qd)
+        if gravity and potential is not None:
+            ell = ell - potential(q)
+        return ell
+
+    return euler_lagrange(lagrangian, q, qd, qdd)
+
+
 def inverse_dynamics(
     model: Any, q: Config, qd: Velocity, qdd: Velocity, *, gravity: bool = True
 ) -> Array:
@@ -33,11 +49,12 @@ def inverse_dynamics(
 
     **Arguments:**
 
-    - `model`: a robot model (its `.metric` gives `M`; with `gravity=True` its
-        `potential_energy(q)` gives `G = ∂V/∂q`) or a bare [`gaitgeo.Metric`][].
+    - `model`: a robot model ([`gaitgeo.AbstractRobotModel`][]: its own
+        `inverse_dynamics`, by default autodiff of its Lagrangian) or a bare
+        [`gaitgeo.Metric`][] (no gravity).
     - `q`, `qd`, `qdd`: configuration, velocity and acceleration, shape `(n,)`.
     - `gravity`: include the gravity torques `G(q)`. Ignored (treated as `False`) for a
-        bare metric or a model without `potential_energy`.
+        bare metric.
 
     `jax.vmap` it over samples of a trajectory; it is differentiable in every
     argument and in the model's parameters.
@@ -48,16 +65,9 @@ def inverse_dynamics(
 @eqx.filter_jit
 def _inverse_dynamics(model, q, qd, qdd, gravity):
     count_trace("inverse_dynamics")
-    metric = as_metric(model)
-    potential = getattr(model, "potential_energy", None) if gravity else None
-
-    def lagrangian(q, qd):
-        ell = metric.kinetic_energy(q, qd)
-        if potential is not None:
-            ell = ell - potential(q)
-        return ell
-
-    return euler_lagrange(lagrangian, q, qd, qdd)
+    if isinstance(model, AbstractRobotModel):
+        return model.inverse_dynamics(q, qd, qdd, gravity=gravity)
+    return lagrangian_inverse_dynamics(as_metric(model), None, q, qd, qdd, False)
 
 
 def coriolis_torques(model: Any, q: Config, qd: Velocity) -> Array:

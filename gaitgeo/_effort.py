@@ -8,6 +8,7 @@ from ._custom_types import Array, Scalar
 from ._dynamics import inverse_dynamics
 from ._metric import as_metric
 from ._misc import count_trace
+from ._model import AbstractRobotModel
 from ._motor import ActuatedModel, MotorModel
 from ._trajectory import AbstractTrajectory, TrajectorySamples
 
@@ -35,6 +36,13 @@ class Effort(eqx.Module):
     Scalars are the fields named in `MEASURES`; the time series are `t` (s),
     `kinetic_energy` (J), `torque` and `torque_inertial` (N m, shape `(samples, n)`),
     `torque_rate` (N m/s) and `current` (A).
+
+    Against the model's joint limits ([`gaitgeo.AbstractRobotModel`][]: a URDF's
+    `<limit effort velocity lower upper>`): `peak_velocity` and `peak_torque_joint`
+    are the per-joint maxima of `|q̇_i|` and `|τ_i|` (with gravity), `velocity_ratio`
+    and `torque_ratio` those maxima over the limits (0 for an unlimited joint), and
+    `within_position_limits` whether every sample stays within the position limits.
+    [`limit_violations`][] lists what is exceeded.
     """
 
     t: Array
@@ -56,6 +64,41 @@ class Effort(eqx.Module):
     torque_rate_sq: Scalar
     peak_current: Scalar
     copper_loss: Scalar
+    peak_velocity: Array
+    peak_torque_joint: Array
+    velocity_ratio: Array
+    torque_ratio: Array
+    within_position_limits: Array
+
+    @property
+    def within_limits(self) -> Array:
+        """True where the motion respects every position, velocity and effort limit."""
+        return (
+            self.within_position_limits
+            & jnp.all(self.velocity_ratio <= 1)
+            & jnp.all(self.torque_ratio <= 1)
+        )
+
+    def limit_violations(self, joint_names=None) -> list[str]:
+        """Plain-text lines, one per exceeded limit (empty when none is), e.g.
+        `"knee: peak torque 212.0 N m is 1.51x its effort limit"`."""
+        n = self.velocity_ratio.shape[-1]
+        names = joint_names or [f"q{i + 1}" for i in range(n)]
+        lines = []
+        if not bool(self.within_position_limits):
+            lines.append("the motion leaves the joint position limits")
+        for i, name in enumerate(names):
+            for what, peak, ratio, unit in (
+                ("speed", self.peak_velocity, self.velocity_ratio, "/s"),
+                ("torque", self.peak_torque_joint, self.torque_ratio, ""),
+            ):
+                if float(ratio[i]) > 1:
+                    limit = "velocity" if what == "speed" else "effort"
+                    lines.append(
+                        f"{name}: peak {what} {float(peak[i]):.4g}{unit} is "
+                        f"{float(ratio[i]):.3g}x its {limit} limit"
+                    )
+        return lines
 
     def measures(self) -> dict[str, float]:
         """The scalar measures as a plain `{name: float}` dict, in table order."""
@@ -85,9 +128,9 @@ def effort(
 
     **Arguments:**
 
-    - `model`: a robot model with `.metric` and `potential_energy` (e.g.
-        [`gaitgeo.models.swing_leg`][]); a bare metric counts as a model without
-        gravity.
+    - `model`: a robot model ([`gaitgeo.AbstractRobotModel`][], e.g.
+        [`gaitgeo.models.swing_leg`][] or a URDF robot); a bare metric counts as a
+        model without gravity or limits.
     - `trajectory`: a trajectory ([`gaitgeo.GeodesicTrajectory`][],
         [`gaitgeo.CubicSpline`][], [`gaitgeo.MinimumJerk`][]) or its samples.
     - `samples`: number of equally spaced samples (odd: integrals by Simpson's rule).
@@ -95,7 +138,8 @@ def effort(
         a model built by [`gaitgeo.models.with_motors`][], otherwise `MotorModel()`.
 
     Torques come from [`gaitgeo.inverse_dynamics`][] (autodiff of the Lagrangian);
-    torque rates `τ̇` are exact, by one more JVP along `(q̇, q̈, q⃛)`.
+    torque rates `τ̇` are exact, by one more JVP along `(q̇, q̈, q⃛)`. The joint
+    limits of the model are checked: see `Effort.limit_violations()`.
     """
     if motor is None:
         motor = model.motor if isinstance(model, ActuatedModel) else MotorModel()
@@ -110,8 +154,8 @@ def _effort(model, trajectory, samples, motor) -> Effort:
         trajectory = trajectory.sample(samples)
     tr = trajectory
     metric = as_metric(model)
-
-    potential = getattr(model, "potential_energy", None)
+    robot = isinstance(model, AbstractRobotModel)
+    potential = model.potential_energy if robot else None
 
     def per_sample(q, qd, qdd, qddd):
         # Inertial torques M q̈ + C q̇ and their rate, by one JVP of the inverse
@@ -133,6 +177,13 @@ def _effort(model, trajectory, samples, motor) -> Effort:
     def power(tau):
         return jnp.sum(jnp.abs(tau * tr.qd), axis=-1)
 
+    n = tr.q.shape[-1]
+    inf = jnp.full(n, jnp.inf, t.dtype)
+    v_limit = model.velocity_limits.astype(t.dtype) if robot else inf
+    tau_limit = model.effort_limits.astype(t.dtype) if robot else inf
+    peak_v = jnp.max(jnp.abs(tr.qd), axis=0)
+    peak_tau = jnp.max(jnp.abs(torque), axis=0)
+
     return Effort(
         t=t,
         kinetic_energy=ke,
@@ -153,4 +204,9 @@ def _effort(model, trajectory, samples, motor) -> Effort:
         torque_rate_sq=integrate(t, jnp.sum(rate**2, axis=-1)),
         peak_current=jnp.max(jnp.abs(current)),
         copper_loss=integrate(t, jnp.sum(motor.resistance * current**2, axis=-1)),
+        peak_velocity=peak_v,
+        peak_torque_joint=peak_tau,
+        velocity_ratio=jnp.where(jnp.isfinite(v_limit), peak_v / v_limit, 0.0),
+        torque_ratio=jnp.where(jnp.isfinite(tau_limit), peak_tau / tau_limit, 0.0),
+        within_position_limits=jnp.all(jax.vmap(metric.within_limits)(tr.q)),
     )

@@ -491,12 +491,9 @@ class EnergyMinimisation(AbstractGeodesicSolver):
         else:
             estimate = jnp.zeros((), dtype)
         mid = 0.5 * (q[1:] + q[:-1])
-        admissible = jnp.all(jax.vmap(metric.is_admissible)(q)) & jnp.all(
-            jax.vmap(metric.is_admissible)(mid)
-        )
         finite = jnp.all(jnp.isfinite(z)) & jnp.isfinite(energy)
         result = RESULTS.where(finite, result, RESULTS.nonfinite)
-        result = RESULTS.where(admissible, result, RESULTS.metric_not_positive_definite)
+        result = metric.admissibility(jnp.concatenate([q, mid]), result)
         return Geodesic(
             s=s,
             q=q,

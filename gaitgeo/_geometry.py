@@ -56,7 +56,12 @@ def geodesic_acceleration(metric: Metric, q: Config, v: Velocity) -> Velocity:
     **Returns:**
 
     `d²q/ds²`, shape `(n,)`. NaN where `M(q)` is not positive definite.
+
+    A metric with a model-supplied `coriolis` (a URDF tree's Newton–Euler terms) is
+    solved as `M q̈ = −C(q, v) v` instead.
     """
+    if metric.coriolis is not None:
+        return -spd_solve(metric(q), metric.coriolis(q, v, metric.params))
     m, dm_v = jax.jvp(metric, (q,), (v,))
     _, vjp = jax.vjp(metric, q)
     (grad_vmv,) = vjp((v[:, None] * v[None, :]).astype(m.dtype))

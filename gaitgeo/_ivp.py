@@ -53,10 +53,17 @@ def _left_domain(t, y, args, **kwargs):
     del t, kwargs
     metric, active = args
     q, _ = y
-    return active & jnp.invert(metric.is_admissible(q))
+    return active & jnp.invert(metric.is_regular(q))
 
 
-_OK, _LEFT_DOMAIN, _MAX_STEPS, _ODE_FAILED = 0, 1, 2, 3
+def _left_limits(t, y, args, **kwargs):
+    del t, kwargs
+    metric, active = args
+    q, _ = y
+    return active & jnp.invert(metric.within_limits(q))
+
+
+_OK, _LEFT_DOMAIN, _MAX_STEPS, _ODE_FAILED, _LEFT_LIMITS = 0, 1, 2, 3, 4
 
 
 def _integrate(metric, q0, v0, active, ts, integrator, adjoint):
@@ -71,20 +78,22 @@ def _integrate(metric, q0, v0, active, ts, integrator, adjoint):
         args=(metric, active),
         saveat=dfx.SaveAt(ts=ts),
         stepsize_controller=dfx.PIDController(rtol=integrator.rtol, atol=integrator.atol),
-        event=dfx.Event(_left_domain),
+        event=dfx.Event((_left_domain, _left_limits)),
         max_steps=integrator.max_steps,
         adjoint=adjoint,
         throw=False,
     )
     qs, vs = sol.ys
     # Custom-JVP outputs must be arrays, so the diffrax result travels as a status code.
+    event = sol.result == dfx.RESULTS.event_occurred
     status = jnp.select(
         [
             sol.result == dfx.RESULTS.successful,
-            sol.result == dfx.RESULTS.event_occurred,
+            event & sol.event_mask[0],
+            event,
             sol.result == dfx.RESULTS.max_steps_reached,
         ],
-        [_OK, _LEFT_DOMAIN, _MAX_STEPS],
+        [_OK, _LEFT_DOMAIN, _LEFT_LIMITS, _MAX_STEPS],
         _ODE_FAILED,
     )
     return qs, vs, status, sol.stats["num_steps"]
@@ -125,7 +134,7 @@ def flow(metric, q0, v0, active, *, ts, integrator):
     """Integrate the geodesic from `(q0, v0)`.
 
     Returns `(q, v, status, num_steps)` at the nodes `ts`; `status` is one of `_OK`,
-    `_LEFT_DOMAIN`, `_MAX_STEPS`, `_ODE_FAILED`. Differentiable in `metric`, `q0`,
+    `_LEFT_DOMAIN`, `_LEFT_LIMITS`, `_MAX_STEPS`, `_ODE_FAILED`. Differentiable in `metric`, `q0`,
     `v0` in forward and reverse mode.
     """
     return _integrate(metric, q0, v0, active, ts, integrator, dfx.RecursiveCheckpointAdjoint())
@@ -158,6 +167,7 @@ def flow_result(status: Array, qs: Array, vs: Array) -> RESULTS:
     result = RESULTS.where(status == _OK, RESULTS.successful, RESULTS.nonfinite)
     result = RESULTS.where(status == _MAX_STEPS, RESULTS.max_steps_reached, result)
     result = RESULTS.where(status == _LEFT_DOMAIN, RESULTS.metric_not_positive_definite, result)
+    result = RESULTS.where(status == _LEFT_LIMITS, RESULTS.joint_limits_exceeded, result)
     finite = jnp.all(jnp.isfinite(qs)) & jnp.all(jnp.isfinite(vs))
     return RESULTS.where(
         (result == RESULTS.successful) & jnp.invert(finite), RESULTS.nonfinite, result
@@ -253,8 +263,8 @@ def _exp_map(metric, q0, v0, nodes, solver, rtol, atol, dt0, max_steps) -> Geode
         max_steps=max_steps,
     )
     ts = jnp.linspace(0.0, 1.0, nodes, dtype=dtype)
-    q0_safe, v0_safe, finite, admissible = screen_inputs(metric, q0, v0, other_is_config=False)
-    active = finite & admissible
+    q0_safe, v0_safe, finite, verdict = screen_inputs(metric, q0, v0, other_is_config=False)
+    active = finite & (verdict == RESULTS.successful)
     qs, vs, ode_result, _ = flow(metric, q0_safe, v0_safe, active, ts=ts, integrator=integrator)
-    result = screened_result(flow_result(ode_result, qs, vs), finite, admissible)
+    result = screened_result(flow_result(ode_result, qs, vs), finite, verdict)
     return geodesic_from_flow(metric, ts, qs, vs, v0, jnp.zeros((), dtype), 0, result)

@@ -13,7 +13,7 @@ import jax.scipy.linalg as jsl
 
 from ._custom_types import Array, BoolScalar, Matrix
 
-_UNROLL_MAX = 8
+_UNROLL_MAX = 12
 
 
 def _ldl_unrolled(m: Matrix) -> tuple[list[list[Array]], list[Array], list[Array]]:
@@ -43,7 +43,7 @@ def _ldl_unrolled(m: Matrix) -> tuple[list[list[Array]], list[Array], list[Array
 
 def spd_solve(m: Matrix, b: Array) -> Array:
     """Solve `m x = b` for a symmetric positive-definite `m` (`b` of shape `(n,)` or
-    `(n, k)`), by an `L D Lᵀ` factorisation written out for `n <= 8`, LAPACK above.
+    `(n, k)`), by an `L D Lᵀ` factorisation written out for `n <= 12`, LAPACK above.
 
     Where `m` is not positive definite the result is meaningless (it may be finite:
     `L D Lᵀ` does not fail on indefinite matrices); callers check

@@ -7,7 +7,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
-from ._custom_types import BoolScalar, Config, Matrix, Params, Scalar, Velocity
+from ._custom_types import Array, BoolScalar, Config, Matrix, Params, Scalar, Velocity
 from ._linalg import is_positive_definite
 
 
@@ -33,6 +33,16 @@ class Metric(eqx.Module):
         is treated as degenerate, exactly like a metric that is not positive definite:
         a path that leaves the domain gets the result
         `RESULTS.metric_not_positive_definite`.
+    - `limits`: optional joint position limits `(lower, upper)`, two arrays of shape
+        `(n,)` (±inf for an unlimited joint). A path or input that leaves them gets
+        its own result, `RESULTS.joint_limits_exceeded` (a robot's URDF limits are
+        a constraint of the robot, not a degeneracy of the metric).
+    - `coriolis`: optional `coriolis(q, v, params) -> C(q, v) v`, the Coriolis and
+        centrifugal torques, supplied by a model that has a cheaper way to form them
+        than autodiff of `M` (a URDF tree's Newton–Euler recursion). When given,
+        [`gaitgeo.geodesic_acceleration`][] solves `M q̈ = −C(q, v) v` with it, and the
+        model is responsible for its agreement with `M` (the tests check it). Like
+        `fn`, a static module-level function.
 
     !!! example
 
@@ -52,6 +62,10 @@ class Metric(eqx.Module):
     fn: Callable[[Config, Any], Matrix] = eqx.field(static=True)
     params: Params = None
     domain: Callable[[Config, Any], BoolScalar] | None = eqx.field(static=True, default=None)
+    limits: tuple[Array, Array] | None = None
+    coriolis: Callable[[Config, Velocity, Any], Velocity] | None = eqx.field(
+        static=True, default=None
+    )
 
     def __call__(self, q: Config) -> Matrix:
         """`M(q)`, the `(n, n)` metric matrix at configuration `q`."""
@@ -61,12 +75,37 @@ class Metric(eqx.Module):
         """`½ q̇ᵀ M(q) q̇`."""
         return 0.5 * jnp.dot(qdot, self(q) @ qdot)
 
-    def is_admissible(self, q: Config) -> BoolScalar:
+    def is_regular(self, q: Config) -> BoolScalar:
         """True where `q` is inside the domain (if any) and `M(q)` is positive definite."""
         ok = is_positive_definite(self(q))
         if self.domain is not None:
             ok = ok & jnp.asarray(self.domain(q, self.params), dtype=bool)
         return ok
+
+    def within_limits(self, q: Config) -> BoolScalar:
+        """True where `q` is within the joint position limits (always, without limits)."""
+        if self.limits is None:
+            return jnp.asarray(True)
+        lower, upper = self.limits
+        return jnp.all((q >= lower) & (q <= upper))
+
+    def is_admissible(self, q: Config) -> BoolScalar:
+        """[`is_regular`][] and [`within_limits`][]: where a path may go."""
+        return self.is_regular(q) & self.within_limits(q)
+
+    def admissibility(self, qs: Array, result=None):
+        """The result code for configurations `qs` (shape `(k, n)`, or `(n,)`):
+        `metric_not_positive_definite` if any is outside the domain or where `M` is
+        degenerate, else `joint_limits_exceeded` if any is outside the limits, else
+        `result` (default: `successful`)."""
+        from ._solution import RESULTS
+
+        qs = jnp.atleast_2d(qs)
+        regular = jnp.all(jax.vmap(self.is_regular)(qs))
+        inside = jnp.all(jax.vmap(self.within_limits)(qs))
+        result = RESULTS.successful if result is None else result
+        result = RESULTS.where(inside, result, RESULTS.joint_limits_exceeded)
+        return RESULTS.where(regular, result, RESULTS.metric_not_positive_definite)
 
     def dimension(self, q: Config) -> int:
         """Check that `M(q)` is `(n, n)` for `q` of shape `(n,)`, and return `n`.
@@ -97,16 +136,18 @@ class Metric(eqx.Module):
 
 
 def as_metric(obj: Any) -> Metric:
-    """Return `obj` if it is a [`gaitgeo.Metric`][], or `obj.metric` for a robot model.
+    """Return `obj` if it is a [`gaitgeo.Metric`][], or `obj.metric` for a robot model
+    (a [`gaitgeo.AbstractRobotModel`][]).
 
     Raises `TypeError` for anything else.
     """
+    from ._model import AbstractRobotModel
+
     if isinstance(obj, Metric):
         return obj
-    metric = getattr(obj, "metric", None)
-    if isinstance(metric, Metric):
-        return metric
+    if isinstance(obj, AbstractRobotModel):
+        return obj.metric
     raise TypeError(
-        f"Expected a gaitgeo.Metric or a model with a `.metric` attribute, got "
+        f"Expected a gaitgeo.Metric or a robot model (gaitgeo.AbstractRobotModel), got "
         f"{type(obj).__name__}."
     )

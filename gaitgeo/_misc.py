@@ -27,13 +27,21 @@ def safe_sqrt(x: Array) -> Array:
 
 
 def inputs_finite(metric: Metric, *arrays: Array) -> BoolScalar:
-    """True if every array and every floating-point metric parameter is finite."""
+    """True if every array and every floating-point metric parameter is finite (joint
+    limits may be ±inf, for an unlimited joint, but not NaN)."""
     ok = jnp.array(True)
-    for leaf in jtu.tree_leaves((metric, arrays)):
-        if isinstance(leaf, float) or (
+
+    def floating(leaf):
+        return isinstance(leaf, float) or (
             eqx.is_array(leaf) and jnp.issubdtype(leaf.dtype, jnp.inexact)
-        ):
+        )
+
+    for leaf in jtu.tree_leaves((metric.params, arrays)):
+        if floating(leaf):
             ok = ok & jnp.all(jnp.isfinite(leaf))
+    for leaf in jtu.tree_leaves(metric.limits):
+        if floating(leaf):
+            ok = ok & jnp.invert(jnp.any(jnp.isnan(leaf)))
     return ok
 
 
@@ -65,23 +73,22 @@ def check_pair(metric: Metric, names: tuple[str, str], a, b) -> tuple[Array, Arr
 def screen_inputs(metric: Metric, q: Config, other: Array, *, other_is_config: bool):
     """Screen one problem's inputs before any work is done on them.
 
-    Returns `(q, other, finite, admissible)`: NaN/inf inputs (or metric parameters)
+    Returns `(q, other, finite, verdict)`: NaN/inf inputs (or metric parameters)
     are replaced by zeros so that the element can run harmlessly under `vmap`;
-    `admissible` says whether `q` (and `other`, if it is a configuration too) lies
-    where the metric is positive definite and inside its domain.
+    `verdict` (a `RESULTS`) is `successful` where `q` (and `other`, if it is a
+    configuration too) lies where the metric is positive definite, inside its
+    domain and within its joint limits, and names the failure otherwise.
     """
     finite = inputs_finite(metric, q, other)
     q = jnp.where(finite, q, 0.0)
     other = jnp.where(finite, other, 0.0)
-    admissible = metric.is_admissible(q)
-    if other_is_config:
-        admissible = admissible & metric.is_admissible(other)
-    return q, other, finite, admissible
+    verdict = metric.admissibility(jnp.stack([q, other]) if other_is_config else q)
+    return q, other, finite, verdict
 
 
-def screened_result(result: RESULTS, finite: BoolScalar, admissible: BoolScalar) -> RESULTS:
+def screened_result(result: RESULTS, finite: BoolScalar, verdict: RESULTS) -> RESULTS:
     """Override a solver's result for inputs that [`screen_inputs`][] rejected."""
-    result = RESULTS.where(admissible, result, RESULTS.metric_not_positive_definite)
+    result = RESULTS.where(verdict == RESULTS.successful, result, verdict)
     return RESULTS.where(finite, result, RESULTS.nonfinite)
 
 

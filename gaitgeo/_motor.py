@@ -15,9 +15,9 @@ contains the torque that accelerates the rotors, and the motor current is
 import equinox as eqx
 import jax.numpy as jnp
 
-from ._custom_types import Array, Config, Scalar, Velocity
-from ._dynamics import inverse_dynamics as _inverse_dynamics
+from ._custom_types import Array, Config, Scalar
 from ._metric import Metric, as_metric
+from ._model import AbstractRobotModel
 
 
 class MotorModel(eqx.Module):
@@ -73,16 +73,22 @@ def _armature_domain(q, params):
     return inner.domain(q, inner.params)
 
 
-class ActuatedModel(eqx.Module):
+def _armature_coriolis(q, v, params):
+    inner, _ = params  # a constant armature adds no Coriolis terms
+    return inner.coriolis(q, v, inner.params)
+
+
+class ActuatedModel(AbstractRobotModel):
     """A robot model with a motor behind every joint (see [`with_motors`][]).
 
-    Behaves like the model it wraps (`joint_names`, `potential_energy`, kinematics
-    through `.model`), with the rotors' reflected inertia `N² J_m` on the diagonal
-    of its mass matrix, and carries the motors, which [`gaitgeo.effort`][] uses for
-    the currents and the copper loss.
+    Behaves like the model it wraps (`joint_names`, `potential_energy`, limits,
+    kinematics through `.model`), with the rotors' reflected inertia `N² J_m` on the
+    diagonal of its mass matrix (so its inverse dynamics include the torque that
+    accelerates the rotors), and carries the motors, which [`gaitgeo.effort`][] uses
+    for the currents and the copper loss.
     """
 
-    model: object
+    model: AbstractRobotModel
     motor: MotorModel
 
     @property
@@ -94,15 +100,28 @@ class ActuatedModel(eqx.Module):
         return self.model.joint_units
 
     @property
-    def n_joints(self) -> int:
-        return len(self.model.joint_names)
+    def position_limits(self):
+        return self.model.position_limits
+
+    @property
+    def velocity_limits(self) -> Array:
+        return self.model.velocity_limits
+
+    @property
+    def effort_limits(self) -> Array:
+        return self.model.effort_limits
 
     @property
     def metric(self) -> Metric:
         inner = as_metric(self.model)
         armature = self.motor.reflected_inertia(self.n_joints)
-        domain = None if inner.domain is None else _armature_domain
-        return Metric(_armature_metric, (inner, armature), domain=domain)
+        return Metric(
+            _armature_metric,
+            (inner, armature),
+            domain=None if inner.domain is None else _armature_domain,
+            limits=inner.limits,
+            coriolis=None if inner.coriolis is None else _armature_coriolis,
+        )
 
     def mass_matrix(self, q: Config) -> Array:
         """`M(q) + diag(N² J_m)` (kg m²)."""
@@ -113,12 +132,6 @@ class ActuatedModel(eqx.Module):
 
     def gravity_torques(self, q: Config) -> Array:
         return self.model.gravity_torques(q)
-
-    def inverse_dynamics(
-        self, q: Config, qd: Velocity, qdd: Velocity, *, gravity: bool = True
-    ) -> Array:
-        """Joint torques including those that accelerate the rotors (N m)."""
-        return _inverse_dynamics(self, q, qd, qdd, gravity=gravity)
 
 
 def with_motors(model, motor: MotorModel | None = None) -> ActuatedModel:
@@ -131,7 +144,11 @@ def with_motors(model, motor: MotorModel | None = None) -> ActuatedModel:
     """
     if isinstance(model, ActuatedModel):
         raise ValueError("This model already has motors attached; attach them once.")
-    as_metric(model)  # a clear TypeError for something that is not a model
+    if not isinstance(model, AbstractRobotModel):
+        raise TypeError(
+            f"with_motors needs a robot model (gaitgeo.AbstractRobotModel), got "
+            f"{type(model).__name__}."
+        )
     motor = MotorModel() if motor is None else motor
     motor.reflected_inertia(len(model.joint_names))  # shape check, with a clear error
     return ActuatedModel(model, motor)

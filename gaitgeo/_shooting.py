@@ -402,10 +402,9 @@ class Shooting(AbstractGeodesicSolver):
         v0, (qs, vs, accs) = _implicit_path(self, metric, qa, qb, active, v0, path, gate)
         q_out, v_out, a_out = resample(qs, vs, accs, self.nodes)
         endpoint_error = jnp.max(jnp.abs(jax.lax.stop_gradient(qs[-1]) - qb))
-        admissible = jnp.all(jax.vmap(metric.is_admissible)(jax.lax.stop_gradient(q_out)))
         finite = jnp.all(jnp.isfinite(qs)) & jnp.all(jnp.isfinite(vs))
         result = RESULTS.where(finite, RESULTS.successful, RESULTS.nonfinite)
-        result = RESULTS.where(admissible, result, RESULTS.metric_not_positive_definite)
+        result = metric.admissibility(jax.lax.stop_gradient(q_out), result)
         converged = jnp.max(jnp.abs(r)) <= 0.01 * tol
         missed = (result == RESULTS.successful) & jnp.invert(endpoint_error <= tol)
         why = RESULTS.where(

@@ -23,6 +23,22 @@ class RESULTS(dfx.RESULTS):  # pyright: ignore[reportGeneralTypeIssues]
         "left the model's domain (for the inverted pendulum: leg length h <= 0). "
         "Check the boundary states, or the joint limits of the model."
     )
+    joint_limits_exceeded = (
+        "The path (or a boundary state) leaves the robot's joint position limits (the "
+        "URDF's <limit lower upper>). The geodesic of the unconstrained metric between "
+        "these states is not feasible for this robot: move the states away from the "
+        "limits, or plan with a method that respects them."
+    )
+    energy_boundary_reached = (
+        "The Jacobi-metric path (a passive motion at total energy H) reaches, or a boundary "
+        "state lies at, V(q) >= H, where the robot cannot be with that energy. Raise the "
+        "energy, or choose states below it."
+    )
+    no_passive_motion = (
+        "No passive (zero-torque) motion between these states takes the requested time "
+        "within the searched energy range: the duration is longer than the slowest passive "
+        "motion found, or shorter than the fastest. Widen energy_range, or plan with torques."
+    )
     discretisation_error = (
         "The path's estimated discretisation error (see `Geodesic.error_estimate`) "
         "exceeds the tolerance. For shooting, use more steps (Shooting(steps=...)) or "

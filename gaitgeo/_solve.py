@@ -88,10 +88,10 @@ def _solve_geodesic(metric, qa, qb, method, v_guess) -> Geodesic:
     qa, qb = check_pair(metric, ("qa", "qb"), qa, qb)
     if v_guess is not None:
         v_guess = check_config("v_guess", v_guess, qa.shape[0])
-    qa_safe, qb_safe, finite, admissible = screen_inputs(metric, qa, qb, other_is_config=True)
-    active = finite & admissible
+    qa_safe, qb_safe, finite, verdict = screen_inputs(metric, qa, qb, other_is_config=True)
+    active = finite & (verdict == RESULTS.successful)
     geo = method.solve(metric, qa_safe, qb_safe, active, v_guess)
-    result = screened_result(geo.result, finite, admissible)
+    result = screened_result(geo.result, finite, verdict)
     return eqx.tree_at(lambda g: (g.result, g.success), geo, (result, result == RESULTS.successful))
 
 

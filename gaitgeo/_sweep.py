@@ -32,6 +32,7 @@ from ._io import atomic_savez, atomic_write, is_stale_tmp, write_csv
 from ._io import tmp_suffix as tmp_suffix
 from ._metric import Metric, as_metric
 from ._misc import count_trace
+from ._model import AbstractRobotModel
 from ._solution import RESULTS
 from ._solve import solve_geodesic
 
@@ -43,10 +44,9 @@ _FORMAT_VERSION = 1
 
 
 def _joint_names(model, n):
-    names = getattr(model, "joint_names", None)
-    if names is None or len(names) != n:
-        names = tuple(f"q{i + 1}" for i in range(n))
-    return tuple(names)
+    if isinstance(model, AbstractRobotModel) and model.n_joints == n:
+        return tuple(model.joint_names)
+    return tuple(f"q{i + 1}" for i in range(n))
 
 
 @dataclass
@@ -126,7 +126,7 @@ def _stack_param_sets(sets):
 
 
 def _is_params_pytree(x):
-    return not (isinstance(x, Metric) or isinstance(getattr(x, "metric", None), Metric))
+    return not isinstance(x, Metric | AbstractRobotModel)
 
 
 def _grid_size(grid) -> int:
@@ -150,7 +150,8 @@ class _ChunkSolver(eqx.Module):
     batched_params: bool = eqx.field(static=True)
 
     def one(self, params, qa, qb):
-        metric = Metric(self.metric.fn, params, self.metric.domain)
+        m = self.metric
+        metric = Metric(m.fn, params, m.domain, m.limits, m.coriolis)
         geo = solve_geodesic(metric, qa, qb, self.method, throw=False)
         out = {
             "v0": geo.v0,

@@ -11,7 +11,16 @@ import time
 import numpy as np
 
 from . import _sweep
-from ._cli_common import METHODS, UsageError, build_model, make_method, parse_grid, parse_number
+from ._cli_common import (
+    METHODS,
+    UsageError,
+    add_urdf_options,
+    build_model,
+    make_method,
+    model_choices,
+    parse_grid,
+    parse_number,
+)
 from ._io import atomic_write
 
 FORMATS = (".csv", ".npz", ".parquet")
@@ -37,6 +46,8 @@ examples:
   gaitgeo sweep pairs.csv --model swing-leg --out results.npz --param m3=3.5,4.0,4.5
   gaitgeo sweep pairs.csv --model lipm --out r.parquet --method shooting --chunk-size 2048
   gaitgeo sweep pairs.csv --model swing-leg --out results.csv --resume
+  gaitgeo sweep legs.csv --model g1-left-leg --out g1.csv
+  gaitgeo sweep legs.csv --model urdf:robot.urdf --joints hip,knee,ankle --out r.csv
 
 pairs.csv for --model swing-leg:
   id,start_hip,start_knee,start_ankle,end_hip,end_knee,end_ankle
@@ -58,8 +69,10 @@ def add_parser(sub):
     p.add_argument(
         "--model",
         required=True,
-        help=f"model name: {', '.join(f'{k} ({v.description})' for k, v in MODELS.items())}",
+        help=f"model: {', '.join(f'{k} ({v.description})' for k, v in MODELS.items())}; "
+        f"or a URDF robot: {model_choices().split('; ', 1)[1]}",
     )
+    add_urdf_options(p)
     p.add_argument("--out", required=True, metavar="PATH", help="output file (.csv/.npz/.parquet)")
     p.add_argument("--method", choices=METHODS, default="default", help="solver (default: default)")
     p.add_argument(
@@ -301,7 +314,8 @@ def _run(args) -> int:
     spec_grid = parse_grid(args.param)
     fixed = {k: v[0] for k, v in spec_grid.items() if len(v) == 1}
     swept = {k: v for k, v in spec_grid.items() if len(v) > 1}
-    model = build_model(args.model, fixed)  # validates model and parameter names
+    # validates model and parameter names
+    model = build_model(args.model, fixed, args.joints, args.lock)
     if swept:
         build_model(args.model, {**fixed, **{k: v[0] for k, v in swept.items()}})
     joints = model.joint_names

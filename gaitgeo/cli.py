@@ -5,12 +5,22 @@ import os
 import sys
 import time
 
-from ._cli_common import METHODS, UsageError, build_model, make_method, parse_params
+from ._cli_common import (
+    METHODS,
+    UsageError,
+    add_urdf_options,
+    build_model,
+    make_method,
+    model_choices,
+    parse_number,
+    parse_params,
+)
 
 EXAMPLES = """\
 examples:
   gaitgeo paper --out paper-out --duration 0.5
   gaitgeo plan swing-leg --start -0.50,1.03,-0.49 --end -0.80,1.24,-0.41 --out geo.csv
+  gaitgeo plan talos-left-leg --start-pose 0,0.085,-0.95,0,0,0 --end-pose 0.2,0.085,-0.9,0,0,0
   gaitgeo sweep pairs.csv --model swing-leg --out results.npz --param m3=3.5
   gaitgeo design swing_leg --out design-leg
 """
@@ -138,6 +148,62 @@ def _parse_state(text: str, option: str, names, units) -> list[float]:
     return out
 
 
+def _parse_pose(text: str, option: str) -> tuple[list[float], list[float] | None]:
+    parts = [p.strip() for p in text.split(",") if p.strip()]
+    if len(parts) not in (3, 6):
+        raise UsageError(
+            f"{option}: expected x,y,z (m) or x,y,z,roll,pitch,yaw (m, rad), got {text!r}."
+        )
+    values = [parse_number(p, option) for p in parts]
+    return values[:3], (values[3:] if len(values) == 6 else None)
+
+
+def _foot_state(model, frame, text, option, q0):
+    import jax.numpy as jnp
+
+    position, rpy = _parse_pose(text, option)
+    try:
+        return model.inverse_kinematics(frame, jnp.asarray(position), rpy, q0=q0)
+    except ValueError as e:
+        raise UsageError(f"{option}: {e}") from None
+
+
+def _plan_states(args, model):
+    """`(qa, qb)` from `--start/--end` joint values, or from `--start-pose/--end-pose`
+    foot poses by the model's inverse kinematics (URDF robots)."""
+    import gaitgeo
+
+    names, units = model.joint_names, model.joint_units
+    poses = args.start_pose is not None or args.end_pose is not None
+    if poses:
+        if args.start is not None or args.end is not None:
+            raise UsageError("give the states as --start/--end or as --start-pose/--end-pose.")
+        if args.start_pose is None or args.end_pose is None:
+            raise UsageError("--start-pose and --end-pose go together.")
+        if not isinstance(model, gaitgeo.models.URDFModel):
+            raise UsageError(
+                f"--start-pose/--end-pose need a URDF robot's inverse kinematics; model "
+                f"{args.model!r} takes joint values (--start/--end)."
+            )
+        frame = args.foot
+        if frame is None:
+            preset = gaitgeo.models.ROBOT_PRESETS.get(args.model)
+            frame = preset.foot if preset else None
+        if frame is None:
+            raise UsageError("name the frame to place with --foot LINK.")
+        if frame not in model.frame_names:
+            raise UsageError(f"--foot {frame!r}: not a link of the model.")
+        qa = _foot_state(model, frame, args.start_pose, "--start-pose", None)
+        qb = _foot_state(model, frame, args.end_pose, "--end-pose", qa)
+        return [float(x) for x in qa], [float(x) for x in qb]
+    if args.start is None or args.end is None:
+        raise UsageError("give the start and end states: --start and --end (joint values).")
+    return (
+        _parse_state(args.start, "--start", names, units),
+        _parse_state(args.end, "--end", names, units),
+    )
+
+
 def _plan(args) -> int:
     import jax.numpy as jnp
     import numpy as np
@@ -146,10 +212,9 @@ def _plan(args) -> int:
     from gaitgeo._io import atomic_savez
     from gaitgeo.paper import trajectory_columns, write_columns_csv
 
-    model = build_model(args.model, parse_params(args.param))
+    model = build_model(args.model, parse_params(args.param), args.joints, args.lock)
     names, units = model.joint_names, model.joint_units
-    qa = _parse_state(args.start, "--start", names, units)
-    qb = _parse_state(args.end, "--end", names, units)
+    qa, qb = _plan_states(args, model)
     if args.nodes < 3:
         raise UsageError(f"--nodes must be at least 3, got {args.nodes}.")
     if not args.duration > 0:
@@ -160,11 +225,15 @@ def _plan(args) -> int:
     method = make_method(args.method, args.nodes)
     geo = gaitgeo.solve_geodesic(model, jnp.asarray(qa), jnp.asarray(qb), method, throw=False)
     print(f"{args.model}: {', '.join(names)}")
+    print(f"  start         {', '.join(f'{x:.6g}' for x in qa)}")
+    print(f"  end           {', '.join(f'{x:.6g}' for x in qb)}")
     _print_geodesic(geo)
     if args.out:
         traj = gaitgeo.GeodesicTrajectory(geo, args.duration, timing=args.timing)
         samples = traj.sample(args.samples)
-        eff = gaitgeo.effort(model, samples) if hasattr(model, "potential_energy") else None
+        eff = gaitgeo.effort(model, samples)
+        for line in eff.limit_violations(names):
+            print(f"  limit exceeded: {line}")
         cols = trajectory_columns(names, units, samples, eff)
         cols.insert(1, ("s", "", np.asarray(traj.path_parameter(samples.t))))
         if ext == ".csv":
@@ -238,9 +307,18 @@ def build_parser() -> argparse.ArgumentParser:
         epilog="example: gaitgeo plan swing-leg --start -0.50,1.03,-0.49 "
         "--end -0.80,1.24,-0.41 --out geo.csv --duration 0.5",
     )
-    plan.add_argument("model", help=f"model name ({', '.join(MODELS)})")
-    plan.add_argument("--start", required=True, help="start state, comma-separated joint values")
-    plan.add_argument("--end", required=True, help="end state, comma-separated joint values")
+    plan.add_argument("model", help=f"model: {model_choices()}")
+    plan.add_argument("--start", help="start state, comma-separated joint values")
+    plan.add_argument("--end", help="end state, comma-separated joint values")
+    add_urdf_options(plan)
+    plan.add_argument(
+        "--start-pose",
+        help="start as a foot pose x,y,z[,roll,pitch,yaw] (m, rad; base frame), by IK",
+    )
+    plan.add_argument("--end-pose", help="end as a foot pose, like --start-pose")
+    plan.add_argument(
+        "--foot", help="the link placed by --start-pose/--end-pose (default: the preset's foot)"
+    )
     plan.add_argument("--out", help="write the timed trajectory to a .csv or .npz file")
     plan.add_argument("--method", choices=METHODS, default="default", help="solver")
     plan.add_argument("--nodes", type=int, default=33, help="nodes of the solution (default 33)")
@@ -266,7 +344,7 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-_VALUE_OPTIONS = ("--start", "--end")
+_VALUE_OPTIONS = ("--start", "--end", "--start-pose", "--end-pose")
 
 
 def _join_negative_values(argv):

@@ -1,5 +1,6 @@
 """Robot models: mass matrix, inverse dynamics (against Pinocchio), inverse kinematics."""
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -156,3 +157,57 @@ def test_inverse_kinematics_out_of_reach_is_a_clear_error():
         jax.block_until_ready(ik(jnp.array([0.0, -0.6])))
     with pytest.raises(ValueError, match="2- or 3-link"):
         PlanarChain([1.0] * 4, [0.5] * 4, [1.0] * 4).inverse_kinematics(jnp.zeros(2))
+
+
+class _Pendulum(gaitgeo.AbstractRobotModel):
+    """A user's own model: a point mass on a rod of length `r` swinging about a pivot
+    (angle from the downward vertical) and turning about the vertical axis."""
+
+    mass: float
+    r: float
+    joint_names: tuple[str, ...] = eqx.field(static=True, default=("swing", "turn"))
+    joint_units: tuple[str, ...] = eqx.field(static=True, default=("rad", "rad"))
+
+    def mass_matrix(self, q):
+        s = jnp.sin(q[0])
+        return self.mass * self.r**2 * jnp.diag(jnp.stack([jnp.ones_like(s), s**2 + 0.1]))
+
+    def potential_energy(self, q):
+        return -self.mass * 9.81 * self.r * jnp.cos(q[0])
+
+
+def test_a_user_defined_robot_model_works_everywhere():
+    model = _Pendulum(mass=2.0, r=0.5)
+    q, qd, qdd = jnp.array([0.4, 0.1]), jnp.array([0.3, -0.2]), jnp.array([0.5, 0.7])
+    # Derived pieces: gravity by autodiff, the manipulator equation by Euler–Lagrange.
+    assert float(model.gravity_torques(q)[0]) == pytest.approx(2 * 9.81 * 0.5 * np.sin(0.4))
+    tau = gaitgeo.inverse_dynamics(model, q, qd, qdd)
+    M = model.mass_matrix(q)
+    c = gaitgeo.coriolis_torques(model, q, qd)
+    np.testing.assert_allclose(tau, M @ qdd + c + model.gravity_torques(q), atol=1e-12)
+    # d/dt(M q̇)_turn = m r² (2 s cos q0 q̇0 q̇1) at q̈ = 0; ∂T/∂q0 = m r² s cos q0 q̇1².
+    m_r2, s, co = 2.0 * 0.25, np.sin(0.4), np.cos(0.4)
+    expected = [-m_r2 * s * co * 0.04, m_r2 * 2 * s * co * 0.3 * -0.2]
+    np.testing.assert_allclose(c, expected, atol=1e-12)
+    geo = gaitgeo.solve_geodesic(model, q, q + 0.2, gaitgeo.Shooting())
+    assert geo.success
+    eff = gaitgeo.effort(model, gaitgeo.CubicSpline.between(q, q + 0.2, 1.0), samples=21)
+    assert bool(eff.within_limits) and float(eff.velocity_ratio.max()) == 0.0
+    assert gaitgeo.sweep(model, q[None], (q + 0.2)[None]).joint_names == ("swing", "turn")
+
+
+def test_every_model_is_a_robot_model_and_others_are_rejected():
+    models = [swing_leg(), gaitgeo.models.lipm2d(), gaitgeo.models.with_motors(swing_leg())]
+    assert all(isinstance(m, gaitgeo.AbstractRobotModel) for m in models)
+    with pytest.raises(TypeError, match="abstract"):
+        gaitgeo.AbstractRobotModel()  # abstract: mass_matrix, potential_energy, names
+    with pytest.raises(TypeError, match="robot model"):
+        gaitgeo.inverse_dynamics(object(), jnp.zeros(2), jnp.zeros(2), jnp.zeros(2))
+    with pytest.raises(TypeError, match="robot model"):
+        gaitgeo.models.with_motors(gaitgeo.models.swing_leg().metric)
+
+    class Careless(_Pendulum):
+        joint_names: tuple[str, ...] = ("a", "b")  # a pytree leaf: would break jit
+
+    with pytest.raises(TypeError, match="static fields"):
+        Careless(mass=1.0, r=1.0)

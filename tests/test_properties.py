@@ -53,5 +53,6 @@ def test_random_lipm_endpoints_give_cartesian_chords(t0, h0, t1, h1):
     geo = lipm_solve(qa, qb)
     assert bool(geo.success)
     assert lipm_line_error(geo, qa, qb) <= 1e-8
-    chord = np.sqrt(h0**2 + h1**2 - 2 * h0 * h1 * np.cos(t1 - t0))
+    # The law of cosines in the form without cancellation for nearby endpoints.
+    chord = np.sqrt((h0 - h1) ** 2 + 4 * h0 * h1 * np.sin(0.5 * (t1 - t0)) ** 2)
     np.testing.assert_allclose(float(geo.length), chord, rtol=1e-9, atol=1e-12)

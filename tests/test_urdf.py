@@ -3,6 +3,8 @@ written as URDF, malformed files, and gradients with respect to a link's mass.""
 
 import os
 import re
+import subprocess
+import sys
 
 import equinox as eqx
 import jax
@@ -74,7 +76,7 @@ def _random_states(model, k=6, seed=0):
 )
 def test_shipped_robots_match_pinocchio(preset):
     model = gaitgeo.models.robot_preset(preset)
-    path, joints = gaitgeo.models.ROBOT_PRESETS[preset]
+    path, joints, _ = gaitgeo.models.ROBOT_PRESETS[preset]
     q, qd, qdd = _random_states(model)
     M, G, tau, _ = _dynamics(model, jnp.asarray(q), jnp.asarray(qd), jnp.asarray(qdd))
     M_ref, G_ref, tau_ref = _pinocchio_reference(os.path.join(ROBOTS, path), joints, q, qd, qdd)
@@ -234,3 +236,164 @@ def test_gradient_with_respect_to_a_link_mass_matches_finite_differences():
         e = jnp.zeros_like(masses).at[i].set(h)
         fd = (cost(masses + e) - cost(masses - e)) / (2 * h)
         assert float(grad[i]) == pytest.approx(float(fd), rel=1e-7)
+
+
+def _autodiff_metric(model):
+    """The same metric without the tree's Newton–Euler `C(q, v)v`: autodiff of `M`."""
+    return gaitgeo.Metric(gaitgeo.models.urdf._urdf_metric, model)
+
+
+@pytest.mark.parametrize("which", ["unusual", "g1-legs"])
+def test_newton_euler_coriolis_matches_autodiff_of_the_mass_matrix(which):
+    # Two derivations of the geodesic acceleration: Newton–Euler (Kane) in the model
+    # against autodiff of M (Euler–Lagrange), and their tangents, which shooting's
+    # Newton iteration uses.
+    if which == "unusual":
+        model = from_urdf(_UNUSUAL, ["j1", "j2", "j3"], lock={"j4": 0.3})
+    else:
+        model = gaitgeo.models.robot_preset(which)
+    assert model.metric.coriolis is not None
+    q, v, t = (jnp.asarray(x) for x in _random_states(model, seed=3))
+
+    def both(metric):
+        def one(q, v, t):
+            return jax.jvp(lambda q, v: gaitgeo.geodesic_acceleration(metric, q, v), (q, v), (t, t))
+
+        return jax.jit(jax.vmap(one))(q, v, t)
+
+    (a, da), (a_ref, da_ref) = both(model.metric), both(_autodiff_metric(model))
+    np.testing.assert_allclose(a, a_ref, atol=1e-10, rtol=1e-10)
+    np.testing.assert_allclose(da, da_ref, atol=1e-9, rtol=1e-9)
+
+
+def _limited_paper_leg(ankle_lower):
+    model = from_urdf(_paper_leg_urdf(), ["hip", "knee", "ankle"])
+    return eqx.tree_at(lambda m: m.lower, model, model.lower.at[2].set(ankle_lower))
+
+
+def test_a_geodesic_that_leaves_the_joint_limits_gets_its_own_result():
+    # Between the paper's swing states the geodesic's ankle dips to -0.5051 rad, below
+    # both end values (-0.49, -0.41): with the ankle's lower limit at -0.5 the states
+    # are within the limits and the geodesic is not.
+    qa = jnp.asarray(gaitgeo.models.SWING_LEG_STATE_0)
+    qb = jnp.asarray(gaitgeo.models.SWING_LEG_STATE_1)
+    free = gaitgeo.solve_geodesic(_limited_paper_leg(-3.0), qa, qb, gaitgeo.Shooting())
+    assert free.success and float(jnp.min(free.q[:, 2])) < -0.503
+    model = _limited_paper_leg(-0.5)
+    R = gaitgeo.RESULTS
+    for method in (gaitgeo.Shooting(), gaitgeo.EnergyMinimisation(nodes=33)):
+        geo = gaitgeo.solve_geodesic(model, qa, qb, method, throw=False)
+        assert geo.result == R.joint_limits_exceeded, method
+        assert not geo.success
+    # exp_map stops where the path crosses the limit, with the same result.
+    ivp = gaitgeo.exp_map(model, qa, free.v0, throw=False)
+    assert ivp.result == R.joint_limits_exceeded
+    # A boundary state outside the limits is rejected as such, before any work.
+    below = qa.at[2].set(-0.6)
+    assert gaitgeo.solve_geodesic(model, below, qb, throw=False).result == R.joint_limits_exceeded
+    # The sweep reports it per row; a pair whose geodesic stays inside succeeds.
+    pairs = jnp.stack([qa, qa + 0.02]), jnp.stack([qb, qa + 0.05])
+    res = gaitgeo.sweep(model, *pairs, method=gaitgeo.Shooting())
+    assert list(res["result_name"]) == ["joint_limits_exceeded", "successful"]
+
+
+def test_effort_reports_velocity_and_effort_limits():
+    model = from_urdf(_UNUSUAL, ["j1", "j2", "j3"], lock={"j4": 0.3})
+    qa, qb = jnp.array([0.2, -0.05, 0.3]), jnp.array([-0.4, 0.05, 1.2])
+    slow = gaitgeo.effort(model, gaitgeo.CubicSpline.between(qa, qb, 3.0), samples=101)
+    assert bool(slow.within_limits) and slow.limit_violations(model.joint_names) == []
+    # j1's speed limit is 5 rad/s; a 0.1 s swing of 0.6 rad peaks at 9 rad/s.
+    spline = gaitgeo.CubicSpline.between(qa, qb, 0.1)
+    fast = gaitgeo.effort(model, spline, samples=101)
+    np.testing.assert_allclose(fast.peak_velocity, jnp.max(jnp.abs(spline.sample(101).qd), 0))
+    np.testing.assert_allclose(fast.velocity_ratio, fast.peak_velocity / model.velocity_limit)
+    np.testing.assert_allclose(fast.torque_ratio[0], jnp.max(jnp.abs(fast.torque[:, 0])) / 50.0)
+    assert float(fast.velocity_ratio[0]) == pytest.approx(1.5 * 0.6 / 0.1 / 5.0, rel=1e-3)
+    lines = fast.limit_violations(model.joint_names)
+    assert any(line.startswith("j1: peak speed") for line in lines)
+    assert not bool(fast.within_limits)
+    # j3 is continuous, with no <limit> in the file: no limit, ratio 0.
+    assert float(fast.velocity_ratio[2]) == 0.0 and float(fast.torque_ratio[2]) == 0.0
+    outside = gaitgeo.CubicSpline.between(qa, qa.at[1].set(0.2), 1.0)  # prismatic j2 > 0.1 m
+    assert not bool(gaitgeo.effort(model, outside, samples=51).within_position_limits)
+
+
+def test_foot_pose_inverse_kinematics_on_a_six_joint_leg():
+    leg = gaitgeo.models.robot_preset("talos-left-leg")
+    foot = gaitgeo.models.ROBOT_PRESETS["talos-left-leg"].foot
+    rng = np.random.default_rng(4)
+    lo, hi = np.asarray(leg.lower), np.asarray(leg.upper)
+    q_true = jnp.asarray(lo + (hi - lo) * rng.uniform(0.3, 0.7, 6))
+    R, p = leg.frame_pose(q_true, foot)
+    q = leg.inverse_kinematics(foot, p, R, q0=q_true + 0.1)
+    R2, p2 = leg.frame_pose(q, foot)
+    assert float(jnp.max(jnp.abs(p2 - p))) < 1e-9 and float(jnp.max(jnp.abs(R2 - R))) < 1e-9
+    # Roll, pitch, yaw in URDF's convention give the same rotation matrix.
+    rpy = jnp.array([0.1, -0.2, 0.3])
+    Rz = gaitgeo.models.urdf.rpy_matrix(rpy)
+    ref = pin.rpy.rpyToMatrix(0.1, -0.2, 0.3)
+    np.testing.assert_allclose(Rz, ref, atol=1e-14)
+    # A pose out of reach: a clear error, or NaN with check=False.
+    with pytest.raises(ValueError, match="not reached"):
+        leg.inverse_kinematics(foot, p + jnp.array([0.0, 0.0, -1.0]), R)
+    far = leg.inverse_kinematics(foot, p + jnp.array([0.0, 0.0, -1.0]), R, check=False)
+    assert bool(jnp.all(jnp.isnan(far)))
+    # A pose that only a configuration outside the limits reaches: the error names it.
+    q_out = q_true.at[3].set(leg.upper[3] + 0.3)
+    R3, p3 = leg.frame_pose(q_out, foot)
+    with pytest.raises(ValueError, match="leg_left_4_joint = .* outside|outside the URDF"):
+        leg.inverse_kinematics(foot, p3, R3, q0=q_out)
+    with pytest.raises(ValueError, match="No frame 'toe'"):
+        leg.frame_pose(q, "toe")
+
+
+def _gaitgeo(*argv):
+    """Run the command line in its own process, as a user does."""
+    env = {**os.environ, "GAITGEO_CACHE_DIR": "", "GAITGEO_CPU_DEVICES": "1"}
+    done = subprocess.run(
+        [sys.executable, "-m", "gaitgeo", *argv], env=env, capture_output=True, text=True
+    )
+    assert done.returncode == 0, done.stderr[-2000:]
+    return done.stdout
+
+
+def test_command_line_plans_and_sweeps_a_urdf_robot(tmp_path, capsys):
+    from gaitgeo import cli
+
+    # A shipped preset, from foot poses (IK), with torques and currents written.
+    out = tmp_path / "talos.csv"
+    argv = ["plan", "talos-left-leg", "--start-pose", "-0.1,0.085,-0.93,0,0,0"]
+    argv += ["--end-pose", "0.1,0.085,-0.92,0,0,0.05", "--out", str(out), "--samples", "21"]
+    _gaitgeo(*argv, "--duration", "0.8", "--method", "shooting")
+    header = out.read_text().splitlines()[0]
+    assert "leg_left_4_joint_torque [N m]" in header and "leg_left_6_joint_current [A]" in header
+    assert len(out.read_text().splitlines()) == 22  # header + 21 samples
+    # A URDF file with --joints and --lock; its sweep reports the limits per row.
+    path = tmp_path / "odd.urdf"
+    path.write_text(_UNUSUAL)
+    src = tmp_path / "pairs.csv"
+    src.write_text(
+        "id,start_j1,start_j2,start_j3,end_j1,end_j2,end_j3\n"
+        "a,0.1,0.0,0.2,0.3,0.02,0.4\nb,0.1,0.0,0.2,0.3,0.5,0.4\n"
+    )
+    res = tmp_path / "r.csv"
+    model = ["--model", f"urdf:{path}", "--joints", "j1,j2,j3", "--lock", "j4=0.3"]
+    _gaitgeo("sweep", str(src), *model, "--out", str(res), "--method", "shooting")
+    rows = res.read_text().splitlines()
+    names = rows[0].split(",")
+    col = names.index("result_name")
+    assert [r.split(",")[col] for r in rows[1:]] == ["successful", "joint_limits_exceeded"]
+    capsys.readouterr()
+    # Bad input: exit 2 with the element named, nothing written.
+    bad = [
+        (["--model", f"urdf:{path}", "--joints", "j1,knee"], "'knee' not in the file"),
+        (["--model", f"urdf:{path}"], "--joints"),
+        (["--model", "g1-left-leg", "--param", "m1=2"], "--param does not apply"),
+        (["--model", "swing-leg", "--joints", "hip"], "not one"),
+        (["--model", f"urdf:{path}", "--joints", "j1", "--lock", "j4"], "--lock expects"),
+    ]
+    for extra, match in bad:
+        target = tmp_path / "bad.csv"
+        assert cli.main(["sweep", str(src), *extra, "--out", str(target)]) == 2, extra
+        assert match in capsys.readouterr().err, extra
+        assert not target.exists()

@@ -5,9 +5,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._custom_types import Array, Config, Scalar, Velocity
-from .._dynamics import inverse_dynamics as _inverse_dynamics
+from .._custom_types import Array, Config, Scalar
 from .._metric import Metric
+from .._model import AbstractRobotModel
 from .lipm import GRAVITY
 
 
@@ -21,7 +21,7 @@ def _as_vector(name: str, x, n: int | None) -> Array:
     return x
 
 
-class PlanarChain(eqx.Module):
+class PlanarChain(AbstractRobotModel):
     """An n-link planar serial chain hanging from a fixed base (the hip), in the sagittal plane.
 
     Joint `i` is a revolute joint at the proximal end of link `i`; joint angles are
@@ -72,10 +72,6 @@ class PlanarChain(eqx.Module):
             raise ValueError(f"PlanarChain needs {n} distinct joint names, got {joint_names}.")
         self.joint_names = joint_names
         self.gravity = gravity
-
-    @property
-    def n_joints(self) -> int:
-        return len(self.joint_names)
 
     @property
     def joint_units(self) -> tuple[str, ...]:
@@ -156,28 +152,6 @@ class PlanarChain(eqx.Module):
     def potential_energy(self, q: Config) -> Scalar:
         """`V(q) = Σ_i m_i g z_i` (J), with `z` measured up from the base."""
         return self.gravity * jnp.dot(self.masses, self.com_positions(q)[:, 1])
-
-    def gravity_torques(self, q: Config) -> Array:
-        """`G(q) = ∂V/∂q` (N m): the joint torques that hold the chain still at `q`."""
-        return jax.grad(self.potential_energy)(q)
-
-    def kinetic_energy(self, q: Config, qd: Velocity) -> Scalar:
-        """`T = ½ q̇ᵀ M(q) q̇` (J)."""
-        return 0.5 * jnp.dot(qd, self.mass_matrix(q) @ qd)
-
-    def lagrangian(self, q: Config, qd: Velocity) -> Scalar:
-        """`L = T − V` (J)."""
-        return self.kinetic_energy(q, qd) - self.potential_energy(q)
-
-    def inverse_dynamics(
-        self, q: Config, qd: Velocity, qdd: Velocity, *, gravity: bool = True
-    ) -> Array:
-        """Joint torques `τ = M(q)q̈ + C(q, q̇)q̇ + G(q)` (N m), by autodiff of `L`.
-
-        With `gravity=False`, the inertial part `M q̈ + C q̇` alone. See
-        [`gaitgeo.inverse_dynamics`][]; checked against Pinocchio's RNEA in the tests.
-        """
-        return _inverse_dynamics(self, q, qd, qdd, gravity=gravity)
 
     # -- inverse kinematics ---------------------------------------------------------
     def inverse_kinematics(

@@ -1,11 +1,11 @@
 """The 2-D (linear) inverted pendulum of Zhang & Zhou §3."""
 
 import equinox as eqx
-import jax
 import jax.numpy as jnp
 
 from .._custom_types import Array, BoolScalar, Config, Scalar
 from .._metric import Metric
+from .._model import AbstractRobotModel
 
 GRAVITY = 9.80665  # m/s², standard gravity (also gaitgeo.models.GRAVITY)
 
@@ -23,7 +23,7 @@ def _lipm_domain(q: Config, params) -> BoolScalar:
     return q[1] > 0
 
 
-class LIPM2D(eqx.Module):
+class LIPM2D(AbstractRobotModel):
     """A point mass `m` on a massless leg of variable length: coordinates `q = (θ, h)`.
 
     `θ` is the leg angle from the vertical (clockwise positive, rad) and `h` the leg
@@ -50,19 +50,15 @@ class LIPM2D(eqx.Module):
 
     @property
     def metric(self) -> Metric:
+        """`m · diag(h², 1)` on the domain `h > 0`."""
         return Metric(_lipm_metric, {"mass": self.mass}, domain=_lipm_domain)
 
-    @property
-    def n_joints(self) -> int:
-        return 2
+    def mass_matrix(self, q: Config) -> Array:
+        return _lipm_metric(q, {"mass": self.mass})
 
     def potential_energy(self, q: Config) -> Scalar:
         """`V = m g h cos θ` (J), the height of the mass above the stance foot."""
         return self.mass * self.gravity * q[1] * jnp.cos(q[0])
-
-    def gravity_torques(self, q: Config) -> Array:
-        """`G(q) = ∂V/∂q`: torque about the foot (N m) and axial leg force (N)."""
-        return jax.grad(self.potential_energy)(q)
 
     def cartesian(self, q: Config) -> Array:
         """Centre of mass `(x, z)` in m, for the pivot at the origin."""

@@ -18,6 +18,7 @@ Pinocchio's CRBA, generalized gravity and RNEA.
 import math
 import os
 import xml.etree.ElementTree as ET
+from typing import NamedTuple
 
 import equinox as eqx
 import jax
@@ -25,8 +26,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._custom_types import Array, BoolScalar, Config, Scalar, Velocity
-from .._dynamics import inverse_dynamics as _inverse_dynamics
 from .._metric import Metric
+from .._model import AbstractRobotModel
 from .lipm import GRAVITY
 
 _MOVING = ("revolute", "continuous", "prismatic")
@@ -35,6 +36,10 @@ _KNOWN = (*_MOVING, "fixed", "floating", "planar")
 
 class URDFError(ValueError):
     """A URDF that gaitgeo cannot model: the message names the element and the reason."""
+
+
+def _pinocchio():
+    return _import_pinocchio()
 
 
 def _import_pinocchio():
@@ -66,11 +71,11 @@ def _urdf_metric(q, model):
     return model.mass_matrix(q)
 
 
-def _urdf_domain(q, model):
-    return jnp.all((q >= model.lower) & (q <= model.upper))
+def _urdf_coriolis(q, v, model):
+    return model.coriolis_torques(q, v)
 
 
-class URDFModel(eqx.Module):
+class URDFModel(AbstractRobotModel):
     """A fixed-base kinematic tree of revolute and prismatic joints (from [`from_urdf`][]).
 
     Joint `i` sits on body `parents[i]` (−1: the base) at the placement
@@ -80,6 +85,11 @@ class URDFModel(eqx.Module):
     `coms[i]` and rotational inertia about it `inertias[i]` (3 x 3), in joint `i`'s
     frame. Every array is differentiable (design studies through a real robot).
     Configurations are joint positions in rad or m, in `joint_names` order.
+
+    Every link of the file that the model carries (a foot, a sole frame) is a named
+    frame: `frame_names[k]` is fixed on body `frame_parents[k]` (−1: the base) at
+    `(frame_rotation[k], frame_translation[k])`; [`frame_pose`][] gives its pose and
+    [`inverse_kinematics`][] the joint values that put it at a given pose.
     """
 
     placement_rotation: Array
@@ -93,13 +103,13 @@ class URDFModel(eqx.Module):
     upper: Array
     velocity_limit: Array
     effort_limit: Array
+    frame_rotation: Array
+    frame_translation: Array
     parents: tuple[int, ...] = eqx.field(static=True)
     kinds: tuple[str, ...] = eqx.field(static=True)
     joint_names: tuple[str, ...] = eqx.field(static=True)
-
-    @property
-    def n_joints(self) -> int:
-        return len(self.joint_names)
+    frame_names: tuple[str, ...] = eqx.field(static=True, default=())
+    frame_parents: tuple[int, ...] = eqx.field(static=True, default=())
 
     @property
     def joint_units(self) -> tuple[str, ...]:
@@ -148,48 +158,233 @@ class URDFModel(eqx.Module):
         """Centre of mass of every body in the base frame (m), shape `(n, 3)`."""
         return self.kinematics(q)[4]
 
-    def mass_matrix(self, q: Config) -> Array:
-        """`M(q) = Σ_b m_b J_v,bᵀ J_v,b + J_ω,bᵀ R_b I_b R_bᵀ J_ω,b` (closed-form Jacobians:
-        a revolute joint `j` above body `b` contributes `a_j × (c_b − o_j)` and `a_j`,
-        a prismatic one `a_j` and 0)."""
+    def _jacobians(self, q: Config):
+        """World axes `a`, joint origins `o`, centres of mass `c`, the COM velocity and
+        angular velocity Jacobians `jv`, `jw` (body, joint, 3) in closed form (a
+        revolute joint `j` above body `b` contributes `a_j × (c_b − o_j)` and `a_j`, a
+        prismatic one `a_j` and 0), and the world inertias `R_b I_b R_bᵀ`."""
         R, _, o, a, c = self.kinematics(q)
         anc = jnp.asarray(self._ancestors(), q.dtype)
-        rev = jnp.asarray([k == "revolute" for k in self.kinds], q.dtype)
-        lever = c[:, None, :] - o[None, :, :]  # (b, j, 3)
-        jv = jnp.cross(jnp.broadcast_to(a[None], lever.shape), lever)
-        jv = anc[..., None] * (rev[None, :, None] * jv + (1 - rev)[None, :, None] * a[None])
-        jw = anc[..., None] * rev[None, :, None] * a[None]  # (b, j, 3)
+        jv = anc[..., None] * self._point_columns(c, o, a, q.dtype)
+        jw = anc[..., None] * self._revolute(q.dtype)[None, :, None] * a[None]
         world_inertia = jnp.einsum("bik,bkl,bjl->bij", R, self.inertias, R)
+        return o, a, c, jv, jw, world_inertia
+
+    def _revolute(self, dtype) -> Array:
+        return jnp.asarray([k == "revolute" for k in self.kinds], dtype)
+
+    def _point_columns(self, x, o, a, dtype) -> Array:
+        """`∂ẋ_b/∂q̇_j` for points `x[b]` if joint `j` moves them: `a_j × (x_b − o_j)` for
+        a revolute joint, `a_j` for a prismatic one (no ancestor mask applied)."""
+        rev = self._revolute(dtype)[None, :, None]
+        lever = x[:, None, :] - o[None, :, :]
+        turn = jnp.cross(jnp.broadcast_to(a[None], lever.shape), lever)
+        return rev * turn + (1 - rev) * a[None]
+
+    def mass_matrix(self, q: Config) -> Array:
+        """`M(q) = Σ_b m_b J_v,bᵀ J_v,b + J_ω,bᵀ R_b I_b R_bᵀ J_ω,b`, with the body
+        Jacobians in closed form (see `_jacobians`)."""
+        _, _, _, jv, jw, world_inertia = self._jacobians(q)
         lin = jnp.einsum("b,bki,bli->kl", self.masses, jv, jv)
         rot = jnp.einsum("bki,bij,blj->kl", jw, world_inertia, jw)
         m = lin + rot
         return 0.5 * (m + m.T)
 
+    def coriolis_torques(self, q: Config, qd: Velocity) -> Array:
+        """`C(q, q̇) q̇` by Newton–Euler, projected on the joints (Kane's method):
+        `Σ_b J_v,bᵀ m_b c̈_b + J_ω,bᵀ (I_b ω̇_b + ω_b × I_b ω_b)` with the body
+        accelerations at `q̈ = 0`. Every joint axis is fixed in its body, so
+        `ȧ_j = ω_j × a_j`; the origin `o_j` moves with the parent body. Vectorised
+        over bodies and joints (no loop), and checked against Pinocchio's RNEA."""
+        o, a, c, jv, jw, world_inertia = self._jacobians(q)
+        dtype = q.dtype
+        anc_np = self._ancestors()
+        anc = jnp.asarray(anc_np, dtype)
+        above = jnp.asarray(anc_np & ~np.eye(self.n_joints, dtype=bool), dtype)
+        rev = self._revolute(dtype)
+        omega = jnp.einsum("bjk,j->bk", jw, qd)  # body angular velocities
+        c_dot = jnp.einsum("bjk,j->bk", jv, qd)  # COM velocities
+        o_dot = jnp.einsum("jkx,k->jx", above[..., None] * self._point_columns(o, o, a, dtype), qd)
+        a_dot = jnp.cross(omega, a)
+        lever = c[:, None, :] - o[None, :, :]
+        shape = lever.shape
+        turn = jnp.cross(jnp.broadcast_to(a_dot[None], shape), lever) + jnp.cross(
+            jnp.broadcast_to(a[None], shape), c_dot[:, None, :] - o_dot[None]
+        )
+        column_rate = rev[None, :, None] * turn + (1 - rev)[None, :, None] * a_dot[None]
+        c_acc = jnp.einsum("bj,bjx->bx", anc * qd[None], column_rate)
+        omega_dot = jnp.einsum("bj,jx->bx", anc * (rev * qd)[None], a_dot)
+        spin = jnp.einsum("bij,bj->bi", world_inertia, omega)
+        moment = jnp.einsum("bij,bj->bi", world_inertia, omega_dot) + jnp.cross(omega, spin)
+        force = self.masses[:, None] * c_acc
+        return jnp.einsum("bjx,bx->j", jv, force) + jnp.einsum("bjx,bx->j", jw, moment)
+
     @property
     def metric(self) -> Metric:
-        """The kinetic-energy metric `M(q)`; its domain is the URDF's position limits."""
-        return Metric(_urdf_metric, self, domain=_urdf_domain)
+        """The kinetic-energy metric `M(q)` with the URDF's position limits, and the
+        tree's own `C(q, q̇)q̇` for the geodesic acceleration. Its parameters are the
+        model without its limits (which may be ±inf, and which solvers screen for
+        non-finite values as they do every parameter): the limits travel as the
+        metric's `limits`."""
+        dynamics = eqx.tree_at(
+            lambda m: (m.lower, m.upper, m.velocity_limit, m.effort_limit),
+            self,
+            replace=(None, None, None, None),
+        )
+        return Metric(
+            _urdf_metric, dynamics, limits=(self.lower, self.upper), coriolis=_urdf_coriolis
+        )
+
+    @property
+    def position_limits(self) -> tuple[Array, Array]:
+        return self.lower, self.upper
+
+    @property
+    def velocity_limits(self) -> Array:
+        return self.velocity_limit
+
+    @property
+    def effort_limits(self) -> Array:
+        return self.effort_limit
 
     def potential_energy(self, q: Config) -> Scalar:
         """`V(q) = −Σ_b m_b ⟨g, c_b(q)⟩` (J)."""
         return -jnp.sum(self.masses * (self.com_positions(q) @ self.gravity_vector))
 
-    def gravity_torques(self, q: Config) -> Array:
-        """`G(q) = ∂V/∂q` (N m or N)."""
-        return jax.grad(self.potential_energy)(q)
-
-    def kinetic_energy(self, q: Config, qd: Velocity) -> Scalar:
-        return 0.5 * jnp.dot(qd, self.mass_matrix(q) @ qd)
-
-    def inverse_dynamics(
-        self, q: Config, qd: Velocity, qdd: Velocity, *, gravity: bool = True
-    ) -> Array:
-        """`τ = M q̈ + C q̇ + G` by autodiff of the Lagrangian (checked against RNEA)."""
-        return _inverse_dynamics(self, q, qd, qdd, gravity=gravity)
-
     def within_limits(self, q: Config) -> BoolScalar:
         """True where every joint is within its URDF position limits."""
-        return _urdf_domain(q, self)
+        return jnp.all((q >= self.lower) & (q <= self.upper))
+
+    # -- frames and inverse kinematics ------------------------------------------
+    def _frame_index(self, frame: str) -> int:
+        if frame not in self.frame_names:
+            raise ValueError(
+                f"No frame {frame!r} on this model; its frames are {', '.join(self.frame_names)}."
+            )
+        return self.frame_names.index(frame)
+
+    def frame_pose(self, q: Config, frame: str) -> tuple[Array, Array]:
+        """World (base-frame) rotation `(3, 3)` and position `(3,)` (m) of a named link
+        frame (a foot, a sole) at configuration `q`."""
+        k = self._frame_index(frame)
+        R, P, *_ = self.kinematics(q)
+        b = self.frame_parents[k]
+        if b < 0:
+            return self.frame_rotation[k], self.frame_translation[k]
+        return R[b] @ self.frame_rotation[k], P[b] + R[b] @ self.frame_translation[k]
+
+    def inverse_kinematics(
+        self,
+        frame: str,
+        position,
+        rotation=None,
+        *,
+        q0=None,
+        tol: float = 1e-10,
+        max_steps: int = 200,
+        check: bool = True,
+    ) -> Config:
+        """Joint values that put `frame` at `position` (m, base frame) and, if given,
+        `rotation` (a `(3, 3)` matrix, or roll, pitch, yaw in rad in the URDF's
+        convention `R = R_z(yaw) R_y(pitch) R_x(roll)`).
+
+        Numerical: Levenberg–Marquardt (`optimistix`) on the position error and the
+        rotation error `½ vee(R*ᵀR − RᵀR*)` (m and rad, equally weighted), from `q0`
+        (default: the middle of every joint's range, which picks the knee-forward
+        branch of a leg; 0 for an unlimited joint). A 6-joint leg has as many unknowns as
+        the pose; with fewer joints, or without `rotation`, it is a least-squares fit.
+        Differentiable and usable under `jit`/`vmap`.
+
+        The solution is checked: a pose that is not reached to `1e4·tol` (out of reach,
+        or a local minimum from a poor `q0`), or a solution outside the position limits,
+        raises a `ValueError` naming the errors with concrete inputs; with
+        `check=False` the result is NaN instead (for optimisers).
+        """
+        self._frame_index(frame)  # a clear error for an unknown frame
+        dtype = self.masses.dtype
+        target_p = jnp.asarray(position, dtype)
+        if target_p.shape != (3,):
+            raise ValueError(f"`position` must be (x, y, z), got shape {target_p.shape}.")
+        target_r = None if rotation is None else _as_rotation(rotation, dtype)
+        if q0 is None:  # the middle of each joint's range: a knee bent the right way
+            finite = jnp.isfinite(self.lower) & jnp.isfinite(self.upper)
+            q0 = jnp.where(finite, 0.5 * (self.lower + self.upper), 0.0)
+        q0 = jnp.asarray(q0, dtype)
+        if q0.shape != (self.n_joints,):
+            raise ValueError(f"`q0` must have shape ({self.n_joints},), got {q0.shape}.")
+
+        q, ok, reached, inside, pos_err, rot_err = _solve_ik(
+            self, frame, target_p, target_r, q0, tol, max_steps
+        )
+        if check:
+            _check_ik(ok, reached, inside, pos_err, rot_err, q, frame, self)
+        return jnp.where(ok, q, jnp.nan)
+
+
+@eqx.filter_jit
+def _solve_ik(model, frame, target_p, target_r, q0, tol, max_steps):
+    import optimistix as optx
+
+    def residual(q, args):
+        del args
+        R, p = model.frame_pose(q, frame)
+        err = [p - target_p]
+        if target_r is not None:
+            d = target_r.T @ R
+            err.append(0.5 * jnp.stack([d[2, 1] - d[1, 2], d[0, 2] - d[2, 0], d[1, 0] - d[0, 1]]))
+        return jnp.concatenate(err)
+
+    solver = optx.LevenbergMarquardt(rtol=tol, atol=tol)
+    sol = optx.least_squares(residual, solver, q0, max_steps=max_steps, throw=False)
+    q = sol.value
+    R, p = model.frame_pose(q, frame)
+    pos_err = jnp.max(jnp.abs(p - target_p))
+    rot_err = jnp.zeros((), q.dtype)
+    if target_r is not None:
+        rot_err = jnp.max(jnp.abs(target_r.T @ R - jnp.eye(3, dtype=q.dtype)))
+    reached = (pos_err <= 1e4 * tol) & (rot_err <= 1e4 * tol)
+    inside = jnp.all((q >= model.lower) & (q <= model.upper))
+    return q, reached & inside, reached, inside, pos_err, rot_err
+
+
+def _as_rotation(rotation, dtype) -> Array:
+    r = jnp.asarray(rotation, dtype)
+    if r.shape == (3, 3):
+        return r
+    if r.shape != (3,):
+        raise ValueError(f"`rotation` must be a 3x3 matrix or (roll, pitch, yaw), got {r.shape}.")
+    return rpy_matrix(r)
+
+
+def rpy_matrix(rpy) -> Array:
+    """`R_z(yaw) R_y(pitch) R_x(roll)` for `rpy = (roll, pitch, yaw)` (rad): URDF's convention."""
+    rpy = jnp.asarray(rpy)
+    ex, ey, ez = (jnp.eye(3, dtype=rpy.dtype)[i] for i in range(3))
+    return _rodrigues(ez, rpy[2]) @ _rodrigues(ey, rpy[1]) @ _rodrigues(ex, rpy[0])
+
+
+def _check_ik(ok, reached, inside, pos_err, rot_err, q, frame, model):
+    try:
+        good = bool(ok)
+    except jax.errors.ConcretizationTypeError:  # traced: the NaN result reports it
+        return
+    if good:
+        return
+    if not bool(reached):
+        raise ValueError(
+            f"inverse_kinematics: the pose of {frame!r} is not reached (position error "
+            f"{float(pos_err):.3g} m, rotation error {float(rot_err):.3g}): out of reach, "
+            "or give a starting guess `q0` nearer the solution."
+        )
+    bad = [
+        f"{name} = {float(v):.4g} (limits {float(lo):.4g}, {float(hi):.4g})"
+        for name, v, lo, hi in zip(model.joint_names, q, model.lower, model.upper)
+        if not lo <= float(v) <= hi
+    ]
+    raise ValueError(
+        f"inverse_kinematics: the pose of {frame!r} needs joint values outside the URDF's "
+        f"limits: {'; '.join(bad)}."
+    )
 
 
 # -- parsing ---------------------------------------------------------------------------
@@ -394,8 +589,20 @@ def _from_pinocchio(model, order, names, gravity, where) -> URDFModel:
         else:  # continuous
             lower.append(-np.inf)
             upper.append(np.inf)
-        vel.append(model.velocityLimit[jm.idx_v])
-        eff.append(model.effortLimit[jm.idx_v])
+        # URDF files write velocity="0" / effort="0" for "not given": no limit.
+        vel.append(model.velocityLimit[jm.idx_v] if model.velocityLimit[jm.idx_v] > 0 else np.inf)
+        eff.append(model.effortLimit[jm.idx_v] if model.effortLimit[jm.idx_v] > 0 else np.inf)
+    frame_names, frame_parents, frame_rot, frame_trans = [], [], [], []
+    for f in model.frames:
+        if f.type != _pinocchio().FrameType.BODY:
+            continue
+        parent = f.parentJoint
+        if parent != 0 and parent not in pos:
+            continue
+        frame_names.append(f.name)
+        frame_parents.append(-1 if parent == 0 else pos[parent])
+        frame_rot.append(np.asarray(f.placement.rotation))
+        frame_trans.append(np.asarray(f.placement.translation))
     if any(parents[k] >= k for k in range(n)):
         raise URDFError(
             f"{where}: list the joints parents first (each joint after the joint it hangs from)."
@@ -419,6 +626,10 @@ def _from_pinocchio(model, order, names, gravity, where) -> URDFModel:
         upper=arr(upper),
         velocity_limit=arr(vel),
         effort_limit=arr(eff),
+        frame_rotation=arr(np.reshape(frame_rot, (-1, 3, 3))),
+        frame_translation=arr(np.reshape(frame_trans, (-1, 3))),
+        frame_names=tuple(frame_names),
+        frame_parents=tuple(frame_parents),
         parents=tuple(parents),
         kinds=tuple(kinds),
         joint_names=tuple(names),
@@ -427,35 +638,40 @@ def _from_pinocchio(model, order, names, gravity, where) -> URDFModel:
 
 # -- the robots of `example-robot-data` ------------------------------------------------
 
+
+class RobotPreset(NamedTuple):
+    """A named sub-chain of a shipped robot: its URDF (under `example-robot-data`'s
+    `robots/` folder), the joints, and the foot frame for poses (`None`: several feet)."""
+
+    path: str
+    joints: tuple[str, ...]
+    foot: str | None
+
+
+_G1 = "g1_description/urdf/g1_29dof_rev_1_0.urdf"
+_G1_LEG = ("hip_pitch", "hip_roll", "hip_yaw", "knee", "ankle_pitch", "ankle_roll")
+
 #: Named sub-chains of the humanoids, bipeds and quadrupeds that `example-robot-data`
-#: ships: `{name: (file under its robots/ folder, joints)}`.
+#: ships: `{name: RobotPreset(path, joints, foot)}`.
 ROBOT_PRESETS = {
-    "talos-left-leg": (
+    "talos-left-leg": RobotPreset(
         "talos_data/robots/talos_reduced.urdf",
         tuple(f"leg_left_{i}_joint" for i in range(1, 7)),
+        "left_sole_link",
     ),
-    "g1-left-leg": (
-        "g1_description/urdf/g1_29dof_rev_1_0.urdf",
-        tuple(
-            f"left_{j}_joint"
-            for j in ("hip_pitch", "hip_roll", "hip_yaw", "knee", "ankle_pitch", "ankle_roll")
-        ),
+    "g1-left-leg": RobotPreset(
+        _G1, tuple(f"left_{j}_joint" for j in _G1_LEG), "left_ankle_roll_link"
     ),
-    "g1-legs": (
-        "g1_description/urdf/g1_29dof_rev_1_0.urdf",
-        tuple(
-            f"{side}_{j}_joint"
-            for side in ("left", "right")
-            for j in ("hip_pitch", "hip_roll", "hip_yaw", "knee", "ankle_pitch", "ankle_roll")
-        ),
+    "g1-legs": RobotPreset(
+        _G1, tuple(f"{side}_{j}_joint" for side in ("left", "right") for j in _G1_LEG), None
     ),
-    "bolt-legs": (
+    "bolt-legs": RobotPreset(
         "bolt_description/robots/bolt.urdf",
         ("FL_HAA", "FL_HFE", "FL_KFE", "FR_HAA", "FR_HFE", "FR_KFE"),
+        None,
     ),
-    "solo12-front-left-leg": (
-        "solo_description/robots/solo12.urdf",
-        ("FL_HAA", "FL_HFE", "FL_KFE"),
+    "solo12-front-left-leg": RobotPreset(
+        "solo_description/robots/solo12.urdf", ("FL_HAA", "FL_HFE", "FL_KFE"), "FL_FOOT"
     ),
 }
 
@@ -483,5 +699,5 @@ def robot_preset(name: str, **kwargs) -> URDFModel:
     """A named sub-chain of a shipped robot (`ROBOT_PRESETS`): `robot_preset("g1-left-leg")`."""
     if name not in ROBOT_PRESETS:
         raise ValueError(f"Unknown robot preset {name!r}; valid: {', '.join(ROBOT_PRESETS)}.")
-    path, joints = ROBOT_PRESETS[name]
-    return from_urdf(os.path.join(example_robots_dir(), path), joints, **kwargs)
+    preset = ROBOT_PRESETS[name]
+    return from_urdf(os.path.join(example_robots_dir(), preset.path), preset.joints, **kwargs)
