@@ -26,6 +26,8 @@ bench: $(STAMP)
 	$(PY) benchmarks/bvp_throughput.py
 	$(PY) benchmarks/energy_methods.py
 	$(PY) benchmarks/sweep_scaling.py
+	$(PY) benchmarks/design_study.py
+	$(PY) benchmarks/urdf_rhs.py
 
 bench-quick: $(STAMP)
 	$(PY) benchmarks/bvp_throughput.py --sizes 1 64 1024 --grad-sizes 64 --scipy-rows 16

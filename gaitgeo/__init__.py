@@ -9,6 +9,11 @@ from ._dynamics import inverse_dynamics as inverse_dynamics
 from ._geometry import christoffel as christoffel
 from ._geometry import geodesic_acceleration as geodesic_acceleration
 from ._ivp import exp_map as exp_map
+from ._jacobi import JacobiTrajectory as JacobiTrajectory
+from ._jacobi import PassiveMotion as PassiveMotion
+from ._jacobi import jacobi_metric as jacobi_metric
+from ._jacobi import passive_motion as passive_motion
+from ._jacobi import solve_passive as solve_passive
 from ._metric import Metric as Metric
 from ._metric import as_metric as as_metric
 from ._model import AbstractRobotModel as AbstractRobotModel

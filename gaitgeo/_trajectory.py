@@ -19,6 +19,20 @@ from ._solution import Geodesic, _powers
 TIMINGS = ("uniform", "rest-to-rest")
 
 
+def derivatives3(f, x: Scalar):
+    """`(f, f′, f″, f‴)` of a function of one scalar at `x`, by nested JVPs (exact)."""
+
+    def d1(x):
+        return jax.jvp(f, (x,), (jnp.ones_like(x),))
+
+    def d2(x):
+        (y, dy), (_, ddy) = jax.jvp(d1, (x,), (jnp.ones_like(x),))
+        return (y, dy), ddy
+
+    ((y, dy), ddy), (_, dddy) = jax.jvp(d2, (x,), (jnp.ones_like(x),))
+    return y, dy, ddy, dddy
+
+
 class TrajectorySamples(eqx.Module):
     """A trajectory sampled at times `t`, shape `(samples,)`: `q`, `qd`, `qdd`, `qddd`
     of shape `(samples, n)` (rad or m, and their first three time derivatives)."""
@@ -41,19 +55,7 @@ class AbstractTrajectory(eqx.Module):
 
     def derivatives(self, t: Scalar) -> tuple[Config, Velocity, Velocity, Velocity]:
         """`(q, q̇, q̈, q⃛)` at a scalar time `t`, by nested forward-mode autodiff."""
-
-        def d1(t):
-            return jax.jvp(self.position, (t,), (jnp.ones_like(t),))
-
-        def d2(t):
-            (q, qd), (_, qdd) = jax.jvp(d1, (t,), (jnp.ones_like(t),))
-            return (q, qd), qdd
-
-        def d3(t):
-            ((q, qd), qdd), (_, qddd) = jax.jvp(d2, (t,), (jnp.ones_like(t),))
-            return q, qd, qdd, qddd
-
-        return d3(jnp.asarray(t, dtype=jnp.result_type(self.duration)))
+        return derivatives3(self.position, jnp.asarray(t, dtype=jnp.result_type(self.duration)))
 
     def sample(self, samples: int = 401) -> TrajectorySamples:
         """Sample `samples` equally spaced times from 0 to `duration` (ends included)."""

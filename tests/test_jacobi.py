@@ -1,0 +1,116 @@
+"""Jacobi-metric geodesics are the robot's passive motions (issue 12, part 1): zero
+torque under gaitgeo's inverse dynamics, energy conserved, the same motion as an
+independent integration of the full dynamics, and the fixed-duration search."""
+
+import diffrax as dfx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import gaitgeo
+from gaitgeo.models import SWING_LEG_STATE_0, swing_leg
+
+LEG = swing_leg()
+QA = jnp.asarray(SWING_LEG_STATE_0)
+QB = QA + jnp.array([0.25, -0.15, 0.1])  # V(qb) is 1.07 J below V(qa)
+FINE = gaitgeo.Shooting(nodes=129, steps=32)
+
+
+def _energy():
+    v_max = max(float(LEG.potential_energy(QA)), float(LEG.potential_energy(QB)))
+    # 3 J of kinetic energy at the higher end. With less than ~2 J the shortest path
+    # of the Jacobi metric runs into V = H (the metric vanishes there, so short paths
+    # hug it), and every solver reports energy_boundary_reached: see the last test.
+    return v_max + 3.0
+
+
+@pytest.fixture(scope="module")
+def passive():
+    H = _energy()
+    # Torques come from the path's second derivative: solve it finely (the residual
+    # torque is the discretisation error, 1e-4 N m with the default 8 steps and 33 nodes).
+    geo = gaitgeo.solve_passive(LEG, QA, QB, H, FINE)
+    assert geo.success
+    traj = gaitgeo.JacobiTrajectory(geo, LEG, H)
+    return H, geo, traj
+
+
+def test_a_retimed_jacobi_geodesic_needs_no_torque_and_conserves_energy(passive):
+    H, geo, traj = passive
+    samples = traj.sample(101)
+    assert float(samples.t[-1]) == pytest.approx(float(traj.duration))
+    np.testing.assert_allclose(samples.q[0], QA, atol=1e-12)
+    np.testing.assert_allclose(samples.q[-1], QB, atol=1e-8)
+    tau = jax.vmap(lambda q, qd, qdd: gaitgeo.inverse_dynamics(LEG, q, qd, qdd))(
+        samples.q, samples.qd, samples.qdd
+    )
+    gravity = jax.vmap(LEG.gravity_torques)(samples.q)
+    # Zero torque to the solve's tolerance, against gravity torques of ~10 N m.
+    assert float(jnp.max(jnp.abs(tau))) < 1e-6 * float(jnp.max(jnp.abs(gravity)))
+    total = jax.vmap(LEG.kinetic_energy)(samples.q, samples.qd) + jax.vmap(LEG.potential_energy)(
+        samples.q
+    )
+    np.testing.assert_allclose(total, H, rtol=1e-9)
+    # effort accepts it: the torque it needs is (numerically) zero, gravity included.
+    eff = gaitgeo.effort(LEG, traj, samples=101)
+    assert float(eff.peak_torque) < 1e-6 * float(jnp.max(jnp.abs(gravity)))
+
+
+def test_the_full_dynamics_released_from_the_same_state_follow_it(passive):
+    # An independent check: integrate q̈ = −M⁻¹(C q̇ + G) with diffrax (adaptive
+    # Dopri8) from the trajectory's initial state, and compare along the way.
+    H, geo, traj = passive
+    q0, qd0, _, _ = traj.derivatives(jnp.zeros(()))
+
+    def field(t, y, args):
+        q, qd = y
+        rhs = -(gaitgeo.coriolis_torques(LEG, q, qd) + LEG.gravity_torques(q))
+        return qd, jnp.linalg.solve(LEG.mass_matrix(q), rhs)
+
+    ts = jnp.linspace(0.0, traj.duration, 9)
+    sol = dfx.diffeqsolve(
+        dfx.ODETerm(field),
+        dfx.Dopri8(),
+        0.0,
+        traj.duration,
+        None,
+        (q0, qd0),
+        saveat=dfx.SaveAt(ts=ts),
+        stepsize_controller=dfx.PIDController(rtol=1e-12, atol=1e-12),
+        max_steps=10_000,
+    )
+    planned = jax.vmap(traj.position)(ts)
+    np.testing.assert_allclose(sol.ys[0], planned, atol=1e-7)
+
+
+def test_the_fixed_duration_search_recovers_the_energy(passive):
+    H, geo, traj = passive
+    T = float(traj.duration)
+    motion = gaitgeo.passive_motion(LEG, QA, QB, T, method=FINE, tol=1e-11)
+    assert bool(motion.success), gaitgeo.RESULTS[motion.result]
+    assert float(motion.duration) == pytest.approx(T, rel=1e-10)
+    assert float(motion.energy) == pytest.approx(H, rel=1e-7)
+    # Faster swings need more energy. (Slower ones than ~1.05 T have none on this
+    # branch: below ~2.5 J the shortest Jacobi path runs into V = H.)
+    faster = gaitgeo.passive_motion(LEG, QA, QB, 0.8 * T)
+    fastest = gaitgeo.passive_motion(LEG, QA, QB, 0.6 * T)
+    assert faster.success and fastest.success
+    assert H < float(faster.energy) < float(fastest.energy)
+    assert float(faster.duration) == pytest.approx(0.8 * T, rel=1e-8)
+
+
+def test_no_passive_motion_and_unreachable_energies_are_reported():
+    R = gaitgeo.RESULTS
+    # Below V(qa) no motion starts there; at V(qa) + 1 J the shortest Jacobi path
+    # runs into V = H.
+    for energy in (float(LEG.potential_energy(QA)) - 0.5, _energy() - 2.0):
+        geo = gaitgeo.solve_passive(LEG, QA, QB, energy)
+        assert geo.result == R.energy_boundary_reached and not geo.success
+    # A swing so slow that even the least energy in the range is too fast.
+    slow = gaitgeo.passive_motion(LEG, QA, QB, 100.0)
+    assert slow.result == R.no_passive_motion and not slow.success
+    with pytest.raises(ValueError, match="duration must be positive"):
+        gaitgeo.passive_motion(LEG, QA, QB, 0.0)
+    with pytest.raises(TypeError, match="robot model"):
+        gaitgeo.jacobi_metric(LEG.metric, 1.0)
