@@ -19,8 +19,12 @@ lint: $(STAMP)
 	$(VENV)/bin/ruff check gaitgeo tests benchmarks
 	$(VENV)/bin/ruff format --check gaitgeo tests benchmarks
 
+# The URDF tests run in a process of their own: late in one long pytest process, XLA's
+# CPU compiler crashed (SIGSEGV/SIGABRT) compiling their programs in 3 of 5 full runs,
+# never in a fresh one (see docs/DESIGN.md, "Known problems").
 test: $(STAMP) lint
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q --ignore=tests/test_urdf.py
+	$(PY) -m pytest -q tests/test_urdf.py
 
 bench: $(STAMP)
 	$(PY) benchmarks/bvp_throughput.py

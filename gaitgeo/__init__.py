@@ -17,6 +17,8 @@ from ._jacobi import solve_passive as solve_passive
 from ._metric import Metric as Metric
 from ._metric import as_metric as as_metric
 from ._model import AbstractRobotModel as AbstractRobotModel
+from ._mujoco import chain_mjcf as chain_mjcf
+from ._mujoco import simulate_mujoco as simulate_mujoco
 from ._solution import RESULTS as RESULTS
 from ._solution import Geodesic as Geodesic
 

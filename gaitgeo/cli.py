@@ -205,6 +205,8 @@ def _plan_states(args, model):
 
 
 def _plan(args) -> int:
+    import equinox as eqx
+    import jax
     import jax.numpy as jnp
     import numpy as np
 
@@ -223,19 +225,43 @@ def _plan(args) -> int:
     if args.out and ext not in (".csv", ".npz"):
         raise UsageError(f"--out must end in .csv or .npz, got {args.out!r}.")
     method = make_method(args.method, args.nodes)
-    geo = gaitgeo.solve_geodesic(model, jnp.asarray(qa), jnp.asarray(qb), method, throw=False)
+    qa, qb = jnp.asarray(qa), jnp.asarray(qb)
+    passive = args.timing == "passive"
+    if args.energy is not None and not passive:
+        raise UsageError("--energy is the total energy of a passive motion: add --timing passive.")
+    total = None
+    if passive and args.energy is not None:  # the passive motion at a given energy
+        total = args.energy
+        geo = gaitgeo.solve_passive(model, qa, qb, total, method)
+    elif passive:  # the passive motion that takes --duration
+        motion = gaitgeo.passive_motion(model, qa, qb, args.duration, method=method)
+        geo = eqx.tree_at(
+            lambda g: (g.result, g.success), motion.geodesic, (motion.result, motion.success)
+        )
+        total = float(motion.energy)
+    else:
+        geo = gaitgeo.solve_geodesic(model, qa, qb, method, throw=False)
     print(f"{args.model}: {', '.join(names)}")
     print(f"  start         {', '.join(f'{x:.6g}' for x in qa)}")
     print(f"  end           {', '.join(f'{x:.6g}' for x in qb)}")
     _print_geodesic(geo)
-    if args.out:
-        traj = gaitgeo.GeodesicTrajectory(geo, args.duration, timing=args.timing)
+    traj = None
+    if passive:
+        print(f"  total energy  {total:.10g} J (passive motion: zero joint torque)")
+        if bool(geo.success):
+            traj = gaitgeo.JacobiTrajectory(geo, model, total)
+            print(f"  duration      {float(traj.duration):.10g} s")
+    if args.out and passive and traj is None:
+        print(f"no passive motion to write to {args.out}", file=sys.stderr)
+    elif args.out:
+        if traj is None:
+            traj = gaitgeo.GeodesicTrajectory(geo, args.duration, timing=args.timing)
         samples = traj.sample(args.samples)
         eff = gaitgeo.effort(model, samples)
         for line in eff.limit_violations(names):
             print(f"  limit exceeded: {line}")
         cols = trajectory_columns(names, units, samples, eff)
-        cols.insert(1, ("s", "", np.asarray(traj.path_parameter(samples.t))))
+        cols.insert(1, ("s", "", np.asarray(jax.vmap(traj.path_parameter)(samples.t))))
         if ext == ".csv":
             write_columns_csv(args.out, cols)
         else:
@@ -248,11 +274,12 @@ def _plan(args) -> int:
                     "energy": float(geo.energy),
                     "success": bool(geo.success),
                     "result": str(gaitgeo.RESULTS[geo.result]),
+                    **({} if total is None else {"total_energy": float(total)}),
                 },
             )
         print(
             f"wrote {args.out} ({args.samples} samples, {args.timing} timing over "
-            f"{args.duration:g} s)"
+            f"{float(traj.duration):.6g} s)"
         )
     return 0 if bool(geo.success) else 1
 
@@ -324,8 +351,13 @@ def build_parser() -> argparse.ArgumentParser:
     plan.add_argument("--nodes", type=int, default=33, help="nodes of the solution (default 33)")
     plan.add_argument("--duration", type=float, default=1.0, help="duration T in s (default 1)")
     plan.add_argument(
-        "--timing", choices=("uniform", "rest-to-rest"), default="uniform", help="time law"
+        "--timing",
+        choices=("uniform", "rest-to-rest", "passive"),
+        default="uniform",
+        help="time law; passive: the zero-torque motion (a Jacobi-metric geodesic) that "
+        "takes --duration, or has total energy --energy",
     )
+    plan.add_argument("--energy", type=float, help="with --timing passive: the total energy H (J)")
     plan.add_argument("--samples", type=int, default=201, help="samples written (default 201)")
     plan.add_argument(
         "--param", action="append", metavar="NAME=VALUE", help="override a model parameter"
