@@ -20,7 +20,7 @@ lint: $(STAMP)
 	$(VENV)/bin/ruff format --check gaitgeo tests benchmarks
 
 # The URDF tests run in a process of their own: late in one long pytest process, XLA's
-# CPU compiler crashed (SIGSEGV/SIGABRT) compiling their programs in 3 of 5 full runs,
+# CPU compiler crashed (SIGSEGV/SIGABRT) compiling their programs in 3 of the 4 runs that got there,
 # never in a fresh one (see docs/DESIGN.md, "Known problems").
 test: $(STAMP) lint
 	$(PY) -m pytest -q --ignore=tests/test_urdf.py
