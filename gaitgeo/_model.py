@@ -13,7 +13,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
-from ._custom_types import Array, Config, Matrix, Scalar, Velocity
+from ._custom_types import Array, BoolScalar, Config, Matrix, Scalar, Velocity
 from ._metric import Metric
 
 
@@ -90,6 +90,10 @@ class AbstractRobotModel(eqx.Module):
     def metric(self) -> Metric:
         """The kinetic-energy metric `M(q)`, with the model's position limits."""
         return Metric(_model_mass_matrix, self, limits=self.position_limits)
+
+    def within_limits(self, q: Config) -> BoolScalar:
+        """True where `q` is within the position limits (always, without limits)."""
+        return self.metric.within_limits(q)
 
     def kinetic_energy(self, q: Config, qd: Velocity) -> Scalar:
         """`T = ½ q̇ᵀ M(q) q̇` (J)."""

@@ -130,9 +130,6 @@ class ActuatedModel(AbstractRobotModel):
     def potential_energy(self, q: Config) -> Scalar:
         return self.model.potential_energy(q)
 
-    def gravity_torques(self, q: Config) -> Array:
-        return self.model.gravity_torques(q)
-
 
 def with_motors(model, motor: MotorModel | None = None) -> ActuatedModel:
     """Attach a motor and gearbox to every joint of `model`.

@@ -25,7 +25,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._custom_types import Array, BoolScalar, Config, Scalar, Velocity
+from .._custom_types import Array, Config, Scalar, Velocity
 from .._metric import Metric
 from .._model import AbstractRobotModel
 from .lipm import GRAVITY
@@ -36,10 +36,6 @@ _KNOWN = (*_MOVING, "fixed", "floating", "planar")
 
 class URDFError(ValueError):
     """A URDF that gaitgeo cannot model: the message names the element and the reason."""
-
-
-def _pinocchio():
-    return _import_pinocchio()
 
 
 def _import_pinocchio():
@@ -251,10 +247,6 @@ class URDFModel(AbstractRobotModel):
         """`V(q) = −Σ_b m_b ⟨g, c_b(q)⟩` (J)."""
         return -jnp.sum(self.masses * (self.com_positions(q) @ self.gravity_vector))
 
-    def within_limits(self, q: Config) -> BoolScalar:
-        """True where every joint is within its URDF position limits."""
-        return jnp.all((q >= self.lower) & (q <= self.upper))
-
     # -- frames and inverse kinematics ------------------------------------------
     def _frame_index(self, frame: str) -> int:
         if frame not in self.frame_names:
@@ -343,7 +335,7 @@ def _solve_ik(model, frame, target_p, target_r, q0, tol, max_steps):
     if target_r is not None:
         rot_err = jnp.max(jnp.abs(target_r.T @ R - jnp.eye(3, dtype=q.dtype)))
     reached = (pos_err <= 1e4 * tol) & (rot_err <= 1e4 * tol)
-    inside = jnp.all((q >= model.lower) & (q <= model.upper))
+    inside = model.within_limits(q)
     return q, reached & inside, reached, inside, pos_err, rot_err
 
 
@@ -562,6 +554,7 @@ def _axis_of(joint, where, name):
 
 
 def _from_pinocchio(model, order, names, gravity, where) -> URDFModel:
+    pin = _import_pinocchio()
     n = len(order)
     pos = {jid: k for k, jid in enumerate(order)}
     parents, kinds, axes = [], [], []
@@ -594,7 +587,7 @@ def _from_pinocchio(model, order, names, gravity, where) -> URDFModel:
         eff.append(model.effortLimit[jm.idx_v] if model.effortLimit[jm.idx_v] > 0 else np.inf)
     frame_names, frame_parents, frame_rot, frame_trans = [], [], [], []
     for f in model.frames:
-        if f.type != _pinocchio().FrameType.BODY:
+        if f.type != pin.FrameType.BODY:
             continue
         parent = f.parentJoint
         if parent != 0 and parent not in pos:
