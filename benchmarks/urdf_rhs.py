@@ -4,8 +4,9 @@ throughput for the paper's 3-link leg, a 6-joint humanoid leg (Unitree G1, left)
 
 - JAX: `gaitgeo.geodesic_acceleration(model.metric, q, v)` jitted and vmapped over 4096
   random states, ns per state (best of 5).
-- Pinocchio: what a user of Pinocchio alone would write, a NumPy loop over states of
-  `crba` + `rnea(q, v, 0)` (gravity off) + `numpy.linalg.solve`, ns per state.
+- Pinocchio: what a user of Pinocchio alone would write, a loop over states of `aba(q,
+  v, 0)` (gravity off: the geodesic acceleration), ns per state; and, beside it,
+  `crba` + `rnea(q, v, 0)` + `numpy.linalg.solve`.
 - Shooting: `gaitgeo.solve_batch(model, qa, qb, Shooting())` on every CPU device,
   boundary states 0.15 rad around the middle of the joint ranges (see `states`),
   BVP/s (second call), with the count of each result code; `--default-method` adds
@@ -87,7 +88,13 @@ def pinocchio_rhs(preset, q, v, rows=512):
         M = pin.crba(red, data, qp[i])
         M = np.triu(M) + np.triu(M, 1).T
         np.linalg.solve(M, -pin.rnea(red, data, qp[i], vp[i], zero))
-    return (time.perf_counter() - t) / rows * 1e9
+    crba = (time.perf_counter() - t) / rows * 1e9
+    # What a Pinocchio user would write for q̈ = −M⁻¹C(q, v)v: the articulated-body
+    # algorithm at zero torque with gravity off, O(n), no matrix formed.
+    t = time.perf_counter()
+    for i in range(rows):
+        pin.aba(red, data, qp[i], vp[i], zero)
+    return crba, (time.perf_counter() - t) / rows * 1e9
 
 
 def shooting(model, batch, method):
@@ -138,7 +145,9 @@ def main():
             # The same metric without the tree's Newton–Euler C(q, v)v: autodiff of M.
             plain = gaitgeo.Metric(gaitgeo.models.urdf._urdf_metric, model)
             row["jax_autodiff_rhs_ns_per_state"] = jax_rhs(plain, jnp.asarray(q), jnp.asarray(v))
-            row["pinocchio_rhs_ns_per_state"] = pinocchio_rhs(preset, q, v)
+            crba, aba = pinocchio_rhs(preset, q, v)
+            row["pinocchio_rhs_ns_per_state"] = crba
+            row["pinocchio_aba_ns_per_state"] = aba
         row["shooting"] = shooting(model, args.batch, gaitgeo.Shooting())
         print(name, "shooting", json.dumps(row["shooting"]), flush=True)
         if args.default_method:
