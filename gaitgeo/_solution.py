@@ -39,6 +39,12 @@ class RESULTS(dfx.RESULTS):  # pyright: ignore[reportGeneralTypeIssues]
         "within the searched energy range: the duration is longer than the slowest passive "
         "motion found, or shorter than the fastest. Widen energy_range, or plan with torques."
     )
+    effort_limits_exceeded = (
+        "The minimum-effort motion needs joint speeds or torques beyond the robot's velocity "
+        "or effort limits. Limits are checked on the optimum, not enforced: no motion with "
+        "these boundary conditions that respects them is this cheap. Lengthen the duration, "
+        "or relax the boundary velocities."
+    )
     discretisation_error = (
         "The path's estimated discretisation error (see `Geodesic.error_estimate`) "
         "exceeds the tolerance. For shooting, use more steps (Shooting(steps=...)) or "

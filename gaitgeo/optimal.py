@@ -1,0 +1,551 @@
+"""Minimum-effort motions: the reference every planner is measured against.
+
+`minimum_effort(model, qa, qb, duration)` finds the motion from `qa` to `qb` in
+`duration` seconds that minimises an effort integral, `∫ τᵀτ dt` by default, under the
+robot's full dynamics (gravity included), with the end velocities fixed or free.
+
+**Transcription.** Legendre–Gauss–Lobatto pseudo-spectral collocation: the motion is one
+polynomial of degree `nodes − 1` per joint, held by its values at the LGL nodes, whose
+velocities and accelerations are exact (the spectral differentiation matrix `D` and
+`D²`), and the integral is LGL quadrature. gaitgeo's robots are fully actuated, so the
+dynamics constraint `M(q)q̈ + C(q, q̇)q̇ + G(q) = τ` is satisfied exactly by *defining*
+the torques at the nodes through the inverse dynamics: what remains are linear
+constraints (end positions; end velocities when fixed), which are eliminated with a
+null-space basis, leaving an unconstrained problem in the free nodal values. Its KKT
+conditions are `∇J = 0` in those coordinates.
+
+**Solver.** Newton's method on those KKT conditions (an `optimistix.AbstractRootFinder`,
+run by `optimistix.root_find`), with Levenberg–Marquardt damping for the iterates where
+the Hessian is indefinite. The exact Hessian is assembled from per-node Hessians of the
+integrand with respect to `(q, q̇, q̈)` at that node (each `3n × 3n`), because the
+collocation couples nodes only linearly: this is much cheaper than differentiating the
+whole gradient. Gradients of the result with respect to the model, the boundary states and
+the duration are implicit (`optimistix.ImplicitAdjoint`), so design studies can
+differentiate through the optimum.
+
+Joint limits are *checked* on the optimum, not enforced: a result that leaves them gets a
+result code, not a silently infeasible motion.
+"""
+
+import abc
+import functools
+from collections.abc import Callable
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optimistix as optx
+
+from ._custom_types import Array, Config, Scalar
+from ._misc import check_config, count_trace, strong_types
+from ._model import AbstractRobotModel
+from ._motor import ActuatedModel, MotorModel
+from ._solution import RESULTS
+from ._trajectory import AbstractTrajectory, _check_duration
+
+__all__ = [
+    "AbstractCost",
+    "TorqueSquared",
+    "CopperLoss",
+    "MechanicalWork",
+    "COSTS",
+    "Optimum",
+    "CollocationTrajectory",
+    "lgl_nodes",
+    "minimum_effort",
+]
+
+
+# -- costs ----------------------------------------------------------------------------
+
+
+class AbstractCost(eqx.Module):
+    """An effort integrand `φ(τ, q̇)`: the cost is `∫ φ dt` over the motion."""
+
+    @abc.abstractmethod
+    def __call__(self, torque: Array, velocity: Array) -> Scalar:
+        """The integrand at one instant, from the joint torques (N m) and velocities."""
+
+
+class TorqueSquared(AbstractCost):
+    """`∫ τᵀτ dt` (N² m² s): the `torque_sq` measure of [`gaitgeo.effort`][]."""
+
+    def __call__(self, torque, velocity):
+        return jnp.sum(torque**2)
+
+
+class CopperLoss(AbstractCost):
+    """`∫ Σ R iᵢ² dt` (J) with `i = τ / (k_t N η)`: the `copper_loss` measure."""
+
+    motor: MotorModel = MotorModel()
+
+    def __call__(self, torque, velocity):
+        i = self.motor.current(torque)
+        return jnp.sum(jnp.broadcast_to(jnp.asarray(self.motor.resistance), i.shape) * i**2)
+
+
+class MechanicalWork(AbstractCost):
+    """`∫ Σ |τᵢ q̇ᵢ| dt` (J, no regeneration), with the absolute value smoothed as
+    `√(p² + ε²) − ε` so that Newton's method applies. `smoothing` is `ε` (W); the
+    smoothed cost is below the true work by at most `ε` times the duration per joint."""
+
+    smoothing: float = 1e-2
+
+    def __call__(self, torque, velocity):
+        p = torque * velocity
+        eps = jnp.asarray(self.smoothing, p.dtype)
+        return jnp.sum(jnp.sqrt(p**2 + eps**2) - eps)
+
+
+#: Cost names accepted by `minimum_effort(..., cost=...)`.
+COSTS = {"torque_sq": TorqueSquared, "copper_loss": CopperLoss, "work": MechanicalWork}
+
+
+def _as_cost(cost, model) -> AbstractCost:
+    if isinstance(cost, AbstractCost):
+        return cost
+    if cost == "copper_loss" and isinstance(model, ActuatedModel):
+        return CopperLoss(model.motor)
+    if isinstance(cost, str) and cost in COSTS:
+        return COSTS[cost]()
+    raise ValueError(
+        f"cost must be one of {sorted(COSTS)} or a gaitgeo.optimal.AbstractCost, got {cost!r}."
+    )
+
+
+# -- the transcription ------------------------------------------------------------------
+
+
+@functools.lru_cache(maxsize=32)
+def lgl_nodes(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Legendre–Gauss–Lobatto nodes `x` on `[−1, 1]` (ascending), quadrature weights `w`
+    and the differentiation matrix `D` (`p′(x) = D p(x)` for polynomials of degree < n)."""
+    if n < 2:
+        raise ValueError(f"LGL collocation needs at least 2 nodes, got {n}.")
+    leg = np.polynomial.legendre
+    c = np.zeros(n)
+    c[-1] = 1.0  # P_{n-1}
+    interior = np.sort(np.real(leg.legroots(leg.legder(c)))) if n > 2 else np.zeros(0)
+    # One Newton polish of the interior roots of P'_{n-1} (legroots is a companion eig).
+    d1, d2 = leg.legder(c), leg.legder(c, 2)
+    if n > 2:
+        interior = interior - leg.legval(interior, d1) / leg.legval(interior, d2)
+    x = np.concatenate([[-1.0], interior, [1.0]])
+    pn = leg.legval(x, c)
+    w = 2.0 / (n * (n - 1) * pn**2)
+    # Barycentric weights and D with the negative-sum trick on the diagonal.
+    diff = x[:, None] - x[None, :]
+    np.fill_diagonal(diff, 1.0)
+    bary = 1.0 / np.prod(diff, axis=1)
+    D = (bary[None, :] / bary[:, None]) / diff
+    np.fill_diagonal(D, 0.0)
+    np.fill_diagonal(D, -D.sum(axis=1))
+    return x, w, D
+
+
+@functools.lru_cache(maxsize=64)
+def _transcription(n: int, m: int, fix_a: bool, fix_b: bool):
+    """Constant matrices of the transcription (NumPy, float64).
+
+    Nodal values `Q = E0 ⊗ qa + E1 ⊗ qb + Σ Ev ⊗ (v T/2) + R Y`, where `Y` are the free
+    coordinates and the columns of `R` are an orthonormal basis of the interior values
+    that leave the end positions and the fixed end velocities unchanged.
+    """
+    x, w, D = lgl_nodes(n)
+    rows = [r for r, fixed in ((0, fix_a), (n - 1, fix_b)) if fixed]
+    A = D[rows][:, 1:-1]  # (m, n-2): velocity rows on the interior values
+    if A.shape[0]:
+        pinv = np.linalg.pinv(A)
+        _, _, vt = np.linalg.svd(A)
+        null = vt[A.shape[0] :].T
+    else:
+        pinv = np.zeros((n - 2, 0))
+        null = np.eye(n - 2)
+    E0 = np.zeros(n)
+    E1 = np.zeros(n)
+    E0[0], E1[-1] = 1.0, 1.0
+    E0[1:-1] = -pinv @ D[rows, 0] if rows else 0.0
+    E1[1:-1] = -pinv @ D[rows, -1] if rows else 0.0
+    Ev = np.zeros((n, len(rows)))
+    Ev[1:-1] = pinv
+    R = np.zeros((n, null.shape[1]))
+    R[1:-1] = null
+    Vinv = np.linalg.inv(np.polynomial.legendre.legvander(x, n - 1))  # values -> Legendre
+    # Quadrature: Gauss–Legendre points z (m of them), where the polynomial and its first
+    # two derivatives are evaluated from the nodal values: S0 q, S1 q, S2 q.
+    z, wz = np.polynomial.legendre.leggauss(m)
+    S0 = np.polynomial.legendre.legvander(z, n - 1) @ Vinv
+    return dict(
+        x=x, w=wz, E0=E0, E1=E1, Ev=Ev, R=R, Vinv=Vinv, D=D,
+        S=np.stack([S0, S0 @ D, S0 @ D @ D]),
+    )
+
+
+class _Problem(eqx.Module):
+    """One minimum-effort problem: `args` of the root find."""
+
+    model: AbstractRobotModel
+    cost: AbstractCost
+    qa: Array
+    qb: Array
+    va: Array | None
+    vb: Array | None
+    duration: Array
+    tr: dict
+
+    def positions(self, y: Array) -> Array:
+        tr, T = self.tr, self.duration
+        q = jnp.outer(tr["E0"], self.qa) + jnp.outer(tr["E1"], self.qb) + tr["R"] @ y
+        vs = [v for v in (self.va, self.vb) if v is not None]
+        if vs:
+            q = q + tr["Ev"] @ (jnp.stack(vs) * (T / 2))
+        return q
+
+    def _scales(self):
+        s = 2 / self.duration
+        return jnp.stack([jnp.ones_like(s), s, s**2])
+
+    def states(self, q: Array) -> Array:
+        """`(points, 3, n)`: `(q, q̇, q̈)` at every quadrature point."""
+        x = jnp.einsum("p,pkj,ja->kpa", self._scales(), self.tr["S"], q)
+        return x
+
+    def node_cost(self, x: Array, weight: Scalar) -> Scalar:
+        tau = self.model.inverse_dynamics(x[0], x[1], x[2])
+        return (self.duration / 2) * weight * self.cost(tau, x[1])
+
+    def objective(self, y: Array) -> Scalar:
+        x = self.states(self.positions(y))
+        return jnp.sum(jax.vmap(self.node_cost)(x, self.tr["w"]))
+
+    def value_grad_hess(self, y: Array):
+        """`J`, `∇J` and the exact `∇²J` in the free coordinates, from per-node
+        derivatives: `x_k = Σ_p L_p[k] Y + x0_k` is linear in `Y`."""
+        tr = self.tr
+        L = jnp.einsum("p,pkj,jl->pkl", self._scales(), tr["S"], tr["R"])  # (3, points, free)
+        x = self.states(self.positions(y))
+
+        def local(xk, wk):
+            f = lambda z: self.node_cost(z, wk)
+            return f(xk), jax.grad(f)(xk), jax.hessian(f)(xk)
+
+        f, g, h = jax.vmap(local)(x, tr["w"])  # (N,), (N, 3, n), (N, 3, n, 3, n)
+        grad = jnp.einsum("pkj,kpa->ja", L, g)
+        tmp = jnp.einsum("kparb,rkl->kpalb", h, L)
+        hess = jnp.einsum("pkj,kpalb->jalb", L, tmp)
+        m, n = y.shape
+        return jnp.sum(f), grad, hess.reshape(m * n, m * n)
+
+
+def _reduced_gradient(y, problem: _Problem):
+    return jax.grad(problem.objective)(y)
+
+
+# -- the solver ---------------------------------------------------------------------------
+
+
+class _NewtonState(eqx.Module):
+    value: Scalar
+    grad: Array
+    hess: Array
+    radius: Scalar
+    converged: Array
+    step: Array
+
+
+def _trust_region_step(hess, grad, radius, bisections: int = 64):
+    """The exact trust-region step (Moré–Sorensen, by eigendecomposition): minimise
+    `gᵀδ + ½ δᵀHδ` over `‖δ‖ ≤ radius`, for any symmetric `H` (indefinite included).
+    Returns `(δ, interior)`, `interior` when the Newton step itself fits."""
+    lam, vec = jnp.linalg.eigh(hess)
+    gv = vec.T @ grad
+    tiny = jnp.finfo(grad.dtype).tiny
+
+    def length(mu):
+        return jnp.sqrt(jnp.sum((gv / (lam + mu)) ** 2))
+
+    lo = jnp.maximum(0.0, -lam[0]) * (1 + 1e-12) + tiny
+    newton_fits = (lam[0] > 0) & (length(0.0) <= radius)
+    hi = lo + jnp.sqrt(jnp.sum(gv**2)) / radius + jnp.abs(lam[0]) + 1.0
+
+    def bisect(_, bounds):
+        lo, hi = bounds
+        mid = 0.5 * (lo + hi)
+        long = length(mid) > radius
+        return jnp.where(long, mid, lo), jnp.where(long, hi, mid)
+
+    _, hi = jax.lax.fori_loop(0, bisections, bisect, (lo, hi))
+    mu = jnp.where(newton_fits, 0.0, hi)
+    return -(vec @ (gv / (lam + mu))), newton_fits
+
+
+class _TrustRegionNewton(optx.AbstractRootFinder):
+    """Newton's method for `∇J(y) = 0` globalised by a trust region, for a nonconvex
+    `J` (minimum effort under gravity has negative curvature: the Hessian at the cubic
+    guess is indefinite). Each step solves the trust-region subproblem exactly, in
+    coordinates scaled by the Hessian's diagonal (whose entries span ~9 decades at 32
+    nodes, from smooth to high-frequency modes), and is kept only if `J` falls. It stops
+    when the full Newton step from the current point fits the trust region and predicts
+    a decrease `−∇Jᵀδ − ½δᵀ∇²Jδ` below `rtol |J| + atol`. Needs `args` to be a `_Problem`, for the exact
+    structured Hessian."""
+
+    rtol: float
+    atol: float
+    norm: Callable = optx.max_norm
+
+    def init(self, fn, y, args, options, f_struct, aux_struct, tags):
+        value, grad, hess = args.value_grad_hess(y)
+        return _NewtonState(
+            value, grad, hess, jnp.asarray(1.0, value.dtype), jnp.array(False), jnp.array(0)
+        )
+
+    def step(self, fn, y, args, options, state, tags):
+        m = state.grad.size
+        diag = jnp.abs(jnp.diag(state.hess))
+        d = jnp.sqrt(jnp.maximum(diag, 1e-12 * jnp.max(diag)))
+        hs = state.hess / jnp.outer(d, d)
+        gs = state.grad.reshape(m) / d
+        s, interior = _trust_region_step(hs, gs, state.radius)
+        predicted = -(gs @ s + 0.5 * s @ (hs @ s))
+        y_new = y + (s / d).reshape(y.shape)
+        value, grad, hess = args.value_grad_hess(y_new)
+        actual = state.value - value
+        scale = jnp.abs(state.value)
+        rounding = 1e4 * jnp.finfo(value.dtype).eps * scale  # J's own evaluation noise
+        finite = jnp.isfinite(value) & jnp.all(jnp.isfinite(s))
+        rho = actual / jnp.where(predicted > 0, predicted, jnp.inf)
+        tiny = predicted <= rounding
+        accept = finite & ((rho > 1e-4) | (tiny & (actual >= -rounding)))
+        radius = jnp.where(
+            finite & (rho > 0.75) & ~interior,
+            2 * state.radius,
+            jnp.where(finite & (rho > 0.25), state.radius, 0.25 * jnp.sqrt(s @ s)),
+        )
+        radius = jnp.where(tiny & accept, 2 * state.radius, radius)
+        # The Newton decrement test, at the current point: the full Newton step fits and
+        # predicts a gain below tolerance (the gain of the quadratic model is exact to
+        # rounding; the measured gain `actual` is noisier).
+        converged = finite & interior & (predicted <= self.rtol * scale + self.atol)
+        new = _NewtonState(
+            jnp.where(accept, value, state.value),
+            jnp.where(accept, grad, state.grad),
+            jnp.where(accept, hess, state.hess),
+            jnp.clip(radius, 1e-14, 1e6),
+            converged,
+            state.step + 1,
+        )
+        return jnp.where(accept, y_new, y), new, None
+
+    def terminate(self, fn, y, args, options, state, tags):
+        return state.converged, optx.RESULTS.successful
+
+    def postprocess(self, fn, y, aux, args, options, state, tags, result):
+        return y, aux, {}
+
+
+# -- results ------------------------------------------------------------------------------
+
+
+class CollocationTrajectory(AbstractTrajectory):
+    """The collocation polynomial through the nodal values, as a trajectory in time
+    (its Legendre series, evaluated by the three-term recurrence: exact derivatives by
+    JVPs, no singularity at the nodes)."""
+
+    coefficients: Array  # (nodes, n): Legendre coefficients on [−1, 1]
+    duration: Scalar
+
+    def position(self, t):
+        x = 2 * t / self.duration - 1
+        n = self.coefficients.shape[0]
+
+        def body(carry, k):
+            p_prev, p = carry
+            p_next = ((2 * k + 1) * x * p - k * p_prev) / (k + 1)
+            return (p, p_next), p
+
+        ones = jnp.ones_like(x)
+        _, ps = jax.lax.scan(body, (ones, x), jnp.arange(1, n + 1, dtype=x.dtype))
+        ps = jnp.concatenate([ones[None], ps[: n - 1]])
+        return ps @ self.coefficients
+
+
+class Optimum(eqx.Module):
+    """A minimum-effort motion (the output of [`minimum_effort`][]).
+
+    - `t`, `q`, `qd`, `qdd`, `torque`: the LGL node times (s) and, at every node, the
+      positions, velocities, accelerations and joint torques (`(nodes, n)`).
+    - `cost`: the minimised integral, by the collocation's quadrature.
+    - `result`: a [`gaitgeo.RESULTS`][] code. `successful` means Newton converged
+      (decrement test) and the motion stays within the model's limits.
+    - `iterations`: trust-region Newton steps taken (accepted or not).
+    - `gradient_norm`: `‖∇J‖∞` in the free coordinates at the solution (the KKT
+      residual of the reduced problem, in cost units per rad).
+    - `trajectory`: the motion as a [`gaitgeo.AbstractTrajectory`][] for
+      [`gaitgeo.effort`][] and plots.
+    """
+
+    t: Array
+    q: Array
+    qd: Array
+    qdd: Array
+    torque: Array
+    cost: Scalar
+    result: RESULTS
+    iterations: Array
+    gradient_norm: Scalar
+    trajectory: CollocationTrajectory
+
+    @property
+    def success(self):
+        return self.result == RESULTS.successful
+
+
+def _limits_result(model: AbstractRobotModel, q, qd, tau) -> RESULTS:
+    inside = jax.vmap(model.within_limits)(q).all()
+    fast = jnp.any(jnp.abs(qd) > model.velocity_limits.astype(qd.dtype))
+    strong = jnp.any(jnp.abs(tau) > model.effort_limits.astype(tau.dtype))
+    res = RESULTS.where(fast | strong, RESULTS.effort_limits_exceeded, RESULTS.successful)
+    return RESULTS.where(inside, res, RESULTS.joint_limits_exceeded)
+
+
+def _check_velocity(name, v, n, model):
+    if v is None:
+        return None
+    v = check_config(name, v, n)
+    if not isinstance(v, jax.core.Tracer):
+        if not np.all(np.isfinite(np.asarray(v))):
+            raise ValueError(f"`{name}` must be finite, got {np.asarray(v)}.")
+        limit = np.asarray(model.velocity_limits)
+        over = np.abs(np.asarray(v)) > limit
+        if over.any():
+            i = int(np.argmax(over))
+            raise ValueError(
+                f"Infeasible boundary condition: `{name}` asks joint {model.joint_names[i]!r} "
+                f"for {float(v[i]):.4g} /s, beyond its velocity limit {float(limit[i]):.4g} /s. "
+                "No motion within the robot's limits starts or ends this fast."
+            )
+    return v
+
+
+def minimum_effort(
+    model: AbstractRobotModel,
+    qa: Config,
+    qb: Config,
+    duration,
+    *,
+    va: Config | None = None,
+    vb: Config | None = None,
+    cost: str | AbstractCost = "torque_sq",
+    nodes: int = 32,
+    points: int | None = None,
+    guess: AbstractTrajectory | None = None,
+    rtol: float = 1e-12,
+    max_steps: int = 256,
+) -> Optimum:
+    """The motion from `qa` to `qb` in `duration` seconds of least effort, under the
+    robot's full dynamics (gravity included).
+
+    **Arguments:**
+
+    - `model`: a fully actuated robot ([`gaitgeo.AbstractRobotModel`][]).
+    - `qa`, `qb`: end positions, shape `(n,)`.
+    - `duration`: seconds, `> 0`.
+    - `va`, `vb`: end velocities; `None` (default) leaves that end free. Rest to rest
+      is `va=vb=zeros`.
+    - `cost`: `"torque_sq"` (`∫ τᵀτ dt`, default), `"copper_loss"` (`∫ Σ R i² dt`,
+      through the model's motors if it has them), `"work"` (`∫ Σ |τᵢ q̇ᵢ| dt`,
+      smoothed), or any [`gaitgeo.optimal.AbstractCost`][].
+    - `nodes`: LGL collocation nodes (a polynomial of degree `nodes − 1` per joint).
+    - `guess`: a trajectory to start Newton from (projected onto the boundary
+      conditions); by default the cubic through the end states (the straight line at
+      constant speed for a free end velocity).
+    - `rtol`: stop when the estimated cost gap is below `rtol` times the cost.
+    - `max_steps`: Newton steps at most; running out gives `RESULTS.max_steps_reached`.
+
+    **Returns:** an [`gaitgeo.optimal.Optimum`][]. Under `jax.vmap` every problem
+    reports its own `result`; nothing raises for a problem that does not converge.
+
+    Differentiable with respect to the model's parameters, the boundary states and the
+    duration (implicit function theorem at the optimum).
+    """
+    if not isinstance(model, AbstractRobotModel):
+        raise TypeError(
+            "minimum_effort needs a robot model (gaitgeo.AbstractRobotModel) for its "
+            f"inverse dynamics, got {type(model).__name__}."
+        )
+    n = model.n_joints
+    qa = check_config("qa", qa, n)
+    qb = check_config("qb", qb, n)
+    va = _check_velocity("va", va, n, model)
+    vb = _check_velocity("vb", vb, n, model)
+    duration = _check_duration(duration)
+    nodes = int(nodes)
+    need = 2 + (va is not None) + (vb is not None) + 1
+    if nodes < need:
+        raise ValueError(
+            f"nodes={nodes} is too few for these boundary conditions: the end positions"
+            f"{' and fixed end velocities' if need > 3 else ''} take {need - 1} of the "
+            f"polynomial's coefficients, leaving none free. Use nodes >= {need} (32 is "
+            "the default)."
+        )
+    cost = _as_cost(cost, model)
+    qa, qb, va, vb, duration = strong_types((qa, qb, va, vb, duration))
+    points = 2 * nodes if points is None else int(points)
+    if points < nodes:
+        raise ValueError(f"points={points} must be at least nodes={nodes}.")
+    return _minimum_effort(
+        model, cost, qa, qb, va, vb, duration, nodes, points, guess, rtol, max_steps
+    )
+
+
+@eqx.filter_jit
+def _minimum_effort(model, cost, qa, qb, va, vb, duration, nodes, points, guess, rtol, max_steps):
+    count_trace("minimum_effort")
+    dtype = qa.dtype
+    consts = _transcription(nodes, points, va is not None, vb is not None)
+    tr = {k: jnp.asarray(v, dtype) for k, v in consts.items()}
+    problem = _Problem(model, cost, qa, qb, va, vb, duration, tr)
+    t_nodes = (tr["x"] + 1) * (duration / 2)
+    if guess is None:
+        s = (tr["x"] + 1) / 2
+        T = duration
+        v0 = (qb - qa) / T if va is None else va
+        v1 = (qb - qa) / T if vb is None else vb
+        h00, h10 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s
+        h01, h11 = -2 * s**3 + 3 * s**2, s**3 - s**2
+        q0 = (
+            jnp.outer(h00, qa) + jnp.outer(h10, T * v0) + jnp.outer(h01, qb) + jnp.outer(h11, T * v1)
+        )
+    else:
+        q0 = jax.vmap(guess.position)(t_nodes)
+    y0 = tr["R"].T @ (q0 - problem.positions(jnp.zeros((tr["R"].shape[1], qa.shape[0]), dtype)))
+    solver = _TrustRegionNewton(rtol=rtol, atol=0.0)
+    sol = optx.root_find(
+        _reduced_gradient, solver, y0, problem, max_steps=max_steps, throw=False
+    )
+    y = sol.value
+    q = problem.positions(y)
+    s = 2 / duration
+    qd, qdd = s * (tr["D"] @ q), s**2 * (tr["D"] @ (tr["D"] @ q))
+    torque = jax.vmap(model.inverse_dynamics)(q, qd, qdd)
+    value = problem.objective(y)
+    state = sol.state
+    result = RESULTS.promote(sol.result)
+    finite = jnp.isfinite(value) & jnp.all(jnp.isfinite(q))
+    result = RESULTS.where(finite, result, RESULTS.nonlinear_divergence)
+    limits = _limits_result(model, q, qd, torque)
+    result = RESULTS.where(result == RESULTS.successful, limits, result)
+    traj = CollocationTrajectory(tr["Vinv"] @ q, duration)
+    return Optimum(
+        t=t_nodes,
+        q=q,
+        qd=qd,
+        qdd=qdd,
+        torque=torque,
+        cost=value,
+        result=result,
+        iterations=sol.stats["num_steps"],
+        gradient_norm=jnp.max(jnp.abs(jax.lax.stop_gradient(state.grad))),
+        trajectory=traj,
+    )

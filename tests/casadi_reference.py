@@ -1,0 +1,102 @@
+"""An independent minimum-effort solver for planar chains: CasADi + IPOPT.
+
+The chain's dynamics are written here from scratch in CasADi's own symbolic algebra (the
+Lagrangian of point masses and rod inertias, differentiated by CasADi, not by JAX), on
+the same LGL transcription as `gaitgeo.optimal` (nodal values, end constraints, Gauss
+quadrature of the cost), so that both solve the same discrete problem and must agree
+to solver tolerance. IPOPT runs at its defaults (tol 1e-8, exact Hessian from CasADi),
+as its users run it; the NLP is built once per problem shape, with the boundary states
+and duration as parameters, and then solved in a loop.
+"""
+
+import casadi as ca
+import numpy as np
+
+from gaitgeo.optimal import _transcription
+
+
+def chain_torque(chain, q, qd, qdd):
+    """Inverse dynamics of a `gaitgeo.models.PlanarChain` in CasADi symbols."""
+    n = q.shape[0]
+    lengths = np.asarray(chain.lengths)
+    offsets = np.asarray(chain.com_offsets)
+    masses = np.asarray(chain.masses)
+    inertias = np.asarray(chain.inertias)
+    g = float(chain.gravity)
+    phi, x, z = 0, 0, 0
+    kinetic, potential = 0, 0
+    for i in range(n):
+        phi = phi + q[i]
+        cx = x - offsets[i] * ca.sin(phi)
+        cz = z - offsets[i] * ca.cos(phi)
+        vx = ca.jtimes(cx, q, qd)
+        vz = ca.jtimes(cz, q, qd)
+        w = ca.jtimes(phi, q, qd)
+        kinetic += 0.5 * masses[i] * (vx**2 + vz**2) + 0.5 * inertias[i] * w**2
+        potential += masses[i] * g * cz
+        x = x - lengths[i] * ca.sin(phi)
+        z = z - lengths[i] * ca.cos(phi)
+    lag = kinetic - potential
+    dl_dqd = ca.gradient(lag, qd)
+    return ca.jtimes(dl_dqd, q, qd) + ca.jtimes(dl_dqd, qd, qdd) - ca.gradient(lag, q)
+
+
+class IpoptMinimumEffort:
+    """`solve(qa, qb, T, va, vb) -> (cost, Q, stats)` for one chain and problem shape."""
+
+    def __init__(self, chain, nodes, points, *, fixed=True, cost="torque_sq", smoothing=1e-2):
+        n = chain.n_joints
+        tr = _transcription(nodes, points, fixed, fixed)
+        S, w = tr["S"], tr["w"]
+        Q = ca.SX.sym("Q", nodes, n)
+        par = ca.SX.sym("p", 4 * n + 1)
+        qa, qb, va, vb, T = par[:n], par[n : 2 * n], par[2 * n : 3 * n], par[3 * n : 4 * n], par[-1]
+        qs, qds, qdds = ca.SX.sym("q", n), ca.SX.sym("qd", n), ca.SX.sym("qdd", n)
+        tau = chain_torque(chain, qs, qds, qdds)
+        if cost == "torque_sq":
+            phi = ca.sumsqr(tau)
+        elif cost == "work":
+            p = tau * qds
+            phi = ca.sum1(ca.sqrt(p**2 + smoothing**2) - smoothing)
+        else:
+            raise ValueError(cost)
+        integrand = ca.Function("phi", [qs, qds, qdds], [phi])
+        # Lifted, as CasADi users write collocation: the states (q, q̇, q̈) at every
+        # quadrature point are variables of their own, tied to the nodal values by linear
+        # constraints, so the cost is separable and IPOPT sees a sparse Hessian.
+        X = ca.SX.sym("X", points, 3 * n)
+        s = 2 / T
+        J = 0
+        for k in range(points):
+            J += (T / 2) * w[k] * integrand(X[k, :n].T, X[k, n : 2 * n].T, X[k, 2 * n :].T)
+        D = tr["D"]
+        g = [Q[0, :].T - qa, Q[-1, :].T - qb]
+        if fixed:
+            g += [s * (D[:1] @ Q).T - va, s * (D[-1:] @ Q).T - vb]
+        g += [ca.vec(X[:, :n] - S[0] @ Q), ca.vec(X[:, n : 2 * n] - s * (S[1] @ Q))]
+        g += [ca.vec(X[:, 2 * n :] - s**2 * (S[2] @ Q))]
+        nlp = {"x": ca.vertcat(ca.vec(Q), ca.vec(X)), "p": par, "f": J, "g": ca.vertcat(*g)}
+        opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes"}
+        self.solver = ca.nlpsol("minimum_effort", "ipopt", nlp, opts)
+        self.nodes, self.points, self.n, self.tr = nodes, points, n, tr
+
+    def guess(self, qa, qb, T, va, vb):
+        s = (self.tr["x"] + 1) / 2
+        h00, h10 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s
+        h01, h11 = -2 * s**3 + 3 * s**2, s**3 - s**2
+        return (
+            np.outer(h00, qa) + np.outer(h10, T * va) + np.outer(h01, qb) + np.outer(h11, T * vb)
+        )
+
+    def solve(self, qa, qb, T, va=None, vb=None, q0=None):
+        qa, qb = np.asarray(qa, float), np.asarray(qb, float)
+        va = np.zeros(self.n) if va is None else np.asarray(va, float)
+        vb = np.zeros(self.n) if vb is None else np.asarray(vb, float)
+        q0 = self.guess(qa, qb, T, va, vb) if q0 is None else np.asarray(q0)
+        p = np.concatenate([qa, qb, va, vb, [T]])
+        S, s = self.tr["S"], 2 / T
+        x0 = np.concatenate([S[0] @ q0, s * (S[1] @ q0), s**2 * (S[2] @ q0)], axis=1)
+        sol = self.solver(x0=np.concatenate([q0.T.ravel(), x0.T.ravel()]), p=p, lbg=0, ubg=0)
+        stats = self.solver.stats()
+        Q = np.asarray(sol["x"])[: self.nodes * self.n].reshape(self.n, self.nodes).T
+        return float(sol["f"]), Q, stats
