@@ -177,7 +177,14 @@ def _transcription(n: int, m: int, fix_a: bool, fix_b: bool):
     z, wz = np.polynomial.legendre.leggauss(m)
     S0 = np.polynomial.legendre.legvander(z, n - 1) @ Vinv
     return dict(
-        x=x, w=wz, E0=E0, E1=E1, Ev=Ev, R=R, Vinv=Vinv, D=D,
+        x=x,
+        w=wz,
+        E0=E0,
+        E1=E1,
+        Ev=Ev,
+        R=R,
+        Vinv=Vinv,
+        D=D,
         S=np.stack([S0, S0 @ D, S0 @ D @ D]),
     )
 
@@ -246,6 +253,7 @@ def _reduced_gradient(y, problem: _Problem):
 
 
 class _NewtonState(eqx.Module):
+    initial: Scalar
     value: Scalar
     grad: Array
     hess: Array
@@ -287,7 +295,8 @@ class _TrustRegionNewton(optx.AbstractRootFinder):
     coordinates scaled by the Hessian's diagonal (whose entries span ~9 decades at 32
     nodes, from smooth to high-frequency modes), and is kept only if `J` falls. It stops
     when the full Newton step from the current point fits the trust region and predicts
-    a decrease `−∇Jᵀδ − ½δᵀ∇²Jδ` below `rtol |J| + atol`. Needs `args` to be a `_Problem`, for the exact
+    a decrease `−∇Jᵀδ − ½δᵀ∇²Jδ` below `rtol (|J| + 1e-6 |J0|) + atol`, `J0` the first
+    guess's cost. Needs `args` to be a `_Problem`, for the exact
     structured Hessian."""
 
     rtol: float
@@ -297,7 +306,7 @@ class _TrustRegionNewton(optx.AbstractRootFinder):
     def init(self, fn, y, args, options, f_struct, aux_struct, tags):
         value, grad, hess = args.value_grad_hess(y)
         return _NewtonState(
-            value, grad, hess, jnp.asarray(1.0, value.dtype), jnp.array(False), jnp.array(0)
+            value, value, grad, hess, jnp.asarray(1.0, value.dtype), jnp.array(False), jnp.array(0)
         )
 
     def step(self, fn, y, args, options, state, tags):
@@ -311,7 +320,9 @@ class _TrustRegionNewton(optx.AbstractRootFinder):
         y_new = y + (s / d).reshape(y.shape)
         value, grad, hess = args.value_grad_hess(y_new)
         actual = state.value - value
-        scale = jnp.abs(state.value)
+        # Relative to the cost, or to a millionth of the first guess's when the optimum
+        # is zero (free end velocities without gravity: the geodesic).
+        scale = jnp.abs(state.value) + 1e-6 * jnp.abs(state.initial)
         rounding = 1e4 * jnp.finfo(value.dtype).eps * scale  # J's own evaluation noise
         finite = jnp.isfinite(value) & jnp.all(jnp.isfinite(s))
         rho = actual / jnp.where(predicted > 0, predicted, jnp.inf)
@@ -328,6 +339,7 @@ class _TrustRegionNewton(optx.AbstractRootFinder):
         # rounding; the measured gain `actual` is noisier).
         converged = finite & interior & (predicted <= self.rtol * scale + self.atol)
         new = _NewtonState(
+            state.initial,
             jnp.where(accept, value, state.value),
             jnp.where(accept, grad, state.grad),
             jnp.where(accept, hess, state.hess),
@@ -409,20 +421,28 @@ def _limits_result(model: AbstractRobotModel, q, qd, tau) -> RESULTS:
     return RESULTS.where(inside, res, RESULTS.joint_limits_exceeded)
 
 
+def _concrete(x) -> np.ndarray | None:
+    """`x` as NumPy when it is a concrete value, `None` under tracing."""
+    try:
+        return np.asarray(x)
+    except jax.errors.TracerArrayConversionError:
+        return None
+
+
 def _check_velocity(name, v, n, model):
     if v is None:
         return None
     v = check_config(name, v, n)
-    if not isinstance(v, jax.core.Tracer):
-        if not np.all(np.isfinite(np.asarray(v))):
-            raise ValueError(f"`{name}` must be finite, got {np.asarray(v)}.")
-        limit = np.asarray(model.velocity_limits)
-        over = np.abs(np.asarray(v)) > limit
+    value, limit = _concrete(v), _concrete(model.velocity_limits)
+    if value is not None and not np.all(np.isfinite(value)):
+        raise ValueError(f"`{name}` must be finite, got {value}.")
+    if value is not None and limit is not None:
+        over = np.abs(value) > limit
         if over.any():
             i = int(np.argmax(over))
             raise ValueError(
                 f"Infeasible boundary condition: `{name}` asks joint {model.joint_names[i]!r} "
-                f"for {float(v[i]):.4g} /s, beyond its velocity limit {float(limit[i]):.4g} /s. "
+                f"for {value[i]:.4g} /s, beyond its velocity limit {limit[i]:.4g} /s. "
                 "No motion within the robot's limits starts or ends this fast."
             )
     return v
@@ -461,7 +481,8 @@ def minimum_effort(
       conditions); by default the cubic through the end states (the straight line at
       constant speed for a free end velocity).
     - `rtol`: stop when the estimated cost gap is below `rtol` times the cost.
-    - `max_steps`: Newton steps at most; running out gives `RESULTS.max_steps_reached`.
+    - `max_steps`: Newton steps at most; running out gives
+      `RESULTS.nonlinear_max_steps_reached`.
 
     **Returns:** an [`gaitgeo.optimal.Optimum`][]. Under `jax.vmap` every problem
     reports its own `result`; nothing raises for a problem that does not converge.
@@ -514,16 +535,13 @@ def _minimum_effort(model, cost, qa, qb, va, vb, duration, nodes, points, guess,
         v1 = (qb - qa) / T if vb is None else vb
         h00, h10 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s
         h01, h11 = -2 * s**3 + 3 * s**2, s**3 - s**2
-        q0 = (
-            jnp.outer(h00, qa) + jnp.outer(h10, T * v0) + jnp.outer(h01, qb) + jnp.outer(h11, T * v1)
-        )
+        q0 = jnp.outer(h00, qa) + jnp.outer(h10, T * v0)
+        q0 = q0 + jnp.outer(h01, qb) + jnp.outer(h11, T * v1)
     else:
         q0 = jax.vmap(guess.position)(t_nodes)
     y0 = tr["R"].T @ (q0 - problem.positions(jnp.zeros((tr["R"].shape[1], qa.shape[0]), dtype)))
     solver = _TrustRegionNewton(rtol=rtol, atol=0.0)
-    sol = optx.root_find(
-        _reduced_gradient, solver, y0, problem, max_steps=max_steps, throw=False
-    )
+    sol = optx.root_find(_reduced_gradient, solver, y0, problem, max_steps=max_steps, throw=False)
     y = sol.value
     q = problem.positions(y)
     s = 2 / duration

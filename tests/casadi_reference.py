@@ -78,21 +78,21 @@ class IpoptMinimumEffort:
         nlp = {"x": ca.vertcat(ca.vec(Q), ca.vec(X)), "p": par, "f": J, "g": ca.vertcat(*g)}
         opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes"}
         self.solver = ca.nlpsol("minimum_effort", "ipopt", nlp, opts)
-        self.nodes, self.points, self.n, self.tr = nodes, points, n, tr
+        self.nodes, self.points, self.n, self.tr, self.fixed = nodes, points, n, tr, fixed
 
     def guess(self, qa, qb, T, va, vb):
         s = (self.tr["x"] + 1) / 2
         h00, h10 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s
         h01, h11 = -2 * s**3 + 3 * s**2, s**3 - s**2
-        return (
-            np.outer(h00, qa) + np.outer(h10, T * va) + np.outer(h01, qb) + np.outer(h11, T * vb)
-        )
+        return np.outer(h00, qa) + np.outer(h10, T * va) + np.outer(h01, qb) + np.outer(h11, T * vb)
 
     def solve(self, qa, qb, T, va=None, vb=None, q0=None):
         qa, qb = np.asarray(qa, float), np.asarray(qb, float)
         va = np.zeros(self.n) if va is None else np.asarray(va, float)
         vb = np.zeros(self.n) if vb is None else np.asarray(vb, float)
-        q0 = self.guess(qa, qb, T, va, vb) if q0 is None else np.asarray(q0)
+        if q0 is None:  # gaitgeo's default start: the cubic, a straight line for free ends
+            v0, v1 = (va, vb) if self.fixed else ((qb - qa) / T,) * 2
+            q0 = self.guess(qa, qb, T, v0, v1)
         p = np.concatenate([qa, qb, va, vb, [T]])
         S, s = self.tr["S"], 2 / T
         x0 = np.concatenate([S[0] @ q0, s * (S[1] @ q0), s**2 * (S[2] @ q0)], axis=1)

@@ -1,0 +1,220 @@
+"""The minimum-effort reference (`gaitgeo.optimal`): closed forms, an independent
+optimal-control solver (CasADi + IPOPT), implicit gradients, batching and bad inputs."""
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from helpers import QA_LEG, QB_LEG
+
+import gaitgeo
+from gaitgeo import optimal
+from gaitgeo._misc import TRACES
+from gaitgeo.models import PlanarChain, swing_leg, with_motors
+
+casadi_reference = pytest.importorskip("casadi_reference", reason="needs casadi")
+
+QA, QB = jnp.asarray(QA_LEG), jnp.asarray(QB_LEG)
+ZERO = jnp.zeros(3)
+NODES = 16
+
+
+@pytest.fixture(scope="module")
+def leg():
+    return swing_leg()
+
+
+def test_lgl_differentiation_is_exact_for_polynomials():
+    x, w, D = optimal.lgl_nodes(24)
+    assert w.sum() == pytest.approx(2.0, abs=1e-14)
+    for k in range(24):
+        np.testing.assert_allclose(D @ x**k, k * x ** max(k - 1, 0), atol=1e-11)
+    assert np.sum(w * x ** (2 * 24 - 4)) == pytest.approx(2 / (2 * 24 - 3), abs=1e-14)
+
+
+def test_single_link_rest_to_rest_has_the_closed_form_minimum():
+    # τ = I q̈ without gravity: the optimum is the cubic, ∫τ² dt = 12 I² Δ² / T³.
+    m, g, i_c, T, qa, qb = 2.0, 0.3, 0.05, 0.7, 0.1, 1.3
+    link = PlanarChain([0.5], [g], [m], [i_c], gravity=0.0)
+    opt = optimal.minimum_effort(link, [qa], [qb], T, va=[0.0], vb=[0.0], nodes=8)
+    inertia = m * g**2 + i_c
+    assert bool(opt.success)
+    assert float(opt.cost) == pytest.approx(12 * inertia**2 * (qb - qa) ** 2 / T**3, rel=1e-12)
+    s = np.linspace(0, 1, 9)
+    cubic = qa + (qb - qa) * (3 * s**2 - 2 * s**3)
+    q = jax.vmap(opt.trajectory.position)(jnp.asarray(s * T))
+    np.testing.assert_allclose(q[:, 0], cubic, atol=1e-12)
+
+
+def test_free_end_velocities_without_gravity_give_the_uniform_geodesic():
+    leg0 = swing_leg(gravity=0.0)
+    opt = optimal.minimum_effort(leg0, QA, QB, 0.5, nodes=NODES)
+    spline = gaitgeo.effort(leg0, gaitgeo.CubicSpline.between(QA, QB, 0.5)).torque_sq
+    assert bool(opt.success)
+    assert float(opt.cost) < 1e-20 * float(spline)  # zero inertial torque
+    geo = gaitgeo.solve_geodesic(leg0, QA, QB)
+    on_geodesic = jax.vmap(gaitgeo.GeodesicTrajectory(geo, 0.5).position)(opt.t)
+    np.testing.assert_allclose(opt.q, on_geodesic, atol=1e-9)
+
+
+@pytest.fixture(scope="module")
+def ipopt(leg):
+    return casadi_reference.IpoptMinimumEffort(leg, NODES, 2 * NODES)
+
+
+@pytest.mark.parametrize("duration", [0.3, 0.5, 1.0])
+def test_rest_to_rest_optimum_agrees_with_ipopt(leg, ipopt, duration):
+    cost, q_ref, stats = ipopt.solve(QA_LEG, QB_LEG, duration)
+    assert stats["return_status"] == "Solve_Succeeded"
+    opt = optimal.minimum_effort(leg, QA, QB, duration, va=ZERO, vb=ZERO, nodes=NODES)
+    assert bool(opt.success)
+    assert float(opt.cost) == pytest.approx(cost, rel=1e-6)
+    np.testing.assert_allclose(opt.q, q_ref, atol=1e-5)
+    # The optimum is a KKT point: the reduced gradient is at rounding level.
+    assert float(opt.gradient_norm) < 1e-6 * float(opt.cost)
+    # It is far cheaper than the planners (the paper's spline needs 1.6x-11x more).
+    spline = gaitgeo.effort(leg, gaitgeo.CubicSpline.between(QA, QB, duration)).torque_sq
+    assert float(opt.cost) < float(spline)
+
+
+def test_local_optima_are_confirmed_by_ipopt_from_either_start(leg, ipopt):
+    # At 2 s the problem has several local minima, and the two solvers, from the same
+    # cubic, reach different ones. Each accepts the other's as optimal.
+    cost_ref, q_ref, _ = ipopt.solve(QA_LEG, QB_LEG, 2.0)
+    opt = optimal.minimum_effort(leg, QA, QB, 2.0, va=ZERO, vb=ZERO, nodes=NODES)
+    cost_back, _, stats = ipopt.solve(QA_LEG, QB_LEG, 2.0, q0=np.asarray(opt.q))
+    assert stats["return_status"] == "Solve_Succeeded"
+    assert cost_back == pytest.approx(float(opt.cost), rel=1e-6)
+    guess = optimal.CollocationTrajectory(jnp.asarray(ipopt.tr["Vinv"] @ q_ref), jnp.asarray(2.0))
+    again = optimal.minimum_effort(leg, QA, QB, 2.0, va=ZERO, vb=ZERO, nodes=NODES, guess=guess)
+    assert bool(again.success)
+    assert float(again.cost) == pytest.approx(cost_ref, rel=1e-6)
+
+
+def test_free_end_velocities_and_mechanical_work_agree_with_ipopt(leg):
+    ref = casadi_reference.IpoptMinimumEffort(leg, NODES, 2 * NODES, fixed=False)
+    cost, _, _ = ref.solve(QA_LEG, QB_LEG, 0.7)
+    opt = optimal.minimum_effort(leg, QA, QB, 0.7, nodes=NODES)
+    assert bool(opt.success)
+    assert float(opt.cost) == pytest.approx(cost, rel=1e-6)
+    fixed = optimal.minimum_effort(leg, QA, QB, 0.7, va=ZERO, vb=ZERO, nodes=NODES)
+    assert float(opt.cost) < float(fixed.cost)  # freeing the ends can only help
+
+    # Smoothed work has many local minima within 1e-5 of each other: from the same
+    # cubic the two solvers reach two of them, and each confirms the other's.
+    work_ref = casadi_reference.IpoptMinimumEffort(leg, NODES, 2 * NODES, cost="work")
+    cost_w, q_w, _ = work_ref.solve(QA_LEG, QB_LEG, 0.5)
+    work = optimal.minimum_effort(leg, QA, QB, 0.5, va=ZERO, vb=ZERO, nodes=NODES, cost="work")
+    assert bool(work.success)
+    assert float(work.cost) == pytest.approx(cost_w, rel=1e-4)
+    back, _, stats = work_ref.solve(QA_LEG, QB_LEG, 0.5, q0=np.asarray(work.q))
+    assert stats["return_status"] == "Solve_Succeeded"
+    assert back == pytest.approx(float(work.cost), rel=1e-6)
+    guess = optimal.CollocationTrajectory(jnp.asarray(work_ref.tr["Vinv"] @ q_w), jnp.asarray(0.5))
+    again = optimal.minimum_effort(
+        leg, QA, QB, 0.5, va=ZERO, vb=ZERO, nodes=NODES, cost="work", guess=guess
+    )
+    assert float(again.cost) == pytest.approx(cost_w, rel=1e-6)
+
+
+def test_copper_loss_is_the_torque_optimum_scaled():
+    # With one motor type on every joint, Σ R i² = R/(k_t N η)² τᵀτ: same minimiser.
+    motor = gaitgeo.MotorModel()
+    model = with_motors(swing_leg(), motor)
+    a = optimal.minimum_effort(model, QA, QB, 0.5, va=ZERO, vb=ZERO, nodes=NODES)
+    b = optimal.minimum_effort(
+        model, QA, QB, 0.5, va=ZERO, vb=ZERO, nodes=NODES, cost="copper_loss"
+    )
+    k = motor.resistance / (motor.torque_constant * motor.gear_ratio * motor.efficiency) ** 2
+    assert float(b.cost) == pytest.approx(k * float(a.cost), rel=1e-9)
+    np.testing.assert_allclose(a.q, b.q, atol=1e-8)
+    # The collocation's quadrature and gaitgeo.effort on the interpolant agree.
+    e = gaitgeo.effort(model, b.trajectory, samples=801)
+    assert float(e.copper_loss) == pytest.approx(float(b.cost), rel=1e-3)
+
+
+def test_gradients_are_implicit_and_match_finite_differences(leg):
+    def cost(duration, masses, qa):
+        model = eqx.tree_at(lambda m: m.masses, leg, masses)
+        return optimal.minimum_effort(model, qa, QB, duration, va=ZERO, vb=ZERO, nodes=NODES).cost
+
+    g_t, g_m, g_q = jax.grad(cost, argnums=(0, 1, 2))(0.5, leg.masses, QA)
+    h = 1e-5
+    e0 = jnp.array([1.0, 0.0, 0.0])
+    fd_t = (cost(0.5 + h, leg.masses, QA) - cost(0.5 - h, leg.masses, QA)) / (2 * h)
+    fd_m = (cost(0.5, leg.masses + h * e0, QA) - cost(0.5, leg.masses - h * e0, QA)) / (2 * h)
+    fd_q = (cost(0.5, leg.masses, QA + h * e0) - cost(0.5, leg.masses, QA - h * e0)) / (2 * h)
+    assert float(g_t) == pytest.approx(float(fd_t), rel=1e-6)
+    assert float(g_m[0]) == pytest.approx(float(fd_m), rel=1e-6)
+    assert float(g_q[0]) == pytest.approx(float(fd_q), rel=1e-6)
+
+
+def test_vmap_solves_each_problem_and_compiles_once(leg):
+    qa = QA + 0.05 * jax.random.normal(jax.random.PRNGKey(0), (4, 3))
+    solve = jax.jit(
+        jax.vmap(lambda a: optimal.minimum_effort(leg, a, QB, 0.5, va=ZERO, vb=ZERO, nodes=NODES))
+    )
+    batch = solve(qa)
+    assert np.all(np.asarray(batch.result == gaitgeo.RESULTS.successful))
+    one = optimal.minimum_effort(leg, qa[2], QB, 0.5, va=ZERO, vb=ZERO, nodes=NODES)
+    assert float(batch.cost[2]) == pytest.approx(float(one.cost), rel=1e-9)
+    before = TRACES["minimum_effort"]
+    optimal.minimum_effort(leg, qa[3], QB, 0.7, va=ZERO, vb=ZERO, nodes=NODES)
+    optimal.minimum_effort(swing_leg("rod"), qa[1], QB, 0.9, va=ZERO, vb=ZERO, nodes=NODES)
+    assert TRACES["minimum_effort"] == before  # new states, durations and parameters
+
+
+class _LimitedLeg(gaitgeo.AbstractRobotModel):
+    chain: PlanarChain
+    speed: float
+    torque: float
+
+    @property
+    def joint_names(self):
+        return self.chain.joint_names
+
+    @property
+    def joint_units(self):
+        return self.chain.joint_units
+
+    @property
+    def velocity_limits(self):
+        return jnp.full(3, self.speed)
+
+    @property
+    def effort_limits(self):
+        return jnp.full(3, self.torque)
+
+    def mass_matrix(self, q):
+        return self.chain.mass_matrix(q)
+
+    def potential_energy(self, q):
+        return self.chain.potential_energy(q)
+
+
+def test_bad_inputs_get_clear_errors_or_result_codes(leg):
+    with pytest.raises(ValueError, match="duration"):
+        optimal.minimum_effort(leg, QA, QB, 0.0)
+    with pytest.raises(ValueError, match="duration"):
+        optimal.minimum_effort(leg, QA, QB, -1.0)
+    with pytest.raises(ValueError, match="nodes=4 is too few"):
+        optimal.minimum_effort(leg, QA, QB, 0.5, va=ZERO, vb=ZERO, nodes=4)
+    with pytest.raises(ValueError, match="cost must be one of"):
+        optimal.minimum_effort(leg, QA, QB, 0.5, cost="jerk")
+    with pytest.raises(ValueError, match="must be finite"):
+        optimal.minimum_effort(leg, QA, QB, 0.5, va=jnp.array([0.0, jnp.nan, 0.0]))
+    with pytest.raises(TypeError, match="robot model"):
+        optimal.minimum_effort(leg.metric, QA, QB, 0.5)
+    limited = _LimitedLeg(leg, speed=2.0, torque=10.0)
+    # Infeasible fixed velocities: the knee cannot start at 3 rad/s.
+    with pytest.raises(ValueError, match=r"Infeasible.*'knee'.*velocity limit"):
+        optimal.minimum_effort(limited, QA, QB, 0.5, va=jnp.array([0.0, 3.0, 0.0]), vb=ZERO)
+    # Feasible ends, but the optimum needs more torque than the limits: a result code.
+    opt = optimal.minimum_effort(limited, QA, QB, 0.3, va=ZERO, vb=ZERO, nodes=NODES)
+    assert float(jnp.max(jnp.abs(opt.torque))) > 10.0
+    assert opt.result == gaitgeo.RESULTS.effort_limits_exceeded
+    assert not bool(opt.success)
+    # Too few Newton steps: reported, not raised.
+    short = optimal.minimum_effort(leg, QA, QB, 0.5, va=ZERO, vb=ZERO, nodes=NODES, max_steps=3)
+    assert short.result == gaitgeo.RESULTS.nonlinear_max_steps_reached
