@@ -262,36 +262,56 @@ class _NewtonState(eqx.Module):
     step: Array
 
 
-def _trust_region_step(hess, grad, radius, bisections: int = 64):
-    """The exact trust-region step (Moré–Sorensen, by eigendecomposition): minimise
-    `gᵀδ + ½ δᵀHδ` over `‖δ‖ ≤ radius`, for any symmetric `H` (indefinite included).
-    Returns `(δ, interior)`, `interior` when the Newton step itself fits."""
-    lam, vec = jnp.linalg.eigh(hess)
-    gv = vec.T @ grad
-    tiny = jnp.finfo(grad.dtype).tiny
+def _trust_region_step(hess, grad, radius, iterations: int = 12):
+    """An approximate solution of the trust-region subproblem (Moré and Sorensen 1983),
+    minimise `gᵀδ + ½ δᵀHδ` over `‖δ‖ ≤ radius` for any symmetric `H` (indefinite
+    included), by Cholesky factorisations only: the step is `δ(λ) = −(H + λI)⁻¹g` with
+    `λ` from a safeguarded Newton iteration on `1/‖δ(λ)‖ = 1/radius`, kept inside a
+    bracket `[lo, hi]` whose upper end always gives a positive definite `H + λI` and a
+    step inside the region. Returns `(δ, interior)`, `interior` when the undamped
+    Newton step itself fits.
 
-    def length(mu):
-        return jnp.sqrt(jnp.sum((gv / (lam + mu)) ** 2))
+    (Not `eigh`: LAPACK's symmetric eigensolver inside this loop hung XLA's CPU runtime
+    when the batch was split over two CPU devices; Cholesky does not.)"""
+    m = grad.shape[0]
+    eye = jnp.eye(m, dtype=grad.dtype)
 
-    lo = jnp.maximum(0.0, -lam[0]) * (1 + 1e-12) + tiny
-    newton_fits = (lam[0] > 0) & (length(0.0) <= radius)
-    hi = lo + jnp.sqrt(jnp.sum(gv**2)) / radius + jnp.abs(lam[0]) + 1.0
+    def solve(lam):
+        chol = jnp.linalg.cholesky(hess + lam * eye)
+        ok = jnp.all(jnp.isfinite(chol))
+        chol = jnp.where(ok, chol, eye)
+        return chol, -jax.scipy.linalg.cho_solve((chol, True), grad), ok
 
-    def bisect(_, bounds):
-        lo, hi = bounds
-        mid = 0.5 * (lo + hi)
-        long = length(mid) > radius
-        return jnp.where(long, mid, lo), jnp.where(long, hi, mid)
+    _, newton, newton_pd = solve(0.0)
+    interior = newton_pd & (jnp.linalg.norm(newton) <= radius)
+    gnorm = jnp.linalg.norm(grad)
+    lo = jnp.maximum(0.0, -jnp.min(jnp.diag(hess)))
+    hi = gnorm / radius + jnp.max(jnp.sum(jnp.abs(hess), axis=1))  # PD, ‖δ(hi)‖ ≤ radius
 
-    _, hi = jax.lax.fori_loop(0, bisections, bisect, (lo, hi))
-    mu = jnp.where(newton_fits, 0.0, hi)
-    return -(vec @ (gv / (lam + mu))), newton_fits
+    def body(_, state):
+        lo, hi, lam = state
+        chol, step, ok = solve(lam)
+        norm = jnp.linalg.norm(step)
+        long = ok & (norm > radius)
+        lo = jnp.where(~ok | long, lam, lo)
+        hi = jnp.where(ok & ~long, lam, hi)
+        w = jax.scipy.linalg.solve_triangular(chol, step, lower=True)
+        newton_lam = lam + (norm / jnp.linalg.norm(w)) ** 2 * (norm - radius) / radius
+        inside = ok & (newton_lam > lo) & (newton_lam < hi)
+        # Bisect geometrically: λ* spans many decades on these ill-conditioned Hessians.
+        mid = jnp.sqrt(jnp.maximum(lo, 1e-14 * hi) * hi)
+        return lo, hi, jnp.where(inside, newton_lam, mid)
+
+    start = jnp.sqrt(jnp.maximum(lo, 1e-14 * hi) * hi)
+    lo, hi, _ = jax.lax.fori_loop(0, iterations, body, (lo, hi, start))
+    _, step, _ = solve(hi)
+    return jnp.where(interior, newton, step), interior
 
 
 class _TrustRegionNewton(optx.AbstractRootFinder):
     """Newton's method for `∇J(y) = 0` globalised by a trust region, for a nonconvex
     `J` (minimum effort under gravity has negative curvature: the Hessian at the cubic
-    guess is indefinite). Each step solves the trust-region subproblem exactly, in
+    guess is indefinite). Each step solves the trust-region subproblem, in
     coordinates scaled by the Hessian's diagonal (whose entries span ~9 decades at 32
     nodes, from smooth to high-frequency modes), and is kept only if `J` falls. It stops
     when the full Newton step from the current point fits the trust region and predicts
@@ -515,30 +535,36 @@ def minimum_effort(
     points = 2 * nodes if points is None else int(points)
     if points < nodes:
         raise ValueError(f"points={points} must be at least nodes={nodes}.")
+    # The guess enters as its values at the nodes (one compiled program for every kind
+    # of guess trajectory).
+    x = jnp.asarray(lgl_nodes(nodes)[0], qa.dtype)
+    t_nodes = (x + 1) * (duration / 2)
+    if guess is None:
+        s = (x + 1) / 2
+        v0 = (qb - qa) / duration if va is None else va
+        v1 = (qb - qa) / duration if vb is None else vb
+        h00, h10 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s
+        h01, h11 = -2 * s**3 + 3 * s**2, s**3 - s**2
+        q0 = jnp.outer(h00, qa) + jnp.outer(h10, duration * v0)
+        q0 = q0 + jnp.outer(h01, qb) + jnp.outer(h11, duration * v1)
+    else:
+        if not isinstance(guess, AbstractTrajectory):
+            raise TypeError(f"guess must be a gaitgeo trajectory, got {type(guess).__name__}.")
+        q0 = jax.vmap(guess.position)(t_nodes.astype(jnp.result_type(guess.duration)))
+        q0 = q0.astype(qa.dtype)
     return _minimum_effort(
-        model, cost, qa, qb, va, vb, duration, nodes, points, guess, rtol, max_steps
+        model, cost, qa, qb, va, vb, duration, nodes, points, q0, rtol, max_steps
     )
 
 
 @eqx.filter_jit
-def _minimum_effort(model, cost, qa, qb, va, vb, duration, nodes, points, guess, rtol, max_steps):
+def _minimum_effort(model, cost, qa, qb, va, vb, duration, nodes, points, q0, rtol, max_steps):
     count_trace("minimum_effort")
     dtype = qa.dtype
     consts = _transcription(nodes, points, va is not None, vb is not None)
     tr = {k: jnp.asarray(v, dtype) for k, v in consts.items()}
     problem = _Problem(model, cost, qa, qb, va, vb, duration, tr)
     t_nodes = (tr["x"] + 1) * (duration / 2)
-    if guess is None:
-        s = (tr["x"] + 1) / 2
-        T = duration
-        v0 = (qb - qa) / T if va is None else va
-        v1 = (qb - qa) / T if vb is None else vb
-        h00, h10 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s
-        h01, h11 = -2 * s**3 + 3 * s**2, s**3 - s**2
-        q0 = jnp.outer(h00, qa) + jnp.outer(h10, T * v0)
-        q0 = q0 + jnp.outer(h01, qb) + jnp.outer(h11, T * v1)
-    else:
-        q0 = jax.vmap(guess.position)(t_nodes)
     y0 = tr["R"].T @ (q0 - problem.positions(jnp.zeros((tr["R"].shape[1], qa.shape[0]), dtype)))
     solver = _TrustRegionNewton(rtol=rtol, atol=0.0)
     sol = optx.root_find(_reduced_gradient, solver, y0, problem, max_steps=max_steps, throw=False)

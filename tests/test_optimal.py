@@ -94,12 +94,21 @@ def test_local_optima_are_confirmed_by_ipopt_from_either_start(leg, ipopt):
 
 def test_free_end_velocities_and_mechanical_work_agree_with_ipopt(leg):
     ref = casadi_reference.IpoptMinimumEffort(leg, NODES, 2 * NODES, fixed=False)
-    cost, _, _ = ref.solve(QA_LEG, QB_LEG, 0.7)
-    opt = optimal.minimum_effort(leg, QA, QB, 0.7, nodes=NODES)
+    cost, _, _ = ref.solve(QA_LEG, QB_LEG, 0.3)
+    opt = optimal.minimum_effort(leg, QA, QB, 0.3, nodes=NODES)
     assert bool(opt.success)
     assert float(opt.cost) == pytest.approx(cost, rel=1e-6)
-    fixed = optimal.minimum_effort(leg, QA, QB, 0.7, va=ZERO, vb=ZERO, nodes=NODES)
-    assert float(opt.cost) < float(fixed.cost)  # freeing the ends can only help
+    fixed = optimal.minimum_effort(leg, QA, QB, 0.3, va=ZERO, vb=ZERO, nodes=NODES)
+    assert float(opt.cost) < 1e-3 * float(fixed.cost)  # nearly passive, with free ends
+    # At 0.7 s the two reach different local minima from the same start; each
+    # confirms the other's.
+    cost, q_ref, _ = ref.solve(QA_LEG, QB_LEG, 0.7)
+    opt = optimal.minimum_effort(leg, QA, QB, 0.7, nodes=NODES)
+    back, _, stats = ref.solve(QA_LEG, QB_LEG, 0.7, q0=np.asarray(opt.q))
+    assert back == pytest.approx(float(opt.cost), rel=1e-6)
+    guess = optimal.CollocationTrajectory(jnp.asarray(ref.tr["Vinv"] @ q_ref), jnp.asarray(0.7))
+    again = optimal.minimum_effort(leg, QA, QB, 0.7, nodes=NODES, guess=guess)
+    assert float(again.cost) == pytest.approx(cost, rel=1e-6)
 
     # Smoothed work has many local minima within 1e-5 of each other: from the same
     # cubic the two solvers reach two of them, and each confirms the other's.
