@@ -163,3 +163,31 @@ def design_convergence(path, history):
     b.set_ylabel("max |projected gradient| (scaled)")
     b.set_title("stationarity")
     _save(fig, path)
+
+
+def optimality(study, path):
+    """Each planner's ∫τᵀτ dt over the optimum with the same boundary conditions, and its
+    mechanical work over the lower bound |ΔT + ΔV|, against the duration."""
+    plt = _plt()
+    from ._optimality import PLANNERS
+
+    fig, (a, b) = plt.subplots(1, 2, figsize=(10, 4))
+    T = study.durations
+    ratio = study.ratio
+    for p in PLANNERS:
+        r = ratio[p]["torque_sq"]
+        if np.any(np.isfinite(r)):
+            a.semilogy(T, r, "o-", ms=4, label=p)
+        w = study.values[p]["work"] / study.energy_bound[p]
+        if np.any(np.isfinite(w)):
+            b.plot(T, w, "o-", ms=4, label=p)
+    a.axhline(1.0, color="k", lw=0.8)
+    a.set_xlabel("duration (s)")
+    a.set_ylabel("∫τᵀτ dt / minimum (same boundary conditions)")
+    a.set_title("distance from the least ∫τᵀτ dt (gravity included)")
+    a.legend(fontsize=7)
+    b.axhline(1.0, color="k", lw=0.8)
+    b.set_xlabel("duration (s)")
+    b.set_ylabel("work / |ΔT + ΔV|")
+    b.set_title("mechanical work over its lower bound")
+    _save(fig, path)

@@ -103,8 +103,11 @@ def _paper(args) -> int:
         raise UsageError(f"--step-duration must be positive, got {args.step_duration}.")
     start = time.perf_counter()
     print(f"Reproducing Zhang & Zhou as simulations into {args.out}/ ...", flush=True)
-    cycle, cmp, files = paper.write_reproduction(
-        args.out, args.duration, step_duration=args.step_duration
+    cycle, cmp, files, study = paper.write_reproduction(
+        args.out,
+        args.duration,
+        step_duration=args.step_duration,
+        optimality=not args.no_optimality,
     )
     seg = cycle.segments
     print("LIPM walking cycle (paper §3.4): segments 0->1, 2->3, 4->5")
@@ -119,6 +122,8 @@ def _paper(args) -> int:
     )
     print()
     print(paper.comparison_markdown(cmp))
+    if study is not None:
+        print(paper.optimality_markdown(study))
     print("Files:")
     for f in files:
         print(f"  {f}")
@@ -321,6 +326,12 @@ def build_parser() -> argparse.ArgumentParser:
         type=float,
         default=0.8,
         help="duration of the LIPM full step 2->3 in s (default 0.8)",
+    )
+    paper.add_argument(
+        "--no-optimality",
+        action="store_true",
+        help="skip the comparison with the minimum-effort optimum over 0.3-2 s (about a "
+        "minute on 2 cores)",
     )
     paper.set_defaults(func=_paper)
 

@@ -262,56 +262,42 @@ class _NewtonState(eqx.Module):
     step: Array
 
 
-def _trust_region_step(hess, grad, radius, iterations: int = 12):
-    """An approximate solution of the trust-region subproblem (Moré and Sorensen 1983),
-    minimise `gᵀδ + ½ δᵀHδ` over `‖δ‖ ≤ radius` for any symmetric `H` (indefinite
-    included), by Cholesky factorisations only: the step is `δ(λ) = −(H + λI)⁻¹g` with
-    `λ` from a safeguarded Newton iteration on `1/‖δ(λ)‖ = 1/radius`, kept inside a
-    bracket `[lo, hi]` whose upper end always gives a positive definite `H + λI` and a
-    step inside the region. Returns `(δ, interior)`, `interior` when the undamped
-    Newton step itself fits.
+def _trust_region_step(hess, grad, radius, bisections: int = 64):
+    """The exact trust-region step (Moré–Sorensen, by eigendecomposition): minimise
+    `gᵀδ + ½ δᵀHδ` over `‖δ‖ ≤ radius`, for any symmetric `H` (indefinite included).
+    Returns `(δ, interior)`, `interior` when the Newton step itself fits.
 
-    (Not `eigh`: LAPACK's symmetric eigensolver inside this loop hung XLA's CPU runtime
-    when the batch was split over two CPU devices; Cholesky does not.)"""
-    m = grad.shape[0]
-    eye = jnp.eye(m, dtype=grad.dtype)
+    (One eigendecomposition per step: cheaper here than the several Cholesky
+    factorisations of the iterative Moré–Sorensen method, 0.08 against 0.17 ms at 16
+    nodes and 3.8 against 10 ms at 64. Either LAPACK call, inside this loop, hung
+    XLA's CPU runtime when the batch was split over two CPU devices: see
+    docs/DESIGN.md, "Known problems".)"""
+    lam, vec = jnp.linalg.eigh(hess)
+    gv = vec.T @ grad
+    tiny = jnp.finfo(grad.dtype).tiny
 
-    def solve(lam):
-        chol = jnp.linalg.cholesky(hess + lam * eye)
-        ok = jnp.all(jnp.isfinite(chol))
-        chol = jnp.where(ok, chol, eye)
-        return chol, -jax.scipy.linalg.cho_solve((chol, True), grad), ok
+    def length(mu):
+        return jnp.sqrt(jnp.sum((gv / (lam + mu)) ** 2))
 
-    _, newton, newton_pd = solve(0.0)
-    interior = newton_pd & (jnp.linalg.norm(newton) <= radius)
-    gnorm = jnp.linalg.norm(grad)
-    lo = jnp.maximum(0.0, -jnp.min(jnp.diag(hess)))
-    hi = gnorm / radius + jnp.max(jnp.sum(jnp.abs(hess), axis=1))  # PD, ‖δ(hi)‖ ≤ radius
+    lo = jnp.maximum(0.0, -lam[0]) * (1 + 1e-12) + tiny
+    newton_fits = (lam[0] > 0) & (length(0.0) <= radius)
+    hi = lo + jnp.sqrt(jnp.sum(gv**2)) / radius + jnp.abs(lam[0]) + 1.0
 
-    def body(_, state):
-        lo, hi, lam = state
-        chol, step, ok = solve(lam)
-        norm = jnp.linalg.norm(step)
-        long = ok & (norm > radius)
-        lo = jnp.where(~ok | long, lam, lo)
-        hi = jnp.where(ok & ~long, lam, hi)
-        w = jax.scipy.linalg.solve_triangular(chol, step, lower=True)
-        newton_lam = lam + (norm / jnp.linalg.norm(w)) ** 2 * (norm - radius) / radius
-        inside = ok & (newton_lam > lo) & (newton_lam < hi)
-        # Bisect geometrically: λ* spans many decades on these ill-conditioned Hessians.
-        mid = jnp.sqrt(jnp.maximum(lo, 1e-14 * hi) * hi)
-        return lo, hi, jnp.where(inside, newton_lam, mid)
+    def bisect(_, bounds):
+        lo, hi = bounds
+        mid = 0.5 * (lo + hi)
+        long = length(mid) > radius
+        return jnp.where(long, mid, lo), jnp.where(long, hi, mid)
 
-    start = jnp.sqrt(jnp.maximum(lo, 1e-14 * hi) * hi)
-    lo, hi, _ = jax.lax.fori_loop(0, iterations, body, (lo, hi, start))
-    _, step, _ = solve(hi)
-    return jnp.where(interior, newton, step), interior
+    _, hi = jax.lax.fori_loop(0, bisections, bisect, (lo, hi))
+    mu = jnp.where(newton_fits, 0.0, hi)
+    return -(vec @ (gv / (lam + mu))), newton_fits
 
 
 class _TrustRegionNewton(optx.AbstractRootFinder):
     """Newton's method for `∇J(y) = 0` globalised by a trust region, for a nonconvex
     `J` (minimum effort under gravity has negative curvature: the Hessian at the cubic
-    guess is indefinite). Each step solves the trust-region subproblem, in
+    guess is indefinite). Each step solves the trust-region subproblem exactly, in
     coordinates scaled by the Hessian's diagonal (whose entries span ~9 decades at 32
     nodes, from smooth to high-frequency modes), and is kept only if `J` falls. It stops
     when the full Newton step from the current point fits the trust region and predicts

@@ -15,7 +15,15 @@ import numpy as np
 
 from ._effort import MEASURES, Effort, MotorModel, effort
 from ._io import atomic_savez, write_csv
-from ._labels import CUBIC_MATCHED, CUBIC_R2R, GEODESIC, GEODESIC_R2R, MIN_JERK
+from ._labels import CUBIC_MATCHED, CUBIC_R2R, GEODESIC, GEODESIC_R2R, JACOBI, MIN_JERK
+from ._optimality import (
+    OPTIMALITY_DURATIONS,
+    PLANNERS,
+    OptimalityStudy,
+    optimality_markdown,
+    optimality_study,
+    write_optimality,
+)
 from ._solve import solve_geodesic
 from ._trajectory import AbstractTrajectory, CubicSpline, GeodesicTrajectory, MinimumJerk
 from .gait import LIPM_SEGMENTS, WalkingCycle, lipm_walking_cycle
@@ -179,10 +187,20 @@ def write_columns_csv(path: str, cols) -> None:
     write_csv(path, {f"{n} [{u}]" if u else n: np.asarray(v, dtype=float) for n, u, v in cols})
 
 
-def write_reproduction(out: str, duration: float = DEFAULT_DURATION, *, step_duration=0.8):
-    """Write every figure, table and trajectory of the reproduction into folder `out`.
+def write_reproduction(
+    out: str,
+    duration: float = DEFAULT_DURATION,
+    *,
+    step_duration=0.8,
+    optimality: bool = True,
+    optimality_nodes: int = 32,
+):
+    """Write every figure, table and trajectory of the reproduction into folder `out`;
+    with `optimality`, also the comparison with the minimum-effort optimum over 0.3-2 s
+    (`optimality.md`, `optimality.csv`, `fig_optimality.png`; see
+    [`gaitgeo.paper.optimality_study`][]).
 
-    Returns `(cycle, comparison, files)`.
+    Returns `(cycle, comparison, files, study)` (`study` is `None` without `optimality`).
     """
     os.makedirs(out, exist_ok=True)
     cycle = lipm_walking_cycle(step_duration=step_duration)
@@ -228,7 +246,12 @@ def write_reproduction(out: str, duration: float = DEFAULT_DURATION, *, step_dur
         write_columns_csv(path(f"swing_leg_{_slug(name)}.csv"), tcols)
         arrays.update({f"{_slug(name)}/{n}": v for n, _, v in tcols})
     atomic_savez(path("trajectories.npz"), arrays)
-    return cycle, cmp, files
+    study = None
+    if optimality:
+        study = optimality_study(nodes=optimality_nodes)
+        write_optimality(study, path("optimality.md"), path("optimality.csv"))
+        _plots.optimality(study, path("fig_optimality.png"))
+    return cycle, cmp, files, study
 
 
 __all__ = [
@@ -238,6 +261,12 @@ __all__ = [
     "DEFAULT_DURATION",
     "GEODESIC",
     "GEODESIC_R2R",
+    "JACOBI",
+    "OPTIMALITY_DURATIONS",
+    "PLANNERS",
+    "OptimalityStudy",
+    "optimality_markdown",
+    "optimality_study",
     "MIN_JERK",
     "WalkingCycle",
     "comparison_markdown",

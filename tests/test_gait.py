@@ -136,7 +136,7 @@ def test_lipm_walking_cycle_segments_are_lines_and_height_is_constant():
 
 def test_paper_command_writes_every_artefact(tmp_path, capsys):
     out = tmp_path / "paper"
-    assert cli.main(["paper", "--out", str(out), "--duration", "0.5"]) == 0
+    assert cli.main(["paper", "--out", str(out), "--duration", "0.5", "--no-optimality"]) == 0
     names = set(os.listdir(out))
     for f in (
         "fig03_lipm_segment_01.png",

@@ -227,3 +227,29 @@ def test_bad_inputs_get_clear_errors_or_result_codes(leg):
     # Too few Newton steps: reported, not raised.
     short = optimal.minimum_effort(leg, QA, QB, 0.5, va=ZERO, vb=ZERO, nodes=NODES, max_steps=3)
     assert short.result == gaitgeo.RESULTS.nonlinear_max_steps_reached
+
+
+def test_optimality_study_measures_each_planner_against_its_own_optimum(tmp_path):
+    from gaitgeo import _plots, paper
+    from gaitgeo._optimality import PLANNERS, write_optimality
+
+    study = paper.optimality_study((0.5,), nodes=NODES)
+    ratio = study.ratio
+    for p in PLANNERS:
+        if p == paper.JACOBI:  # no passive motion takes 0.5 s on the branch searched
+            assert np.isnan(ratio[p]["torque_sq"][0])
+            continue
+        assert study.converged[p]["torque_sq"][0]
+        assert ratio[p]["torque_sq"][0] >= 1.0  # the optimum was started from the planner
+        np.testing.assert_allclose(ratio[p]["copper_loss"], ratio[p]["torque_sq"], rtol=1e-6)
+        slack = 3 * optimal.MechanicalWork().smoothing * 0.5  # smoothing's largest deficit
+        assert study.values[p]["work"][0] >= study.energy_bound[p][0] - slack
+    # Rest-to-rest planners share one optimum, the geodesic-ended ones another.
+    assert study.optimum[paper.CUBIC_R2R]["torque_sq"] == study.optimum[paper.MIN_JERK]["torque_sq"]
+    md, csv_path, png = tmp_path / "o.md", tmp_path / "o.csv", tmp_path / "o.png"
+    write_optimality(study, str(md), str(csv_path))
+    _plots.optimality(study, str(png))
+    text = md.read_text()
+    assert "Verdict" in text and "n/a" in text and "x |" in text
+    assert len(csv_path.read_text().splitlines()) == 1 + len(PLANNERS) * 3
+    assert png.stat().st_size > 1000

@@ -1,0 +1,284 @@
+"""How far from optimal is each planner? (`gaitgeo paper`, notebook 05, issue 12.)
+
+For the paper's swing leg between its states 0 and 1, at each duration, every planner's
+∫τᵀτ dt, copper loss and mechanical work (with gravity) as a multiple of the
+minimum-effort motion ([`gaitgeo.optimal.minimum_effort`][]) *with the same boundary
+conditions*: rest to rest for the rest-to-rest planners, the uniform geodesic's end
+velocities for it and the velocity-matched spline, the passive motion's own end
+velocities for the Jacobi geodesic.
+
+The optimum is local: the discrete problem is not convex (gravity), and the best of
+several starts is kept (the default cubic, and each planner of the group with the same
+boundary conditions). A ratio is therefore a lower bound on how far that planner is from
+the true optimum, and exact when the global optimum was found.
+"""
+
+from dataclasses import dataclass, field
+
+import jax.numpy as jnp
+import numpy as np
+
+from . import optimal
+from ._effort import effort, integrate
+from ._jacobi import passive_motion
+from ._labels import CUBIC_MATCHED, CUBIC_R2R, GEODESIC, GEODESIC_R2R, JACOBI, MIN_JERK
+from ._motor import MotorModel
+from ._solution import RESULTS
+from ._solve import solve_geodesic
+from ._trajectory import CubicSpline, GeodesicTrajectory, MinimumJerk
+
+#: Durations of the study (s): the issue's range, 0.3 to 2 s.
+OPTIMALITY_DURATIONS = (0.3, 0.5, 0.75, 1.0, 1.5, 2.0)
+#: Costs minimised, each named as its measure in `gaitgeo.MEASURES`.
+OPTIMALITY_COSTS = ("torque_sq", "copper_loss", "work")
+PLANNERS = (GEODESIC, GEODESIC_R2R, JACOBI, CUBIC_R2R, CUBIC_MATCHED, MIN_JERK)
+_GROUP = {
+    GEODESIC: "geodesic ends",
+    CUBIC_MATCHED: "geodesic ends",
+    GEODESIC_R2R: "rest to rest",
+    CUBIC_R2R: "rest to rest",
+    MIN_JERK: "rest to rest",
+    JACOBI: "passive ends",
+}
+
+
+@dataclass
+class OptimalityStudy:
+    """Results of [`optimality_study`][]: `values[planner][measure]` and
+    `optimum[planner][measure]` are arrays over `durations` (NaN where the planner has no
+    motion, e.g. no passive motion takes that long), `ratio` their quotient, and
+    `converged[planner][measure]` whether the optimum's solve succeeded."""
+
+    durations: np.ndarray
+    nodes: int
+    values: dict = field(default_factory=dict)
+    optimum: dict = field(default_factory=dict)
+    converged: dict = field(default_factory=dict)
+    starts: dict = field(default_factory=dict)
+    free: dict = field(default_factory=dict)
+    energy_bound: dict = field(default_factory=dict)
+    passive_duration: float = float("nan")
+
+    @property
+    def ratio(self) -> dict:
+        return {
+            p: {m: self.values[p][m] / self.optimum[p][m] for m in self.values[p]}
+            for p in self.values
+        }
+
+
+def _planners(leg, qa, qb, T, geo, passive):
+    out = {
+        GEODESIC: GeodesicTrajectory(geo, T),
+        GEODESIC_R2R: GeodesicTrajectory(geo, T, timing="rest-to-rest"),
+        CUBIC_R2R: CubicSpline.between(qa, qb, T),
+        CUBIC_MATCHED: CubicSpline.between(qa, qb, T, geo.v[0] / T, geo.v[-1] / T),
+        MIN_JERK: MinimumJerk(qa, qb, T),
+    }
+    if passive is not None:
+        out[JACOBI] = passive.trajectory()
+    return {k: out[k] for k in PLANNERS if k in out}
+
+
+def _measure(trajectory, e, m: str, samples: int) -> float:
+    """The measure `m` of a trajectory's `Effort`; `work` with the same smoothing as its
+    minimisation (`√(p² + ε²) − ε` per joint), so that planner and optimum are measured
+    alike (the smoothing lowers work by at most ε per joint and second)."""
+    if m != "work":
+        return float(getattr(e, m))
+    eps = optimal.MechanicalWork().smoothing
+    power = e.torque * trajectory.sample(samples).qd
+    return float(integrate(e.t, jnp.sum(jnp.sqrt(power**2 + eps**2) - eps, axis=-1)))
+
+
+def _ends(trajectory):
+    _, va, _, _ = trajectory.derivatives(0.0)
+    _, vb, _, _ = trajectory.derivatives(trajectory.duration)
+    return va, vb
+
+
+def optimality_study(
+    durations=OPTIMALITY_DURATIONS,
+    *,
+    leg=None,
+    qa=None,
+    qb=None,
+    nodes: int = 32,
+    motor: MotorModel | None = None,
+    samples: int = 401,
+) -> OptimalityStudy:
+    """Every planner as a multiple of the minimum-effort optimum with the same boundary
+    conditions, at each duration (see the module docstring). Defaults: the paper's leg
+    and its states 0 and 1, `MotorModel()` for the currents."""
+    from .models.chain import SWING_LEG_STATE_0, SWING_LEG_STATE_1, swing_leg
+
+    leg = swing_leg() if leg is None else leg
+    motor = MotorModel() if motor is None else motor
+    qa = jnp.asarray(SWING_LEG_STATE_0 if qa is None else qa, dtype=float)
+    qb = jnp.asarray(SWING_LEG_STATE_1 if qb is None else qb, dtype=float)
+    durations = np.asarray(durations, dtype=float)
+    if durations.ndim != 1 or not np.all(durations > 0):
+        raise ValueError(f"durations must be a 1-D list of positive times, got {durations}.")
+    geo = solve_geodesic(leg, qa, qb)
+    costs = {
+        "torque_sq": optimal.TorqueSquared(),
+        "copper_loss": optimal.CopperLoss(motor),
+        "work": optimal.MechanicalWork(),
+    }
+    study = OptimalityStudy(durations, nodes)
+    nan = np.full(len(durations), np.nan)
+    for p in PLANNERS:
+        study.values[p] = {m: nan.copy() for m in OPTIMALITY_COSTS}
+        study.optimum[p] = {m: nan.copy() for m in OPTIMALITY_COSTS}
+        study.converged[p] = {m: np.zeros(len(durations), bool) for m in OPTIMALITY_COSTS}
+        study.starts[p] = {m: [""] * len(durations) for m in OPTIMALITY_COSTS}
+        study.energy_bound[p] = nan.copy()
+    study.free = {m: nan.copy() for m in OPTIMALITY_COSTS}
+    for i, T in enumerate(durations):
+        T = jnp.asarray(T)
+        passive = passive_motion(leg, qa, qb, T)
+        study.passive_duration = float(passive.duration)  # the branch's fastest found
+        passive = passive if passive.result == RESULTS.successful else None
+        planners = _planners(leg, qa, qb, T, geo, passive)
+        efforts = {k: effort(leg, tr, samples=samples, motor=motor) for k, tr in planners.items()}
+        for m, cost in costs.items():
+            opt = optimal.minimum_effort(leg, qa, qb, T, cost=cost, nodes=nodes)
+            e = effort(leg, opt.trajectory, samples=samples, motor=motor)
+            study.free[m][i] = _measure(opt.trajectory, e, m, samples) if opt.success else np.nan
+        groups: dict[str, list[str]] = {}
+        for k in planners:
+            groups.setdefault(_GROUP[k], []).append(k)
+        for members in groups.values():
+            va, vb = _ends(planners[members[0]])
+            for m, cost in costs.items():
+                best = None
+                starts = [("cubic", None)] + [(k, planners[k]) for k in members]
+                for name, guess in starts:
+                    opt = optimal.minimum_effort(
+                        leg, qa, qb, T, va=va, vb=vb, cost=cost, nodes=nodes, guess=guess
+                    )
+                    if not bool(opt.success):
+                        continue
+                    e = effort(leg, opt.trajectory, samples=samples, motor=motor)
+                    value = _measure(opt.trajectory, e, m, samples)
+                    if best is None or value < best[0]:
+                        best = (value, name)
+                for k in members:
+                    study.values[k][m][i] = _measure(planners[k], efforts[k], m, samples)
+                    # ∫Σ|τᵢq̇ᵢ|dt ≥ |∫τᵀq̇ dt| = |ΔT + ΔV|: a hard lower bound on work.
+                    de = leg.kinetic_energy(qb, vb) - leg.kinetic_energy(qa, va)
+                    de = de + leg.potential_energy(qb) - leg.potential_energy(qa)
+                    study.energy_bound[k][i] = abs(float(de))
+                    if best is not None:
+                        study.optimum[k][m][i] = best[0]
+                        study.converged[k][m][i] = True
+                        study.starts[k][m][i] = best[1]
+    return study
+
+
+def optimality_markdown(study: OptimalityStudy) -> str:
+    """The study as Markdown: one table per measure (planners by durations, each a
+    multiple of the optimum), the optima themselves, and the verdict."""
+    ratio = study.ratio
+    heads = " | ".join(f"{T:g} s" for T in study.durations)
+    lines = [
+        "## How far from optimal? Each planner as a multiple of the minimum-effort motion",
+        "",
+        "The optimum has the planner's own end positions and velocities and duration, and "
+        "minimises that measure under the full dynamics with gravity (`gaitgeo.optimal."
+        f"minimum_effort`, {study.nodes} LGL nodes, best of several starts; a local optimum, "
+        "so each ratio is a lower bound). Work is minimised with the absolute value smoothed "
+        "(ε = 0.01 W) and reported unsmoothed. Every value is measured the same way, by "
+        "`gaitgeo.effort` on 401 samples. 'n/a': no passive motion on the branch that "
+        "`gaitgeo.passive_motion` follows (the shortest Jacobi-metric path) takes that long; "
+        f"the one it finds lasts {study.passive_duration:.3g} s. The last row is the least "
+        "effort with the end velocities free.",
+        "",
+    ]
+    for m in OPTIMALITY_COSTS:
+        lines += [f"### {m}", "", f"| planner | {heads} |", "|---|" + "---|" * len(study.durations)]
+        for p in PLANNERS:
+            cells = ["n/a" if not np.isfinite(r) else f"{r:.3f}x" for r in ratio[p][m]]
+            lines.append(f"| {p} | " + " | ".join(cells) + " |")
+        opt_cells = []
+        for g, p in (("rest to rest", GEODESIC_R2R), ("geodesic ends", GEODESIC)):
+            opt_cells.append((g, study.optimum[p][m]))
+        opt_cells.append(("free end velocities", study.free[m]))
+        if m == "work":
+            bound = study.energy_bound[GEODESIC_R2R]
+            opt_cells.append(("lower bound |ΔT + ΔV|, rest to rest", bound))
+        for g, vals in opt_cells:
+            lines.append(f"| *optimum, {g}* | " + " | ".join(f"{v:.4g}" for v in vals) + " |")
+        lines.append("")
+    lines += ["### Verdict (computed from the tables above)", ""]
+    lines += optimality_verdict(study)
+    return "\n".join(lines) + "\n"
+
+
+def optimality_verdict(study: OptimalityStudy) -> list[str]:
+    ratio = study.ratio
+    out = []
+    for m in OPTIMALITY_COSTS:
+        best = []
+        for i, T in enumerate(study.durations):
+            r = {p: ratio[p][m][i] for p in PLANNERS if np.isfinite(ratio[p][m][i])}
+            k = min(r, key=r.get)
+            best.append(f"{T:g} s: {k} {r[k]:.2f}x")
+        out.append(f"- {m}: the planner closest to optimal at each duration: " + "; ".join(best))
+    g = ratio[GEODESIC]["torque_sq"]
+    c = ratio[CUBIC_R2R]["torque_sq"]
+    out.append(
+        f"- The paper's geodesic (uniform timing) needs {np.nanmin(g):.2f}x to {np.nanmax(g):.2f}x "
+        f"the least ∫τᵀτ dt for its boundary conditions over {study.durations[0]:g}-"
+        f"{study.durations[-1]:g} s; the rest-to-rest cubic spline {np.nanmin(c):.2f}x to "
+        f"{np.nanmax(c):.2f}x of its own optimum."
+    )
+    free = study.free["torque_sq"]
+    out.append(
+        "- With the end velocities free, the least ∫τᵀτ dt is "
+        + ", ".join(f"{v:.3g}" for v in free)
+        + f" N² m² s at {', '.join(f'{T:g}' for T in study.durations)} s: where it is near "
+        "zero, a passive motion between the states exists on another branch than the one "
+        "the Jacobi-metric search follows."
+    )
+    w = np.array([study.values[p]["work"] for p in PLANNERS])
+    b = np.array([study.energy_bound[p] for p in PLANNERS])
+    r = np.array([ratio[p]["work"] for p in PLANNERS])
+    ok = np.isfinite(w) & np.isfinite(b)
+    out.append(
+        f"- Mechanical work (smoothed as minimised): every planner is within "
+        f"{np.nanmax(w[ok] / b[ok]) - 1:.1%} of the hard lower bound |ΔT + ΔV| "
+        "(∫Σ|τᵢq̇ᵢ|dt ≥ |∫τᵀq̇ dt|): lifting the leg costs what it costs, and no planner "
+        "wastes much. The computed work optimum is *not* a valid reference: "
+        f"{int(np.sum(r[np.isfinite(r)] < 1))} of {int(np.sum(np.isfinite(r)))} ratios are "
+        "below 1, because the optimiser's quadrature does not resolve the kinks of the "
+        "smoothed |τᵢq̇ᵢ| (measured on 401 samples, its optimum is worse than the planners)."
+    )
+    within = [
+        f"{p} at {T:g} s ({ratio[p]['torque_sq'][i]:.3f}x)"
+        for p in PLANNERS
+        for i, T in enumerate(study.durations)
+        if np.isfinite(ratio[p]["torque_sq"][i]) and ratio[p]["torque_sq"][i] <= 1.10
+    ]
+    out.append(
+        "- Within 10 % of optimal in ∫τᵀτ dt: " + ("; ".join(within) if within else "none") + "."
+    )
+    return out
+
+
+def write_optimality(study: OptimalityStudy, out_md: str, out_csv: str) -> None:
+    import csv
+
+    with open(out_md, "w") as f:
+        f.write(optimality_markdown(study))
+    with open(out_csv, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["planner", "measure", "duration_s", "value", "optimum", "ratio", "start"])
+        for p in PLANNERS:
+            for m in OPTIMALITY_COSTS:
+                for i, T in enumerate(study.durations):
+                    v, o = study.values[p][m][i], study.optimum[p][m][i]
+                    w.writerow([p, m, T, repr(v), repr(o), repr(v / o), study.starts[p][m][i]])
+
+
+__all__ = ["OptimalityStudy", "optimality_study", "optimality_markdown", "write_optimality"]
