@@ -32,6 +32,7 @@ bench: $(STAMP)
 	$(PY) benchmarks/sweep_scaling.py
 	$(PY) benchmarks/design_study.py
 	$(PY) benchmarks/urdf_rhs.py
+	$(PY) benchmarks/optimal_control.py
 
 bench-quick: $(STAMP)
 	$(PY) benchmarks/bvp_throughput.py --sizes 1 64 1024 --grad-sizes 64 --scipy-rows 16

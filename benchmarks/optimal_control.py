@@ -166,9 +166,9 @@ def main(argv=None):
             f"{biggest['bvp_per_s'] / ip['bvp_per_s']:.2f}x per problem",
             flush=True,
         )
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    with open(args.out, "w") as f:
-        json.dump(report, f, indent=1)
+        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+        with open(args.out, "w") as f:  # after every node count: a long run keeps its rows
+            json.dump(report, f, indent=1)
 
 
 if __name__ == "__main__":
