@@ -187,8 +187,8 @@ def optimality_markdown(study: OptimalityStudy) -> str:
         "The optimum has the planner's own end positions and velocities and duration, and "
         "minimises that measure under the full dynamics with gravity (`gaitgeo.optimal."
         f"minimum_effort`, {study.nodes} LGL nodes, best of several starts; a local optimum, "
-        "so each ratio is a lower bound). Work is minimised with the absolute value smoothed "
-        "(ε = 0.01 W) and reported unsmoothed. Every value is measured the same way, by "
+        "so each ratio is a lower bound). Work is minimised and measured with the absolute "
+        "value smoothed (ε = 0.01 W). Every value is measured the same way, by "
         "`gaitgeo.effort` on 401 samples. 'n/a': no passive motion on the branch that "
         "`gaitgeo.passive_motion` follows (the shortest Jacobi-metric path) takes that long; "
         f"the one it finds lasts {study.passive_duration:.3g} s. The last row is the least "
@@ -206,7 +206,7 @@ def optimality_markdown(study: OptimalityStudy) -> str:
         opt_cells.append(("free end velocities", study.free[m]))
         if m == "work":
             bound = study.energy_bound[GEODESIC_R2R]
-            opt_cells.append(("lower bound |ΔT + ΔV|, rest to rest", bound))
+            opt_cells.append(("bound", bound))
         for g, vals in opt_cells:
             lines.append(f"| *optimum, {g}* | " + " | ".join(f"{v:.4g}" for v in vals) + " |")
         lines.append("")
