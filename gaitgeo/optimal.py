@@ -7,21 +7,24 @@ robot's full dynamics (gravity included), with the end velocities fixed or free.
 **Transcription.** Legendre–Gauss–Lobatto pseudo-spectral collocation: the motion is one
 polynomial of degree `nodes − 1` per joint, held by its values at the LGL nodes, whose
 velocities and accelerations are exact (the spectral differentiation matrix `D` and
-`D²`), and the integral is LGL quadrature. gaitgeo's robots are fully actuated, so the
-dynamics constraint `M(q)q̈ + C(q, q̇)q̇ + G(q) = τ` is satisfied exactly by *defining*
-the torques at the nodes through the inverse dynamics: what remains are linear
+`D²`). The integral is Gauss–Legendre quadrature on `points` (default `2 · nodes`) points
+where the polynomial is evaluated: quadrature at the nodes alone lets the optimiser
+hide torque between them. gaitgeo's robots are fully actuated, so the dynamics
+constraint `M(q)q̈ + C(q, q̇)q̇ + G(q) = τ` is satisfied exactly by *defining* the torques
+through the inverse dynamics: what remains are linear
 constraints (end positions; end velocities when fixed), which are eliminated with a
 null-space basis, leaving an unconstrained problem in the free nodal values. Its KKT
 conditions are `∇J = 0` in those coordinates.
 
 **Solver.** Newton's method on those KKT conditions (an `optimistix.AbstractRootFinder`,
-run by `optimistix.root_find`), with Levenberg–Marquardt damping for the iterates where
-the Hessian is indefinite. The exact Hessian is assembled from per-node Hessians of the
-integrand with respect to `(q, q̇, q̈)` at that node (each `3n × 3n`), because the
-collocation couples nodes only linearly: this is much cheaper than differentiating the
-whole gradient. Gradients of the result with respect to the model, the boundary states and
-the duration are implicit (`optimistix.ImplicitAdjoint`), so design studies can
-differentiate through the optimum.
+run by `optimistix.root_find`), globalised by a trust region, since the problem is not
+convex under gravity. The exact Hessian is assembled from per-point Hessians of the
+integrand with respect to `(q, q̇, q̈)` at each quadrature point (each `3n × 3n`), because
+the collocation couples points only linearly: this is much cheaper than differentiating
+the whole gradient. Optima are local: several starts (`guess=`) can reach different ones.
+Gradients of the result with respect to the model, the boundary states and the duration
+are implicit (`optimistix.ImplicitAdjoint`), so design studies can differentiate through
+the optimum.
 
 Joint limits are *checked* on the optimum, not enforced: a result that leaves them gets a
 result code, not a silently infeasible motion.
