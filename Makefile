@@ -19,11 +19,13 @@ lint: $(STAMP)
 	$(VENV)/bin/ruff check gaitgeo tests benchmarks
 	$(VENV)/bin/ruff format --check gaitgeo tests benchmarks
 
-# The URDF tests run in a process of their own: late in one long pytest process, XLA's
-# CPU compiler crashed (SIGSEGV/SIGABRT) compiling their programs in 3 of the 4 runs that got there,
-# never in a fresh one (see docs/DESIGN.md, "Known problems").
+# The URDF tests, and the minimum-effort tests with the notebooks, run in processes of
+# their own: late in one long pytest process, XLA's CPU compiler crashed (SIGSEGV/SIGABRT)
+# compiling their programs (URDF: 3 of the 4 runs that got there; the optimality study:
+# once, after ~110 tests), never in a fresh one (see docs/DESIGN.md, "Known problems").
 test: $(STAMP) lint
-	$(PY) -m pytest -q --ignore=tests/test_urdf.py
+	$(PY) -m pytest -q --ignore=tests/test_urdf.py --ignore=tests/test_optimal.py --ignore=tests/test_notebooks.py
+	$(PY) -m pytest -q tests/test_optimal.py tests/test_notebooks.py
 	$(PY) -m pytest -q tests/test_urdf.py
 
 bench: $(STAMP)
