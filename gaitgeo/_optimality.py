@@ -47,7 +47,9 @@ class OptimalityStudy:
     """Results of [`optimality_study`][]: `values[planner][measure]` and
     `optimum[planner][measure]` are arrays over `durations` (NaN where the planner has no
     motion, e.g. no passive motion takes that long), `ratio` their quotient, and
-    `converged[planner][measure]` whether the optimum's solve succeeded."""
+    `converged[planner][measure]` whether the optimum's solve succeeded. `work[planner]` is
+    the unsmoothed mechanical work and `energy_bound[planner]` its lower bound
+    `|ΔT + ΔV|`; `free[measure]` the optimum with free end velocities."""
 
     durations: np.ndarray
     nodes: int
@@ -57,6 +59,7 @@ class OptimalityStudy:
     starts: dict = field(default_factory=dict)
     free: dict = field(default_factory=dict)
     energy_bound: dict = field(default_factory=dict)
+    work: dict = field(default_factory=dict)
     passive_duration: float = float("nan")
 
     @property
@@ -133,6 +136,7 @@ def optimality_study(
         study.converged[p] = {m: np.zeros(len(durations), bool) for m in OPTIMALITY_COSTS}
         study.starts[p] = {m: [""] * len(durations) for m in OPTIMALITY_COSTS}
         study.energy_bound[p] = nan.copy()
+        study.work[p] = nan.copy()
     study.free = {m: nan.copy() for m in OPTIMALITY_COSTS}
     for i, T in enumerate(durations):
         T = jnp.asarray(T)
@@ -169,6 +173,7 @@ def optimality_study(
                     de = leg.kinetic_energy(qb, vb) - leg.kinetic_energy(qa, va)
                     de = de + leg.potential_energy(qb) - leg.potential_energy(qa)
                     study.energy_bound[k][i] = abs(float(de))
+                    study.work[k][i] = float(efforts[k].work)  # unsmoothed
                     if best is not None:
                         study.optimum[k][m][i] = best[0]
                         study.converged[k][m][i] = True
@@ -241,12 +246,12 @@ def optimality_verdict(study: OptimalityStudy) -> list[str]:
         "zero, a passive motion between the states exists on another branch than the one "
         "the Jacobi-metric search follows."
     )
-    w = np.array([study.values[p]["work"] for p in PLANNERS])
+    w = np.array([study.work[p] for p in PLANNERS])
     b = np.array([study.energy_bound[p] for p in PLANNERS])
     r = np.array([ratio[p]["work"] for p in PLANNERS])
     ok = np.isfinite(w) & np.isfinite(b)
     out.append(
-        f"- Mechanical work (smoothed as minimised): every planner is within "
+        f"- Mechanical work (unsmoothed): every planner is within "
         f"{np.nanmax(w[ok] / b[ok]) - 1:.1%} of the hard lower bound |ΔT + ΔV| "
         "(∫Σ|τᵢq̇ᵢ|dt ≥ |∫τᵀq̇ dt|): lifting the leg costs what it costs, and no planner "
         "wastes much. The computed work optimum is *not* a valid reference: "

@@ -178,7 +178,7 @@ def optimality(study, path):
         r = ratio[p]["torque_sq"]
         if np.any(np.isfinite(r)):
             a.semilogy(T, r, "o-", ms=4, label=p)
-        w = study.values[p]["work"] / study.energy_bound[p]
+        w = study.work[p] / study.energy_bound[p]
         if np.any(np.isfinite(w)):
             b.plot(T, w, "o-", ms=4, label=p)
     a.axhline(1.0, color="k", lw=0.8)
@@ -188,6 +188,6 @@ def optimality(study, path):
     a.legend(fontsize=7)
     b.axhline(1.0, color="k", lw=0.8)
     b.set_xlabel("duration (s)")
-    b.set_ylabel("work / |ΔT + ΔV|")
+    b.set_ylabel("∫Σ|τᵢq̇ᵢ| dt / |ΔT + ΔV|")
     b.set_title("mechanical work over its lower bound")
     _save(fig, path)
