@@ -244,7 +244,8 @@ def test_optimality_study_measures_each_planner_against_its_own_optimum(tmp_path
         np.testing.assert_allclose(ratio[p]["copper_loss"], ratio[p]["torque_sq"], rtol=1e-6)
         slack = 3 * optimal.MechanicalWork().smoothing * 0.5  # smoothing's largest deficit
         assert study.values[p]["work"][0] >= study.energy_bound[p][0] - slack
-        assert study.work[p][0] >= study.energy_bound[p][0]  # ∫Σ|τq̇| ≥ |ΔT + ΔV|
+        # ∫Σ|τq̇| ≥ |ΔT + ΔV| exactly; Simpson on 401 samples of a kinked integrand, ~1e-5
+        assert study.work[p][0] >= study.energy_bound[p][0] * (1 - 1e-4)
     # Rest-to-rest planners share one optimum, the geodesic-ended ones another.
     assert study.optimum[paper.CUBIC_R2R]["torque_sq"] == study.optimum[paper.MIN_JERK]["torque_sq"]
     md, csv_path, png = tmp_path / "o.md", tmp_path / "o.csv", tmp_path / "o.png"
