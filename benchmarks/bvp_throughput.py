@@ -35,12 +35,13 @@ from pathlib import Path
 import jax
 
 jax.config.update("jax_enable_x64", True)
-jax.config.update("jax_num_cpu_devices", os.cpu_count() or 1)  # the benchmark owns its process
 
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 import gaitgeo  # noqa: E402
+
+gaitgeo.use_cpu_devices()  # one CPU device per core: the benchmark owns its process
 
 RESULTS_DIR = Path(__file__).parent / "results"
 ROOT = Path(__file__).parent.parent

@@ -5,7 +5,7 @@ Problems: the paper's swing leg, rest to rest, `qa = state 0 + 0.1 N(0, 1)`, `qb
 1 + 0.1 N(0, 1)` rad, durations uniform in [0.4, 1.0] s (seeded), minimising ∫τᵀτ dt.
 
 - JAX: `jax.jit(jax.vmap(minimum_effort))` at each batch size and node count (points =
-  2 x nodes), on one CPU device: first call (compile + run), then the best of
+  2 x nodes), over every CPU device (below): first call (compile + run), the best of
   `--repeats` runs, BVP/s, Newton steps (mean, max: under vmap every row runs as long as
   the slowest), and the count of successful rows.
 - IPOPT: `tests/casadi_reference.py` (the same transcription, its own dynamics in
@@ -15,8 +15,10 @@ Problems: the paper's swing leg, rest to rest, `qa = state 0 + 0.1 N(0, 1)`, `qb
   on each problem (to 1e-6 relative; where both succeed and differ, the two solvers
   found different local minima, which is counted separately).
 
-One CPU device: split over two, the vmapped solve hangs in XLA's CPU runtime (LAPACK
-calls inside the loop; see docs/DESIGN.md, "Known problems").
+Every CPU device: the rows are split over them by a `NamedSharding`, after
+`gaitgeo.use_cpu_devices()`; each batch also runs on one device in the same run, for the
+scaling ratio. (Before `use_cpu_devices` sized XLA's intra-op pool, the two-device solve
+hung: docs/DESIGN.md, "Dependability".)
 
 Results: `benchmarks/results/optimal_control.json`.
 """
@@ -29,10 +31,15 @@ from pathlib import Path
 
 import jax
 
+import gaitgeo
+
+gaitgeo.use_cpu_devices()  # one CPU device per core: the benchmark owns its process
 jax.config.update("jax_enable_x64", True)
 
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
+from jax.sharding import Mesh, NamedSharding  # noqa: E402
+from jax.sharding import PartitionSpec as P  # noqa: E402
 
 from gaitgeo import RESULTS, optimal  # noqa: E402
 from gaitgeo.models import SWING_LEG_STATE_0, SWING_LEG_STATE_1, swing_leg  # noqa: E402
@@ -48,14 +55,24 @@ def problems(k, seed=0):
     return qa, qb, rng.uniform(0.4, 1.0, size=k)
 
 
-def jax_batch(leg, nodes, qa, qb, T, repeats):
+def _on_devices(arrays, devices):
+    """The rows split over `devices` (padded by repeating the last row to a multiple)."""
+    rows = len(arrays[0])
+    padded = -(-rows // len(devices)) * len(devices)
+    arrays = tuple(np.concatenate([x, np.repeat(x[-1:], padded - rows, axis=0)]) for x in arrays)
+    if len(devices) == 1:
+        return jax.device_put(arrays, devices[0])
+    return jax.device_put(arrays, NamedSharding(Mesh(np.array(devices), ("rows",)), P("rows")))
+
+
+def jax_batch(leg, nodes, qa, qb, T, repeats, devices):
     zero = jnp.zeros(3)
 
     def one(a, b, t):
         return optimal.minimum_effort(leg, a, b, t, va=zero, vb=zero, nodes=nodes)
 
     f = jax.jit(jax.vmap(one))
-    args = tuple(jnp.asarray(x) for x in (qa, qb, T))
+    args = _on_devices((qa, qb, T), devices)
     t0 = time.perf_counter()
     out = jax.block_until_ready(f(*args))
     first = time.perf_counter() - t0
@@ -64,10 +81,12 @@ def jax_batch(leg, nodes, qa, qb, T, repeats):
         t0 = time.perf_counter()
         out = jax.block_until_ready(f(*args))
         best = min(best, time.perf_counter() - t0)
-    ok = np.asarray(out.result == RESULTS.successful)
-    it = np.asarray(out.iterations)
+    rows = len(T)
+    ok = np.asarray(out.result == RESULTS.successful)[:rows]
+    it = np.asarray(out.iterations)[:rows]
     return {
-        "batch": int(len(T)),
+        "batch": int(rows),
+        "devices": len(devices),
         "first_call_s": first,
         "run_s": best,
         "compile_s_estimate": first - best,
@@ -75,7 +94,7 @@ def jax_batch(leg, nodes, qa, qb, T, repeats):
         "iterations_mean": float(it.mean()),
         "iterations_max": int(it.max()),
         "successful": int(ok.sum()),
-        "cost": np.asarray(out.cost).tolist(),
+        "cost": np.asarray(out.cost)[:rows].tolist(),
     }
 
 
@@ -125,19 +144,33 @@ def main(argv=None):
     args = ap.parse_args(argv)
     leg = swing_leg()
     qa, qb, T = problems(max(args.batches))
-    report = {"device": str(jax.devices()[0]), "n_devices": 1, "rows": []}
+    devices = jax.devices()
+    report = {"device": str(devices[0]), "n_devices": len(devices), "rows": []}
     for nodes in args.nodes:
         runs = []
         for b in args.batches:
             if nodes >= 64 and b > args.max_rows_64:
                 print(f"nodes {nodes}, batch {b}: skipped (--max-rows-64)", flush=True)
                 continue
-            r = jax_batch(leg, nodes, qa[:b], qb[:b], T[:b], args.repeats)
+            one = None
+            if len(devices) > 1 and b > 1:
+                one = jax_batch(leg, nodes, qa[:b], qb[:b], T[:b], args.repeats, devices[:1])
+                one.pop("cost")
+            r = jax_batch(leg, nodes, qa[:b], qb[:b], T[:b], args.repeats, devices)
+            r["one_device"] = one
             runs.append(r)
+            scaling = (
+                ""
+                if one is None
+                else (
+                    f"; one device {one['bvp_per_s']:.1f} BVP/s, "
+                    f"{r['bvp_per_s'] / one['bvp_per_s']:.2f}x over {len(devices)} devices"
+                )
+            )
             print(
                 f"nodes {nodes:3d} batch {b:5d}: {r['bvp_per_s']:8.1f} BVP/s, first call "
                 f"{r['first_call_s']:.1f} s, steps {r['iterations_mean']:.1f} (max "
-                f"{r['iterations_max']}), {r['successful']}/{b} solved",
+                f"{r['iterations_max']}), {r['successful']}/{b} solved{scaling}",
                 flush=True,
             )
         k = min(args.ipopt_rows, max(r["batch"] for r in runs))

@@ -5,7 +5,7 @@ a fresh subprocess so its peak RSS (VmHWM) is its own. In each subprocess:
 
 1. the in-memory batch throughput: `gaitgeo.solve_batch` over `--chunk-size` rows,
    steady state (best of 3), on the same devices as the sweep (one CPU device per
-   core: the subprocess sets `jax_num_cpu_devices`, as the command line does);
+   core: the subprocess calls `gaitgeo.use_cpu_devices()`, as the command line does);
 2. a warm-up sweep of one chunk (compiles the chunk program);
 3. the timed sweep of N rows, streamed in chunks, every chunk written as a part file
    to a checkpoint folder (the path `gaitgeo sweep` takes), no paths.
@@ -34,11 +34,12 @@ def child(n: int, chunk: int) -> dict:
     import jax
 
     jax.config.update("jax_enable_x64", True)
-    jax.config.update("jax_num_cpu_devices", os.cpu_count() or 1)  # every core, as the CLI
     import jax.numpy as jnp
     import numpy as np
 
     import gaitgeo
+
+    gaitgeo.use_cpu_devices()  # every core, as the CLI
 
     metric = gaitgeo.models.paper_swing_leg_metric()
     method = gaitgeo.Shooting()

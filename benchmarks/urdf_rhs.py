@@ -24,12 +24,13 @@ from pathlib import Path
 import jax
 
 jax.config.update("jax_enable_x64", True)
-jax.config.update("jax_num_cpu_devices", os.cpu_count() or 1)
 
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 import gaitgeo  # noqa: E402
+
+gaitgeo.use_cpu_devices()  # one CPU device per core: the benchmark owns its process
 
 RESULTS = Path(__file__).parent / "results" / "urdf_rhs.json"
 

@@ -1,8 +1,10 @@
 """gaitgeo: smooth, energy-saving robot gaits as geodesics of the kinetic-energy metric."""
 
+from . import _resources  # noqa: F401  (installs the memory-mapping guard)
 from . import design as design
 from . import gait as gait
 from . import models as models
+from ._devices import use_cpu_devices as use_cpu_devices
 from ._dynamics import coriolis_torques as coriolis_torques
 from ._dynamics import euler_lagrange as euler_lagrange
 from ._dynamics import inverse_dynamics as inverse_dynamics

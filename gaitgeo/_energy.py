@@ -346,7 +346,12 @@ class EnergyMinimisation(AbstractGeodesicSolver):
     With `error_estimate=True` (default) the problem is solved again on every other node
     (warm-started, a couple of Newton iterations) and Richardson's estimate
     `max|q_N − q_{N/2}| / (2^p − 1)` at the shared nodes is `Geodesic.error_estimate`
-    (this needs an even number of segments). Gradients with respect to `qa`, `qb` and
+    (this needs an even number of segments). Success means what it means for every
+    method: converged, and within the stated accuracy by the method's own estimate;
+    a converged path whose estimate exceeds `accuracy` is
+    `RESULTS.discretisation_error`, with its estimate. To have the discrete solution
+    whatever its error, ask for it: `accuracy=float("inf")` (the estimate is still
+    reported) or `error_estimate=False` (no estimate; success means converged). Gradients with respect to `qa`, `qb` and
     metric parameters come from the implicit function theorem (structured Newton and
     GEORCE: the block solve; optimistix solvers: optimistix's implicit adjoint).
 
@@ -359,6 +364,8 @@ class EnergyMinimisation(AbstractGeodesicSolver):
         `1e-10` (float64) / `1e-5` (float32); optimistix solvers use it as rtol/atol.
     - `max_steps`: iterations at most. Default 50 (Newton, GEORCE); 512 otherwise.
     - `error_estimate`: whether to compute the Richardson estimate.
+    - `accuracy`: the largest `error_estimate` (joint units: rad, m) that counts as
+        success. Default `1e-4` (float64) / `1e-3` (float32).
 
     `v_guess` is not used: the initial path is always the straight line.
     """
@@ -369,6 +376,7 @@ class EnergyMinimisation(AbstractGeodesicSolver):
     tol: float | None = None
     max_steps: int | None = None
     error_estimate: bool = True
+    accuracy: float | None = None
 
     def __check_init__(self):
         if self.nodes < 3:
@@ -414,6 +422,11 @@ class EnergyMinimisation(AbstractGeodesicSolver):
 
     def tolerance(self, dtype) -> float:
         return default_tolerance(dtype, 1e-10, 1e-5) if self.tol is None else self.tol
+
+    def accuracy_target(self, dtype) -> float:
+        if self.accuracy is None:
+            return default_tolerance(dtype, 1e-4, 1e-3)
+        return self.accuracy
 
     def _initial(self, qa, qb, nodes):
         s = jnp.linspace(0.0, 1.0, nodes, dtype=qa.dtype)
@@ -488,6 +501,10 @@ class EnergyMinimisation(AbstractGeodesicSolver):
             estimate = jnp.max(jnp.abs(jax.lax.stop_gradient(q[::2]) - zc[:, :n])) / (
                 2**self.order - 1
             )
+            rough = (result == RESULTS.successful) & jnp.invert(
+                estimate <= self.accuracy_target(dtype)
+            )
+            result = RESULTS.where(rough, RESULTS.discretisation_error, result)
         else:
             estimate = jnp.zeros((), dtype)
         mid = 0.5 * (q[1:] + q[:-1])

@@ -23,6 +23,7 @@ from ._effort import effort, integrate
 from ._jacobi import passive_motion
 from ._labels import CUBIC_MATCHED, CUBIC_R2R, GEODESIC, GEODESIC_R2R, JACOBI, MIN_JERK
 from ._motor import MotorModel
+from ._progress import advance, bar, close, note_on
 from ._solution import RESULTS
 from ._solve import solve_geodesic
 from ._trajectory import CubicSpline, GeodesicTrajectory, MinimumJerk
@@ -109,10 +110,12 @@ def optimality_study(
     nodes: int = 32,
     motor: MotorModel | None = None,
     samples: int = 401,
+    progress: bool = False,
 ) -> OptimalityStudy:
     """Every planner as a multiple of the minimum-effort optimum with the same boundary
     conditions, at each duration (see the module docstring). Defaults: the paper's leg
-    and its states 0 and 1, `MotorModel()` for the currents."""
+    and its states 0 and 1, `MotorModel()` for the currents. With `progress`, a tqdm
+    bar over the durations says which optimum is being solved."""
     from .models.chain import SWING_LEG_STATE_0, SWING_LEG_STATE_1, swing_leg
 
     leg = swing_leg() if leg is None else leg
@@ -138,7 +141,9 @@ def optimality_study(
         study.energy_bound[p] = nan.copy()
         study.work[p] = nan.copy()
     study.free = {m: nan.copy() for m in OPTIMALITY_COSTS}
+    tick = bar(len(durations), "optimality study", progress, unit="duration")
     for i, T in enumerate(durations):
+        note = f"{float(T):g} s"
         T = jnp.asarray(T)
         passive = passive_motion(leg, qa, qb, T)
         study.passive_duration = float(passive.duration)  # the branch's fastest found
@@ -146,15 +151,17 @@ def optimality_study(
         planners = _planners(leg, qa, qb, T, geo, passive)
         efforts = {k: effort(leg, tr, samples=samples, motor=motor) for k, tr in planners.items()}
         for m, cost in costs.items():
+            note_on(tick, f"{note}: {m}, free ends")
             opt = optimal.minimum_effort(leg, qa, qb, T, cost=cost, nodes=nodes)
             e = effort(leg, opt.trajectory, samples=samples, motor=motor)
             study.free[m][i] = _measure(opt.trajectory, e, m, samples) if opt.success else np.nan
         groups: dict[str, list[str]] = {}
         for k in planners:
             groups.setdefault(_GROUP[k], []).append(k)
-        for members in groups.values():
+        for group, members in groups.items():
             va, vb = _ends(planners[members[0]])
             for m, cost in costs.items():
+                note_on(tick, f"{note}: {m}, {group}")
                 best = None
                 starts = [("cubic", None)] + [(k, planners[k]) for k in members]
                 for name, guess in starts:
@@ -178,6 +185,8 @@ def optimality_study(
                         study.optimum[k][m][i] = best[0]
                         study.converged[k][m][i] = True
                         study.starts[k][m][i] = best[1]
+        advance(tick)
+    close(tick)
     return study
 
 

@@ -48,7 +48,9 @@ class RESULTS(dfx.RESULTS):  # pyright: ignore[reportGeneralTypeIssues]
     discretisation_error = (
         "The path's estimated discretisation error (see `Geodesic.error_estimate`) "
         "exceeds the tolerance. For shooting, use more steps (Shooting(steps=...)) or "
-        "adaptive stepping (Shooting(steps=None)); for the energy method, more nodes."
+        "adaptive stepping (Shooting(steps=None)); for the energy method, more nodes or "
+        "discretisation='hermite' (or accuracy=float('inf') for the discrete solution "
+        "whatever its error)."
     )
     endpoint_mismatch = (
         "The solver stopped, but the path misses the target configuration `qb` by more "

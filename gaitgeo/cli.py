@@ -36,11 +36,12 @@ def _configure_process():
     anything creates an array."""
     import jax
 
+    from ._devices import use_cpu_devices
+
     jax.config.update("jax_enable_x64", True)
     if "xla_force_host_platform_device_count" not in os.environ.get("XLA_FLAGS", ""):
-        devices = int(os.environ.get("GAITGEO_CPU_DEVICES") or os.cpu_count() or 1)
         try:
-            jax.config.update("jax_num_cpu_devices", devices)
+            use_cpu_devices(int(os.environ.get("GAITGEO_CPU_DEVICES") or 0) or None)
         except RuntimeError:  # a backend already exists (cli.main called in-process)
             pass
     cache = os.environ.get("GAITGEO_CACHE_DIR")
@@ -103,12 +104,14 @@ def _paper(args) -> int:
         raise UsageError(f"--step-duration must be positive, got {args.step_duration}.")
     start = time.perf_counter()
     print(f"Reproducing Zhang & Zhou as simulations into {args.out}/ ...", flush=True)
-    cycle, cmp, files, study = paper.write_reproduction(
+    made = paper.write_reproduction(
         args.out,
         args.duration,
         step_duration=args.step_duration,
         optimality=not args.no_optimality,
+        progress=True,
     )
+    cycle, cmp, study = made.cycle, made.comparison, made.study
     seg = cycle.segments
     print("LIPM walking cycle (paper §3.4): segments 0->1, 2->3, 4->5")
     for k in range(3):
@@ -125,8 +128,9 @@ def _paper(args) -> int:
     if study is not None:
         print(paper.optimality_markdown(study))
     print("Files:")
-    for f in files:
+    for f in made.files:
         print(f"  {f}")
+    print(made.summary)
     print(f"Done in {time.perf_counter() - start:.1f} s.")
     return 0
 

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import jax.numpy as jnp
 import numpy as np
 
+from . import _plots
 from ._effort import MEASURES, Effort, MotorModel, effort
 from ._io import atomic_savez, write_csv
 from ._labels import CUBIC_MATCHED, CUBIC_R2R, GEODESIC, GEODESIC_R2R, JACOBI, MIN_JERK
@@ -24,6 +25,7 @@ from ._optimality import (
     optimality_study,
     write_optimality,
 )
+from ._progress import Phases
 from ._solve import solve_geodesic
 from ._trajectory import AbstractTrajectory, CubicSpline, GeodesicTrajectory, MinimumJerk
 from .gait import LIPM_SEGMENTS, WalkingCycle, lipm_walking_cycle
@@ -187,6 +189,20 @@ def write_columns_csv(path: str, cols) -> None:
     write_csv(path, {f"{n} [{u}]" if u else n: np.asarray(v, dtype=float) for n, u, v in cols})
 
 
+@dataclass
+class Reproduction:
+    """What [`write_reproduction`][] made: the LIPM cycle, the swing-leg comparison, the
+    optimality study (`None` if skipped), the files written, and the seconds each phase
+    took (`summary` says it in one line)."""
+
+    cycle: WalkingCycle
+    comparison: Comparison
+    study: OptimalityStudy | None
+    files: list[str]
+    seconds: dict[str, float]
+    summary: str
+
+
 def write_reproduction(
     out: str,
     duration: float = DEFAULT_DURATION,
@@ -194,25 +210,40 @@ def write_reproduction(
     step_duration=0.8,
     optimality: bool = True,
     optimality_nodes: int = 32,
-):
+    progress: bool = False,
+) -> Reproduction:
     """Write every figure, table and trajectory of the reproduction into folder `out`;
     with `optimality`, also the comparison with the minimum-effort optimum over 0.3-2 s
     (`optimality.md`, `optimality.csv`, `fig_optimality.png`; see
-    [`gaitgeo.paper.optimality_study`][]).
-
-    Returns `(cycle, comparison, files, study)` (`study` is `None` without `optimality`).
-    """
+    [`gaitgeo.paper.optimality_study`][]). With `progress`, tqdm bars say which phase
+    is running (and, in the optimality study, which solve)."""
     os.makedirs(out, exist_ok=True)
-    cycle = lipm_walking_cycle(step_duration=step_duration)
-    cmp = swing_leg_comparison(duration)
-    files = []
+    phases = Phases(5 if optimality else 4, progress=progress, desc="gaitgeo paper")
+    files: list[str] = []
 
     def path(name):
         files.append(os.path.join(out, name))
         return files[-1]
 
-    from . import _plots
+    with phases.phase("LIPM walking cycle"):
+        cycle = lipm_walking_cycle(step_duration=step_duration)
+    with phases.phase("swing-leg comparison"):
+        cmp = swing_leg_comparison(duration)
+    with phases.phase("figures"):
+        _write_figures(cycle, cmp, path)
+    with phases.phase("tables and trajectories"):
+        _write_tables(cycle, cmp, path)
+    study = None
+    if optimality:
+        with phases.phase("optimality study"):
+            study = optimality_study(nodes=optimality_nodes, progress=progress)
+            write_optimality(study, path("optimality.md"), path("optimality.csv"))
+            _plots.optimality(study, path("fig_optimality.png"))
+    phases.close()
+    return Reproduction(cycle, cmp, study, files, dict(phases.seconds), phases.summary())
 
+
+def _write_figures(cycle: WalkingCycle, cmp: Comparison, path) -> None:
     _plots.lipm_segments(
         cycle,
         [path(f"fig0{3 + k}_lipm_segment_{a}{b}.png") for k, (a, b) in enumerate(LIPM_SEGMENTS)],
@@ -222,10 +253,11 @@ def write_reproduction(
     _plots.swing_leg_currents(cmp, path("fig10-15_swing_leg_currents.png"))
     _plots.swing_leg_torques(cmp, path("fig10-15_swing_leg_inertial_torques.png"))
 
+
+def _write_tables(cycle: WalkingCycle, cmp: Comparison, path) -> None:
     with open(path("comparison.md"), "w") as f:
         f.write(comparison_markdown(cmp))
     write_comparison_csv(cmp, path("comparison.csv"))
-
     cyc = cycle.sample(101)
     cols = [
         ("t", "s", cyc["t"]),
@@ -246,12 +278,6 @@ def write_reproduction(
         write_columns_csv(path(f"swing_leg_{_slug(name)}.csv"), tcols)
         arrays.update({f"{_slug(name)}/{n}": v for n, _, v in tcols})
     atomic_savez(path("trajectories.npz"), arrays)
-    study = None
-    if optimality:
-        study = optimality_study(nodes=optimality_nodes)
-        write_optimality(study, path("optimality.md"), path("optimality.csv"))
-        _plots.optimality(study, path("fig_optimality.png"))
-    return cycle, cmp, files, study
 
 
 __all__ = [
@@ -264,6 +290,7 @@ __all__ = [
     "JACOBI",
     "OPTIMALITY_DURATIONS",
     "PLANNERS",
+    "Reproduction",
     "OptimalityStudy",
     "optimality_markdown",
     "optimality_study",

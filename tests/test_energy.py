@@ -197,3 +197,27 @@ def test_gradients_first_variation_and_finite_differences(discretisation):
     )
     fd_m = finite_difference(lambda m: energy(QB, m), masses)
     np.testing.assert_allclose(d_m, fd_m, rtol=1e-6, atol=1e-10)
+
+
+def test_success_means_within_the_stated_accuracy_by_the_own_estimate():
+    # Nine midpoint nodes on the paper's swing: a converged discrete path whose Richardson
+    # estimate (~1.8e-5 rad, within 5 % of the true node error) the method knows.
+    exact = gaitgeo.solve_geodesic(LEG, QA, QB, gaitgeo.Shooting(nodes=9, tol=1e-11))
+    strict = gaitgeo.EnergyMinimisation(nodes=9, accuracy=1e-5)
+    geo = gaitgeo.solve_geodesic(LEG, QA, QB, strict, throw=False)
+    true_error = float(jnp.max(jnp.abs(geo.q - exact.q)))
+    assert 1e-5 < true_error < 1e-4
+    assert float(geo.error_estimate) == pytest.approx(true_error, rel=0.1)
+    assert geo.result == gaitgeo.RESULTS.discretisation_error and not bool(geo.success)
+    with pytest.raises(Exception, match="discretisation error"):
+        gaitgeo.solve_geodesic(LEG, QA, QB, strict)
+    # The default accuracy (1e-4) accepts it; asking for the discrete solution whatever
+    # its error returns the same nodes as a success, the estimate still reported.
+    for method in (
+        gaitgeo.EnergyMinimisation(nodes=9),
+        gaitgeo.EnergyMinimisation(nodes=9, accuracy=float("inf")),
+    ):
+        ok = gaitgeo.solve_geodesic(LEG, QA, QB, method)
+        assert bool(ok.success)
+        np.testing.assert_allclose(ok.q, geo.q, atol=1e-12)
+        assert float(ok.error_estimate) == pytest.approx(float(geo.error_estimate))

@@ -1,0 +1,71 @@
+"""Dependability in a long process: the two-device LAPACK hang stays fixed,
+`use_cpu_devices` says when it is called too late, and the memory-mapping guard keeps a
+process that compiles program after program below the kernel's limit."""
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import jax
+import numpy as np
+import pytest
+
+import gaitgeo
+
+HERE = Path(__file__).parent
+
+
+def test_lapack_in_a_loop_on_two_cpu_devices_does_not_hang():
+    # Before the fix this stopped with every thread idle (jaxlib 0.10: both intra-op pool
+    # workers blocked in ParallelBatchMap); the timeout turns a hang into a failure.
+    try:
+        out = subprocess.run(
+            [sys.executable, str(HERE / "two_device_lapack.py"), "16", "16"],
+            capture_output=True,
+            text=True,
+            timeout=420,
+        )
+    except subprocess.TimeoutExpired as e:
+        pytest.fail(f"the sharded minimum-effort solve hung (no result in {e.timeout} s)")
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert "devices 2: solved 16 of 16" in out.stdout, out.stdout + out.stderr[-3000:]
+
+
+def test_use_cpu_devices_after_the_client_exists():
+    jax.numpy.zeros(1).block_until_ready()  # the CPU client exists now
+    have = jax.local_device_count("cpu")
+    assert gaitgeo.use_cpu_devices(have) == have  # as asked already: nothing to do
+    before = os.environ.get("NPROC")
+    with pytest.raises(RuntimeError, match="before JAX creates its CPU client"):
+        gaitgeo.use_cpu_devices(have + 1)
+    assert os.environ.get("NPROC") == before  # a refused call changes nothing
+    with pytest.raises(ValueError, match="positive device count"):
+        gaitgeo.use_cpu_devices(-1)
+
+
+def test_mapping_guard_frees_compiled_programs_before_the_limit():
+    # The guard's threshold set to 1.5% of vm.max_map_count (~1,000 mappings of the
+    # default 65,530): 8 programs of ~60 kernels (~180 mappings each) would pass it
+    # several times over without the guard.
+    env = {**os.environ, "GAITGEO_MAP_FRACTION": "0.015"}
+    out = subprocess.run(
+        [sys.executable, str(HERE / "many_programs.py"), "8"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env=env,
+    )
+    assert out.returncode == 0, out.stderr[-3000:]
+    rows = [line.split() for line in out.stdout.splitlines()]
+    assert len(rows) == 8
+    limit = int(Path("/proc/sys/vm/max_map_count").read_text())
+    mappings = np.array([int(r[1]) for r in rows])
+    per_program = np.max(np.diff(mappings))
+    assert per_program > 100
+    assert int(rows[-1][2]) >= 2  # freed more than once
+    # Never more than one program past the threshold (it is checked after each compile).
+    assert mappings.max() <= int(0.015 * limit) + per_program
+    # Every program still computes its own value, before and after the caches are freed.
+    assert [float(r[3]) for r in rows] == [16.0 * (3 + k) for k in range(8)]
+    assert "vm.max_map_count" in out.stderr  # the warning says what happened

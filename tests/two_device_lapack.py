@@ -1,0 +1,50 @@
+"""The former two-device hang, as a script (run by tests/test_devices.py in a subprocess
+with a timeout, so that a hang fails the test instead of stalling the suite).
+
+`minimum_effort` vmapped over 16 rows split over two CPU devices: its trust-region step
+calls LAPACK's `eigh` on a batch of 8 matrices of 96 x 96 per device inside the Newton
+loop. With jaxlib 0.10 and an intra-op pool of one thread per core, this stopped with
+every thread idle, both pool workers blocked in `jax::ParallelBatchMap` (see
+`gaitgeo._devices`). `gaitgeo.use_cpu_devices(2)` sizes the pool so that it cannot.
+
+    python tests/two_device_lapack.py [rows] [nodes]   # prints "solved K of N"
+"""
+
+import sys
+
+import jax
+
+import gaitgeo
+
+gaitgeo.use_cpu_devices(2)
+jax.config.update("jax_enable_x64", True)
+
+import jax.numpy as jnp  # noqa: E402
+import numpy as np  # noqa: E402
+from jax.sharding import Mesh, NamedSharding  # noqa: E402
+from jax.sharding import PartitionSpec as P  # noqa: E402
+
+from gaitgeo import RESULTS, optimal  # noqa: E402
+from gaitgeo.models import SWING_LEG_STATE_0, SWING_LEG_STATE_1, swing_leg  # noqa: E402
+
+
+def main(rows: int = 16, nodes: int = 16) -> None:
+    leg = swing_leg()
+    rng = np.random.default_rng(0)
+    qa = SWING_LEG_STATE_0 + 0.1 * rng.normal(size=(rows, 3))
+    qb = SWING_LEG_STATE_1 + 0.1 * rng.normal(size=(rows, 3))
+    duration = rng.uniform(0.4, 1.0, size=rows)
+    zero = jnp.zeros(3)
+
+    def one(a, b, t):
+        return optimal.minimum_effort(leg, a, b, t, va=zero, vb=zero, nodes=nodes)
+
+    sharding = NamedSharding(Mesh(np.array(jax.devices()), ("rows",)), P("rows"))
+    args = jax.device_put(tuple(jnp.asarray(x) for x in (qa, qb, duration)), sharding)
+    out = jax.block_until_ready(jax.jit(jax.vmap(one))(*args))
+    solved = int(np.sum(np.asarray(out.result == RESULTS.successful)))
+    print(f"devices {len(jax.devices())}: solved {solved} of {rows}")
+
+
+if __name__ == "__main__":
+    main(*(int(a) for a in sys.argv[1:]))
