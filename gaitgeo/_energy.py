@@ -351,9 +351,10 @@ class EnergyMinimisation(AbstractGeodesicSolver):
     a converged path whose estimate exceeds `accuracy` is
     `RESULTS.discretisation_error`, with its estimate. To have the discrete solution
     whatever its error, ask for it: `accuracy=float("inf")` (the estimate is still
-    reported) or `error_estimate=False` (no estimate; success means converged). Gradients with respect to `qa`, `qb` and
-    metric parameters come from the implicit function theorem (structured Newton and
-    GEORCE: the block solve; optimistix solvers: optimistix's implicit adjoint).
+    reported) or `error_estimate=False` (no estimate; success means converged).
+    Gradients with respect to `qa`, `qb` and metric parameters come from the implicit
+    function theorem (structured Newton and GEORCE: the block solve; optimistix
+    solvers: optimistix's implicit adjoint).
 
     **Arguments:**
 
