@@ -19,14 +19,9 @@ lint: $(STAMP)
 	$(VENV)/bin/ruff check gaitgeo tests benchmarks
 	$(VENV)/bin/ruff format --check gaitgeo tests benchmarks
 
-# The URDF tests, and the minimum-effort tests with the notebooks, run in processes of
-# their own: late in one long pytest process, XLA's CPU compiler crashed (SIGSEGV/SIGABRT)
-# compiling their programs (URDF: 3 of the 4 runs that got there; the optimality study:
-# once, after ~110 tests), never in a fresh one (see docs/DESIGN.md, "Known problems").
+# One pytest invocation: the tests and the notebooks (01-05 in one kernel), two workers.
 test: $(STAMP) lint
-	$(PY) -m pytest -q --ignore=tests/test_urdf.py --ignore=tests/test_optimal.py --ignore=tests/test_notebooks.py
-	$(PY) -m pytest -q tests/test_optimal.py tests/test_notebooks.py
-	$(PY) -m pytest -q tests/test_urdf.py
+	$(PY) -m pytest -q -n 2 --dist loadfile
 
 bench: $(STAMP)
 	$(PY) benchmarks/bvp_throughput.py
@@ -35,6 +30,7 @@ bench: $(STAMP)
 	$(PY) benchmarks/design_study.py
 	$(PY) benchmarks/urdf_rhs.py
 	$(PY) benchmarks/optimal_control.py
+	$(PY) benchmarks/soak.py
 
 bench-quick: $(STAMP)
 	$(PY) benchmarks/bvp_throughput.py --sizes 1 64 1024 --grad-sizes 64 --scipy-rows 16

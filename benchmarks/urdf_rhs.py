@@ -26,11 +26,18 @@ import jax
 jax.config.update("jax_enable_x64", True)
 
 import jax.numpy as jnp  # noqa: E402
+import jax.scipy.linalg as jsl  # noqa: E402
 import numpy as np  # noqa: E402
 
 import gaitgeo  # noqa: E402
 
 gaitgeo.use_cpu_devices()  # one CPU device per core: the benchmark owns its process
+
+import sys  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).parent))
+from _floor import three_link_floor  # noqa: E402
+from _rss import peak_rss_mib, reset_peak_rss  # noqa: E402
 
 RESULTS = Path(__file__).parent / "results" / "urdf_rhs.json"
 
@@ -98,10 +105,34 @@ def pinocchio_rhs(preset, q, v, rows=512):
     return crba, (time.perf_counter() - t) / rows * 1e9
 
 
+def spd_solve_ns(n: int, batch: int = 4096, repeats: int = 20) -> dict:
+    """ns per solve of a batch of `n x n` SPD systems on one device: the written-out
+    `L D Lᵀ` of `gaitgeo._linalg.spd_solve` against LAPACK's Cholesky (`cho_factor`,
+    `cho_solve`), the choice `spd_solve` makes for `n <= 12`."""
+    from gaitgeo._linalg import spd_solve
+
+    rng = np.random.default_rng(0)
+    a = rng.normal(size=(batch, n, n))
+    m = jnp.asarray(a @ np.swapaxes(a, 1, 2) + n * np.eye(n))
+    b = jnp.asarray(rng.normal(size=(batch, n)))
+    lapack = jax.jit(jax.vmap(lambda m, b: jsl.cho_solve(jsl.cho_factor(m, lower=True), b)))
+    out = {}
+    for label, fn in (("unrolled_ldl", jax.jit(jax.vmap(spd_solve))), ("lapack_cholesky", lapack)):
+        jax.block_until_ready(fn(m, b))
+        best = np.inf
+        for _ in range(repeats):
+            t = time.perf_counter()
+            jax.block_until_ready(fn(m, b))
+            best = min(best, time.perf_counter() - t)
+        out[label] = best / batch * 1e9
+    return out
+
+
 def shooting(model, batch, method):
     qa, _ = states(model, batch, seed=1)
     qb, _ = states(model, batch, seed=2)
     qa, qb = jnp.asarray(qa), jnp.asarray(qb)
+    reset_peak_rss()
     t = time.perf_counter()
     geo = gaitgeo.solve_batch(model, qa, qb, method)
     jax.block_until_ready(geo)
@@ -115,6 +146,7 @@ def shooting(model, batch, method):
         "batch": batch,
         "first_s": first,
         "bvp_per_s": batch / steady,
+        "peak_rss_mib": peak_rss_mib(),
         "solved": int(np.sum(np.asarray(geo.success))),
         "results": {gaitgeo._sweep.RESULT_NAMES[int(c)]: int(k) for c, k in zip(codes, counts)},
     }
@@ -136,7 +168,11 @@ def main():
     out.update(
         machine=f"{os.cpu_count()} CPU cores, {jax.devices()[0].platform}",
         devices=len(jax.devices()),
+        floor_per_s=three_link_floor(),
     )
+    print(f"3-link floor (one batched 8-step integration, batch 4096): {out['floor_per_s']:.0f}/s")
+    out["spd_solve_ns"] = {n: spd_solve_ns(n) for n in (3, 6, 12)}
+    print("SPD solves, ns each at batch 4096:", json.dumps(out["spd_solve_ns"]), flush=True)
     for name, (model, preset) in models().items():
         if args.only and not any(o in name for o in args.only):
             continue
@@ -153,6 +189,10 @@ def main():
         print(name, "shooting", json.dumps(row["shooting"]), flush=True)
         if args.default_method:
             row["default"] = shooting(model, args.batch, gaitgeo.WarmStartShooting())
+            row["default_over_shooting"] = (
+                row["default"]["bvp_per_s"] / row["shooting"]["bvp_per_s"]
+            )
+            print(name, "default", json.dumps(row["default"]), flush=True)
         out[name] = row
         print(name, json.dumps(row), flush=True)
         RESULTS.write_text(json.dumps(out, indent=2) + "\n")  # after every row

@@ -102,6 +102,9 @@ def discrete_length(metric: Metric, q: Array) -> Scalar:
 # -- block-tridiagonal Newton ------------------------------------------------------------
 
 
+_SEGMENTS_AT_ONCE = 4
+
+
 def _blocks(metric, z, free, rule):
     """Gradient `(N+1, m)` and Hessian blocks (diagonal `(N+1, m, m)`, super-diagonal
     `(N, m, m)`) of the energy, with pinned entries (`free == 0`) turned into identity
@@ -118,7 +121,12 @@ def _blocks(metric, z, free, rule):
 
     pairs = jnp.concatenate([z[:-1], z[1:]], axis=1)
     # One forward-over-reverse pass gives the Hessian and, as its primal, the gradient.
-    h_seg, g_seg = jax.vmap(jax.jacfwd(grad_twice, has_aux=True))(pairs)  # (N,2m,2m), (N,2m)
+    # Segments go `_SEGMENTS_AT_ONCE` at a time: all at once, the second derivatives of
+    # a URDF tree's mass matrix held ~3 MiB of buffers per problem at 17 nodes (6
+    # joints), 12 GB for a batch of 4096.
+    h_seg, g_seg = jax.lax.map(  # (N, 2m, 2m), (N, 2m)
+        jax.jacfwd(grad_twice, has_aux=True), pairs, batch_size=min(_SEGMENTS_AT_ONCE, len(pairs))
+    )
     zero = jnp.zeros((1, m), z.dtype)
     grad = jnp.concatenate([g_seg[:, :m], zero]) + jnp.concatenate([zero, g_seg[:, m:]])
     zero_m = jnp.zeros((1, m, m), z.dtype)

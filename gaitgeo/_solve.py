@@ -4,9 +4,11 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.sharding import Mesh, NamedSharding
+from jax.sharding import PartitionSpec as P
 
 from ._base import AbstractGeodesicSolver
-from ._custom_types import Config, Velocity
+from ._custom_types import Array, Config, Velocity
 from ._metric import Metric, as_metric
 from ._misc import (
     check_config,
@@ -102,32 +104,34 @@ def solve_batch(
     method: AbstractGeodesicSolver | None = None,
     *,
     devices=None,
+    chunk_size: int = 256,
     throw: bool = False,
 ) -> Geodesic:
     """Solve a batch of boundary value problems in one compiled call, its rows split
-    over devices.
+    over devices and, on each device, solved `chunk_size` rows at a time.
 
     `qa`, `qb` have shape `(rows, n)`; the result is a batched [`gaitgeo.Geodesic`][]
     (every field with a leading axis of `rows`). The same as
     `jax.vmap(lambda a, b: solve_geodesic(metric, a, b, method, throw=False))`, except
-    that the rows are split over `devices` (default: all local devices) by a
-    `NamedSharding`, so that every device, and on CPU every core, gets a share.
-    XLA's CPU backend otherwise runs a vmapped batch of these small operations on one
-    core; to have one CPU device per core, start the program with
+    that:
 
-    ```python
-    jax.config.update("jax_num_cpu_devices", os.cpu_count())  # before any JAX work
-    ```
+    - the rows are split over `devices` (default: all local devices), so that every
+        device, and on CPU every core, gets a share. XLA's CPU backend otherwise runs a
+        vmapped batch of these small operations on one core; to have one CPU device per
+        core, start the program with `gaitgeo.use_cpu_devices()` (the `gaitgeo`
+        command line does this itself);
+    - each device solves its rows in a loop over chunks of `chunk_size` (a vmap inside
+        a `lax.map`), so that memory is bounded by the chunk, not the batch: the
+        default method's gated energy warm start on a 6-joint URDF leg needs ~1 GiB
+        per 256 rows of buffers (second derivatives of the tree's mass matrix), which
+        at 2,048 rows per device was 14.6 GB. The gated extras of the default method
+        run per chunk, only in the chunks that need them.
 
-    (the `gaitgeo` command line does this itself). Rows are padded to a multiple of
-    the device count by repeating the last row; the padding is dropped before
-    returning. Compiled once per (metric function, shapes, method, devices). With
-    the default `throw=False` every row carries its own `result`; `throw=True` raises
-    if any row failed.
+    Rows are padded (by repeating the last row) to a whole number of chunks on every
+    device; the padding is dropped before returning. Compiled once per (metric
+    function, shapes, method, devices, chunk). With the default `throw=False` every
+    row carries its own `result`; `throw=True` raises if any row failed.
     """
-    from jax.sharding import Mesh, NamedSharding
-    from jax.sharding import PartitionSpec as P
-
     metric = as_metric(metric)
     qa, qb = jnp.asarray(qa), jnp.asarray(qb)
     if qa.ndim != 2 or qa.shape != qb.shape:
@@ -135,22 +139,55 @@ def solve_batch(
             f"solve_batch needs qa and qb of the same shape (rows, n); got {qa.shape} and "
             f"{qb.shape}. For one problem use solve_geodesic."
         )
+    if not (isinstance(chunk_size, int) and chunk_size >= 1):
+        raise ValueError(f"solve_batch(chunk_size=...) must be a positive int; got {chunk_size!r}.")
     devices = list(jax.local_devices() if devices is None else devices)
     rows = qa.shape[0]
-    padded = -(-rows // len(devices)) * len(devices)
-    if padded != rows:
-        qa = jnp.concatenate([qa, jnp.repeat(qa[-1:], padded - rows, axis=0)])
-        qb = jnp.concatenate([qb, jnp.repeat(qb[-1:], padded - rows, axis=0)])
+    layout = RowLayout.of(rows, len(devices), chunk_size)
+    qa, qb = layout.pad(qa), layout.pad(qb)
+    mesh = None
     if len(devices) > 1:
-        sharding = NamedSharding(Mesh(np.asarray(devices), ("rows",)), P("rows"))
-        qa, qb = jax.device_put((qa, qb), sharding)
-    geo = _solve_rows(metric, qa, qb, method)
-    if padded != rows:
+        mesh = Mesh(np.asarray(devices), ("rows",))
+        qa, qb = jax.device_put((qa, qb), NamedSharding(mesh, P("rows")))
+    geo = _solve_rows(metric, qa, qb, method, mesh, layout.chunk)
+    if layout.padded != rows:
         geo = jax.tree.map(lambda x: x[:rows], geo)
     return raise_if_failed(geo, "solve_batch") if throw else geo
 
 
+class RowLayout(eqx.Module):
+    """How a batch of `rows` is laid out: `padded` rows in all, a whole number of chunks
+    of `chunk` rows on each of `devices` devices (one chunk when the rows are few)."""
+
+    rows: int = eqx.field(static=True)
+    padded: int = eqx.field(static=True)
+    chunk: int = eqx.field(static=True)
+
+    @classmethod
+    def of(cls, rows: int, devices: int, chunk_size: int) -> "RowLayout":
+        per_device = -(-rows // devices)
+        chunk = min(chunk_size, per_device)
+        per_device = -(-per_device // chunk) * chunk
+        return cls(rows, per_device * devices, chunk)
+
+    def pad(self, x: Array) -> Array:
+        if self.padded == self.rows:
+            return x
+        return jnp.concatenate([x, jnp.repeat(x[-1:], self.padded - self.rows, axis=0)])
+
+
 @eqx.filter_jit
-def _solve_rows(metric, qa, qb, method) -> Geodesic:
+def _solve_rows(metric, qa, qb, method, mesh, chunk) -> Geodesic:
     count_trace("solve_batch")
-    return jax.vmap(lambda a, b: _solve_geodesic(metric, a, b, method, None))(qa, qb)
+
+    def local(qa, qb):
+        def one(pair):
+            return _solve_geodesic(metric, pair[0], pair[1], method, None)
+
+        return jax.lax.map(one, (qa, qb), batch_size=chunk)
+
+    if mesh is None:
+        return local(qa, qb)
+    return jax.shard_map(
+        local, mesh=mesh, in_specs=(P("rows"), P("rows")), out_specs=P("rows"), check_vma=False
+    )(qa, qb)

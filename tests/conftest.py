@@ -1,4 +1,6 @@
 import os
+import shutil
+import tempfile
 
 import jax
 import pytest
@@ -6,9 +8,28 @@ import pytest
 from gaitgeo._resources import GUARD, mapping_count
 
 # The command line (called in-process by the CLI tests) turns on JAX's persistent
-# compilation cache under the user's cache folder; the tests leave it off, so that
+# compilation cache under the user's cache folder; the tests leave that off, so that
 # they neither write to a user's cache nor depend on what an earlier run left there.
 os.environ["GAITGEO_CACHE_DIR"] = ""
+_RUN_CACHE = "GAITGEO_TEST_RUN_CACHE"
+
+
+def pytest_configure(config):
+    """One persistent compilation cache for this run only, shared by the pytest-xdist
+    workers (they inherit the folder from the controller's environment): a program
+    compiled by one worker, or before `jax.clear_caches()`, loads instead of compiling
+    again. Made empty for every run, removed at its end."""
+    if _RUN_CACHE not in os.environ:
+        os.environ[_RUN_CACHE] = tempfile.mkdtemp(prefix="gaitgeo-test-jax-cache-")
+        config._gaitgeo_owns_cache = True
+    jax.config.update("jax_compilation_cache_dir", os.environ[_RUN_CACHE])
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.2)
+
+
+def pytest_unconfigure(config):
+    if getattr(config, "_gaitgeo_owns_cache", False):
+        shutil.rmtree(os.environ.pop(_RUN_CACHE), ignore_errors=True)
+
 
 # Tests run in float64 (the library itself never changes global config).
 jax.config.update("jax_enable_x64", True)

@@ -111,7 +111,10 @@ def test_curved_zoo_converges_to_its_discretisation_error(name, metric, qa, qb, 
         exact = half_plane_distance(np.asarray(qa), np.asarray(qb))
     elif exact is None:
         exact = float(gaitgeo.solve_geodesic(metric, qa, qb).length)
-    geo = gaitgeo.solve_geodesic(metric, qa, qb, gaitgeo.EnergyMinimisation(nodes=33))
+    # The discrete solution whatever its error (asked for explicitly: the default counts
+    # a path whose estimate exceeds 1e-4 as a discretisation error, and some of these do).
+    method = gaitgeo.EnergyMinimisation(nodes=33, accuracy=float("inf"))
+    geo = gaitgeo.solve_geodesic(metric, qa, qb, method)
     assert bool(geo.success), name
     # length error within the estimated node error (times the path's own scale)
     err = abs(float(geo.length) - exact)
@@ -163,14 +166,12 @@ def test_non_converged_path_is_reported():
 
 @pytest.mark.parametrize("discretisation", ["midpoint", "left"])
 def test_georce_agrees_with_newton_on_its_discretisation(discretisation):
-    newton = gaitgeo.solve_geodesic(
-        LEG, QA, QB, gaitgeo.EnergyMinimisation(nodes=17, discretisation=discretisation)
-    )
+    # The same discrete problem by two solvers: its solution whatever its error (the
+    # first-order left rule's estimate exceeds the default accuracy at 17 nodes).
+    rule = {"nodes": 17, "discretisation": discretisation, "accuracy": float("inf")}
+    newton = gaitgeo.solve_geodesic(LEG, QA, QB, gaitgeo.EnergyMinimisation(**rule))
     georce = gaitgeo.solve_geodesic(
-        LEG,
-        QA,
-        QB,
-        gaitgeo.EnergyMinimisation(nodes=17, discretisation=discretisation, solver="georce"),
+        LEG, QA, QB, gaitgeo.EnergyMinimisation(**rule, solver="georce")
     )
     np.testing.assert_allclose(georce.q, newton.q, atol=1e-8)
     if discretisation == "left":  # first order: visibly worse than the midpoint rule

@@ -117,25 +117,14 @@ def test_no_passive_motion_and_unreachable_energies_are_reported():
 
 
 def test_command_line_plans_a_passive_motion(tmp_path, capsys):
-    import os
-    import subprocess
-    import sys
-
     from gaitgeo import cli
 
     out = tmp_path / "passive.csv"
     H = _energy()
     argv = ["plan", "swing-leg", "--start", "-0.5,1.03,-0.49", "--end", "-0.25,0.88,-0.39"]
     argv += ["--timing", "passive", "--method", "shooting", "--samples", "21"]
-    env = {**os.environ, "GAITGEO_CACHE_DIR": "", "GAITGEO_CPU_DEVICES": "1"}
-    done = subprocess.run(
-        [sys.executable, "-m", "gaitgeo", *argv, "--energy", repr(H), "--out", str(out)],
-        env=env,
-        capture_output=True,
-        text=True,
-    )
-    assert done.returncode == 0, done.stderr[-2000:]
-    assert "zero joint torque" in done.stdout
+    assert cli.main([*argv, "--energy", repr(H), "--out", str(out)]) == 0
+    assert "zero joint torque" in capsys.readouterr().out
     rows = out.read_text().splitlines()
     header = rows[0].split(",")
     torque = [i for i, h in enumerate(header) if h.endswith("_torque [N m]")]

@@ -1,4 +1,5 @@
-"""The notebooks run top to bottom (their own asserts check their numbers)."""
+"""The notebooks run top to bottom, 01 to 05 back to back in one kernel, as a user's long
+session does (their own asserts check their numbers)."""
 
 import os
 import pathlib
@@ -15,17 +16,34 @@ def test_there_are_notebooks():
     assert [p.name[:2] for p in NOTEBOOKS] == ["01", "02", "03", "04", "05"]
 
 
-@pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.stem)
-def test_notebook_executes(path, tmp_path):
-    nb = nbformat.read(path, as_version=4)
+def _back_to_back(paths):
+    """One notebook with the cells of `paths` in order; each cell remembers its source."""
+    session = nbformat.v4.new_notebook()
+    for path in paths:
+        for cell in nbformat.read(path, as_version=4).cells:
+            cell.metadata["source_notebook"] = path.name
+            session.cells.append(cell)
+    return session
+
+
+def test_notebooks_execute_back_to_back_in_one_kernel(tmp_path):
+    session = _back_to_back(NOTEBOOKS)
     client = nbclient.NotebookClient(
-        nb, timeout=600, kernel_name="python3", resources={"metadata": {"path": str(tmp_path)}}
+        session, timeout=600, kernel_name="python3", resources={"metadata": {"path": str(tmp_path)}}
     )
     os.environ.setdefault("MPLBACKEND", "Agg")
-    client.execute()
+    try:
+        client.execute()
+    except nbclient.exceptions.CellExecutionError as e:
+        cell = next(
+            c
+            for c in session.cells
+            if any(o.get("output_type") == "error" for o in c.get("outputs", []))
+        )
+        pytest.fail(f"{cell.metadata['source_notebook']}: {e}")
     errors = [
-        o
-        for c in nb.cells
+        (c.metadata["source_notebook"], o)
+        for c in session.cells
         if c.cell_type == "code"
         for o in c.get("outputs", [])
         if o.get("output_type") == "error"

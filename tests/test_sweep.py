@@ -320,10 +320,17 @@ def test_cli_two_jax_processes_with_distributed_initialize(tmp_path):
     assert out.read_bytes() == ref.read_bytes()
 
 
+def _cli_env(**extra):
+    """The environment of a command-line subprocess: the test run's compilation cache as
+    the command line's own, so that the processes of one test compile their programs
+    once (see conftest.py)."""
+    return {**os.environ, "GAITGEO_CACHE_DIR": os.environ["GAITGEO_TEST_RUN_CACHE"], **extra}
+
+
 def _run_cli(args, env=None, **kw):
     return subprocess.Popen(
         [sys.executable, "-m", "gaitgeo", *args],
-        env={**os.environ, **(env or {})},
+        env=_cli_env(**(env or {})),
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
@@ -400,7 +407,7 @@ def test_cli_sweep_on_four_devices_equals_single_device(tmp_path):
             "16",
             *args,
         ],
-        env={**os.environ, "XLA_FLAGS": "--xla_force_host_platform_device_count=4"},
+        env=_cli_env(XLA_FLAGS="--xla_force_host_platform_device_count=4"),
         capture_output=True,
         text=True,
         timeout=300,

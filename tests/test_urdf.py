@@ -3,8 +3,6 @@ written as URDF, malformed files, and gradients with respect to a link's mass.""
 
 import os
 import re
-import subprocess
-import sys
 
 import equinox as eqx
 import jax
@@ -347,14 +345,15 @@ def test_foot_pose_inverse_kinematics_on_a_six_joint_leg():
         leg.frame_pose(q, "toe")
 
 
-def _gaitgeo(*argv):
-    """Run the command line in its own process, as a user does."""
-    env = {**os.environ, "GAITGEO_CACHE_DIR": "", "GAITGEO_CPU_DEVICES": "1"}
-    done = subprocess.run(
-        [sys.executable, "-m", "gaitgeo", *argv], env=env, capture_output=True, text=True
-    )
-    assert done.returncode == 0, done.stderr[-2000:]
-    return done.stdout
+def _gaitgeo(capsys, *argv):
+    """Run the command line (in this process: its programs are shared with the tests)."""
+    from gaitgeo import cli
+
+    capsys.readouterr()
+    code = cli.main(list(argv))
+    captured = capsys.readouterr()
+    assert code == 0, captured.err[-2000:]
+    return captured.out
 
 
 def test_command_line_plans_and_sweeps_a_urdf_robot(tmp_path, capsys):
@@ -364,7 +363,7 @@ def test_command_line_plans_and_sweeps_a_urdf_robot(tmp_path, capsys):
     out = tmp_path / "talos.csv"
     argv = ["plan", "talos-left-leg", "--start-pose", "-0.1,0.085,-0.93,0,0,0"]
     argv += ["--end-pose", "0.1,0.085,-0.92,0,0,0.05", "--out", str(out), "--samples", "21"]
-    _gaitgeo(*argv, "--duration", "0.8", "--method", "shooting")
+    _gaitgeo(capsys, *argv, "--duration", "0.8", "--method", "shooting")
     header = out.read_text().splitlines()[0]
     assert "leg_left_4_joint_torque [N m]" in header and "leg_left_6_joint_current [A]" in header
     assert len(out.read_text().splitlines()) == 22  # header + 21 samples
@@ -378,7 +377,7 @@ def test_command_line_plans_and_sweeps_a_urdf_robot(tmp_path, capsys):
     )
     res = tmp_path / "r.csv"
     model = ["--model", f"urdf:{path}", "--joints", "j1,j2,j3", "--lock", "j4=0.3"]
-    _gaitgeo("sweep", str(src), *model, "--out", str(res), "--method", "shooting")
+    _gaitgeo(capsys, "sweep", str(src), *model, "--out", str(res), "--method", "shooting")
     rows = res.read_text().splitlines()
     names = rows[0].split(",")
     col = names.index("result_name")

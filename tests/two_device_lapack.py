@@ -1,4 +1,4 @@
-"""The former two-device hang, as a script (run by tests/test_devices.py in a subprocess
+"""The former two-device hang, as a script (run by tests/test_dependability.py in a subprocess
 with a timeout, so that a hang fails the test instead of stalling the suite).
 
 `minimum_effort` vmapped over 16 rows split over two CPU devices: its trust-region step
