@@ -50,3 +50,9 @@ def _free_programs_between_modules():
     yield
     if mapping_count() > GUARD.threshold // 2:
         jax.clear_caches()
+
+
+def pytest_collection_modifyitems(config, items):
+    """The notebooks' test, the longest, first: a pytest-xdist worker starts it at once
+    while the other takes the rest, instead of it starting last and running alone."""
+    items.sort(key=lambda item: 0 if item.nodeid.startswith("tests/test_notebooks.py") else 1)

@@ -18,6 +18,13 @@ from gaitgeo._misc import TRACES
 RNG = np.random.default_rng(1)
 
 
+@pytest.fixture(autouse=True)
+def _fresh_caches():
+    """Each test counts traces from empty in-memory caches, whatever ran before it in
+    this worker (the run's persistent cache still spares the XLA compilations)."""
+    jax.clear_caches()
+
+
 def _legs(k):
     return [gaitgeo.models.swing_leg(masses=4.0 + RNG.uniform(-1, 1, 3)) for _ in range(k)]
 

@@ -163,8 +163,14 @@ def test_paper_command_writes_every_artefact(tmp_path, capsys):
     assert header[:4] == ["t [s]", "hip [rad]", "knee [rad]", "ankle [rad]"]
     npz = np.load(out / "trajectories.npz")
     np.testing.assert_allclose(npz["geodesic_uniform/hip"][[0, -1]], [QA_LEG[0], QB_LEG[0]])
-    text = capsys.readouterr().out
+    captured = capsys.readouterr()
+    text = captured.out
     assert "Verdict" in text and "segment 1" in text
+    # Progress while it works, and where the time went at the end.
+    assert "gaitgeo paper" in captured.err and "swing-leg comparison" in captured.err
+    summary = next(line for line in text.splitlines() if line.startswith("Time: "))
+    for phase in ("LIPM walking cycle", "swing-leg comparison", "figures", "total"):
+        assert phase in summary, summary
 
 
 def test_plan_command_writes_trajectory_and_rejects_bad_input(tmp_path, capsys):

@@ -16,9 +16,23 @@ def test_there_are_notebooks():
     assert [p.name[:2] for p in NOTEBOOKS] == ["01", "02", "03", "04", "05"]
 
 
+# The kernel uses the test run's compilation cache (conftest.py): programs that the tests
+# compiled already (the swing leg's solves, the optimality study's) load from it.
+_SHARED_CACHE = """import os
+
+import jax
+
+jax.config.update("jax_compilation_cache_dir", os.environ["GAITGEO_TEST_RUN_CACHE"])
+jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.2)
+"""
+
+
 def _back_to_back(paths):
     """One notebook with the cells of `paths` in order; each cell remembers its source."""
     session = nbformat.v4.new_notebook()
+    setup = nbformat.v4.new_code_cell(_SHARED_CACHE)
+    setup.metadata["source_notebook"] = "(test setup)"
+    session.cells.append(setup)
     for path in paths:
         for cell in nbformat.read(path, as_version=4).cells:
             cell.metadata["source_notebook"] = path.name
