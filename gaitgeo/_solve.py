@@ -121,11 +121,12 @@ def solve_batch(
         core, start the program with `gaitgeo.use_cpu_devices()` (the `gaitgeo`
         command line does this itself);
     - each device solves its rows in a loop over chunks of `chunk_size` (a vmap inside
-        a `lax.map`), so that memory is bounded by the chunk, not the batch: the
-        default method's gated energy warm start on a 6-joint URDF leg needs ~1 GiB
-        per 256 rows of buffers (second derivatives of the tree's mass matrix), which
-        at 2,048 rows per device was 14.6 GB. The gated extras of the default method
-        run per chunk, only in the chunks that need them.
+        a `lax.map`), so that memory is bounded by the chunk, not the batch: XLA
+        sizes the buffers of the default method's gated energy warm start whether it
+        runs or not, 397 MiB per 512 rows on the G1's 6-joint leg (second derivatives
+        of the tree's mass matrix), and the whole batch of 4,096 rows once held
+        14.6 GB. The gated extras of the default method run per chunk, only in the
+        chunks that need them.
 
     Rows are padded (by repeating the last row) to a whole number of chunks on every
     device; the padding is dropped before returning. Compiled once per (metric
