@@ -22,10 +22,15 @@ def three_link_floor(batch: int = 4096, repeats: int = 5) -> float:
     fn = jax.jit(
         jax.vmap(lambda a, v: rk_flow(GeodesicField(metric, True), a, v, 8, tab, save=True)[0])
     )
-    jax.block_until_ready(fn(qa, v0))
+    return batch / best_seconds(fn, (qa, v0), repeats)
+
+
+def best_seconds(fn, args, repeats: int) -> float:
+    """The best of `repeats` timed calls of `fn(*args)`, after one untimed (compiling)."""
+    jax.block_until_ready(fn(*args))
     best = np.inf
     for _ in range(repeats):
         t = time.perf_counter()
-        jax.block_until_ready(fn(qa, v0))
+        jax.block_until_ready(fn(*args))
         best = min(best, time.perf_counter() - t)
-    return batch / best
+    return best

@@ -36,7 +36,7 @@ gaitgeo.use_cpu_devices()  # one CPU device per core: the benchmark owns its pro
 import sys  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).parent))
-from _floor import three_link_floor  # noqa: E402
+from _floor import best_seconds, three_link_floor  # noqa: E402
 from _rss import peak_rss_mib, reset_peak_rss  # noqa: E402
 
 RESULTS = Path(__file__).parent / "results" / "urdf_rhs.json"
@@ -118,13 +118,7 @@ def spd_solve_ns(n: int, batch: int = 4096, repeats: int = 20) -> dict:
     lapack = jax.jit(jax.vmap(lambda m, b: jsl.cho_solve(jsl.cho_factor(m, lower=True), b)))
     out = {}
     for label, fn in (("unrolled_ldl", jax.jit(jax.vmap(spd_solve))), ("lapack_cholesky", lapack)):
-        jax.block_until_ready(fn(m, b))
-        best = np.inf
-        for _ in range(repeats):
-            t = time.perf_counter()
-            jax.block_until_ready(fn(m, b))
-            best = min(best, time.perf_counter() - t)
-        out[label] = best / batch * 1e9
+        out[label] = best_seconds(fn, (m, b), repeats) / batch * 1e9
     return out
 
 

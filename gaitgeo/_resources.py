@@ -13,7 +13,9 @@ Python error. Native backtrace and reproducer: docs/DESIGN.md, "Dependability".
 `MappingGuard` watches the count after each compilation (a `jax.monitoring` listener)
 and, when the process nears the limit, frees JAX's compiled-program caches
 (`jax.clear_caches()`), with a warning: programs compile again when next called,
-instead of the process dying. It is installed when gaitgeo is imported.
+instead of the process dying. It is installed when gaitgeo is imported; the fraction
+of the limit at which it frees them is 0.6, or `GAITGEO_MAP_FRACTION` (the tests set it
+low to see it work).
 """
 
 import os
