@@ -145,50 +145,49 @@ def solve_batch(
     devices = list(jax.local_devices() if devices is None else devices)
     rows = qa.shape[0]
     layout = RowLayout.of(rows, len(devices), chunk_size)
-    qa, qb = layout.pad(qa), layout.pad(qb)
-    mesh = None
+    qa, qb = layout.stack(qa), layout.stack(qb)
     if len(devices) > 1:
-        mesh = Mesh(np.asarray(devices), ("rows",))
-        qa, qb = jax.device_put((qa, qb), NamedSharding(mesh, P("rows")))
-    geo = _solve_rows(metric, qa, qb, method, mesh, layout.chunk)
-    if layout.padded != rows:
-        geo = jax.tree.map(lambda x: x[:rows], geo)
+        sharding = NamedSharding(Mesh(np.asarray(devices), ("rows",)), P(None, "rows"))
+        qa, qb = jax.device_put((qa, qb), sharding)
+    geo = jax.tree.map(layout.unstack, _solve_rows(metric, qa, qb, method))
     return raise_if_failed(geo, "solve_batch") if throw else geo
 
 
 class RowLayout(eqx.Module):
-    """How a batch of `rows` is laid out: `padded` rows in all, a whole number of chunks
-    of `chunk` rows on each of `devices` devices (one chunk when the rows are few)."""
+    """How a batch of `rows` is laid out: `steps` slabs of `devices x chunk` rows (one
+    slab when the rows are few), each slab's rows split over the devices, so that each
+    device solves `chunk` rows per step. Padding repeats the last row."""
 
     rows: int = eqx.field(static=True)
-    padded: int = eqx.field(static=True)
-    chunk: int = eqx.field(static=True)
+    steps: int = eqx.field(static=True)
+    width: int = eqx.field(static=True)  # rows per slab: devices x chunk
 
     @classmethod
     def of(cls, rows: int, devices: int, chunk_size: int) -> "RowLayout":
         per_device = -(-rows // devices)
         chunk = min(chunk_size, per_device)
-        per_device = -(-per_device // chunk) * chunk
-        return cls(rows, per_device * devices, chunk)
+        steps = -(-per_device // chunk)
+        return cls(rows, steps, devices * chunk)
 
-    def pad(self, x: Array) -> Array:
-        if self.padded == self.rows:
-            return x
-        return jnp.concatenate([x, jnp.repeat(x[-1:], self.padded - self.rows, axis=0)])
+    def stack(self, x: Array) -> Array:
+        """`(rows, ...)` to `(steps, width, ...)`."""
+        padded = self.steps * self.width
+        if padded != self.rows:
+            x = jnp.concatenate([x, jnp.repeat(x[-1:], padded - self.rows, axis=0)])
+        return x.reshape(self.steps, self.width, *x.shape[1:])
+
+    def unstack(self, x: Array) -> Array:
+        """`(steps, width, ...)` back to `(rows, ...)`, the padding dropped."""
+        return x.reshape(self.steps * self.width, *x.shape[2:])[: self.rows]
 
 
 @eqx.filter_jit
-def _solve_rows(metric, qa, qb, method, mesh, chunk) -> Geodesic:
+def _solve_rows(metric, qa, qb, method) -> Geodesic:
+    """One slab at a time (`lax.map`), its rows vmapped: the rows of a slab are split
+    over the devices by the caller's sharding, and XLA partitions the vmap."""
     count_trace("solve_batch")
 
-    def local(qa, qb):
-        def one(pair):
-            return _solve_geodesic(metric, pair[0], pair[1], method, None)
+    def slab(pair):
+        return jax.vmap(lambda a, b: _solve_geodesic(metric, a, b, method, None))(*pair)
 
-        return jax.lax.map(one, (qa, qb), batch_size=chunk)
-
-    if mesh is None:
-        return local(qa, qb)
-    return jax.shard_map(
-        local, mesh=mesh, in_specs=(P("rows"), P("rows")), out_specs=P("rows"), check_vma=False
-    )(qa, qb)
+    return jax.lax.map(slab, (qa, qb))
