@@ -19,9 +19,10 @@ lint: $(STAMP)
 	$(VENV)/bin/ruff check gaitgeo tests benchmarks
 	$(VENV)/bin/ruff format --check gaitgeo tests benchmarks
 
-# One pytest invocation: the tests and the notebooks (01-05 in one kernel), two workers.
+# One pytest invocation: the tests and the notebooks (01-05 in one kernel), two workers;
+# files in collection order, which conftest.py starts with the longest (the notebooks).
 test: $(STAMP) lint
-	$(PY) -m pytest -q -n 2 --dist loadfile
+	$(PY) -m pytest -q -n 2 --dist loadfile --no-loadscope-reorder
 
 bench: $(STAMP)
 	$(PY) benchmarks/bvp_throughput.py
