@@ -27,6 +27,7 @@ from ._progress import advance, bar, close, note_on
 from ._solution import RESULTS
 from ._solve import solve_geodesic
 from ._trajectory import CubicSpline, GeodesicTrajectory, MinimumJerk
+from .models.chain import SWING_LEG_STATE_0, SWING_LEG_STATE_1, swing_leg
 
 #: Durations of the study (s): the issue's range, 0.3 to 2 s.
 OPTIMALITY_DURATIONS = (0.3, 0.5, 0.75, 1.0, 1.5, 2.0)
@@ -41,6 +42,13 @@ _GROUP = {
     MIN_JERK: "rest to rest",
     JACOBI: "passive ends",
 }
+#: Planners that are the default cubic start of `minimum_effort` for their group's
+#: boundary conditions (the Hermite cubic through the end states): not started twice.
+_DEFAULT_START = (CUBIC_R2R, CUBIC_MATCHED)
+#: Measures whose optimum with free end velocities is computed. The smoothed work's is
+#: not: its Newton iteration ran out of its 256 steps at every duration of the study
+#: (measured; the work transcription is issue 23's), so its row would be NaN anyway.
+_FREE_END_MEASURES = ("torque_sq", "copper_loss")
 
 
 @dataclass
@@ -101,6 +109,98 @@ def _ends(trajectory):
     return va, vb
 
 
+@dataclass
+class _Problem:
+    """One duration's boundary conditions and what measures a motion there."""
+
+    leg: object
+    qa: jnp.ndarray
+    qb: jnp.ndarray
+    duration: jnp.ndarray
+    nodes: int
+    motor: MotorModel
+    samples: int
+
+
+@dataclass
+class _Best:
+    """The lowest optimum of one problem over its starts: its measured value, the name
+    of the start that reached it and the `Optimum` itself (the next duration's warm
+    start)."""
+
+    value: float
+    start: str
+    optimum: optimal.Optimum
+
+
+def _rescaled(best: _Best | None, duration) -> optimal.CollocationTrajectory | None:
+    """The last duration's optimum as a guess for `duration`: the same polynomial in
+    normalised time `2t/T − 1` (its end velocities are then projected onto the new
+    boundary conditions by `minimum_effort`)."""
+    if best is None:
+        return None
+    return optimal.CollocationTrajectory(best.optimum.trajectory.coefficients, duration)
+
+
+def _best_of(problem: _Problem, va, vb, cost, m: str, starts) -> _Best | None:
+    """Minimise `cost` from each `(name, guess)` start; the successful optimum of lowest
+    measure `m`, or `None` when none succeeded."""
+    best = None
+    for name, guess in starts:
+        opt = optimal.minimum_effort(
+            problem.leg, problem.qa, problem.qb, problem.duration, va=va, vb=vb, cost=cost,
+            nodes=problem.nodes, guess=guess,
+        )  # fmt: skip
+        if not bool(opt.success):
+            continue
+        e = effort(problem.leg, opt.trajectory, samples=problem.samples, motor=problem.motor)
+        value = _measure(opt.trajectory, e, m, problem.samples)
+        if best is None or value < best.value:
+            best = _Best(value, name, opt)
+    return best
+
+
+def _starts(members, planners, previous: _Best | None, duration):
+    """Where a group's optimum is started from: each planner of the group, the default
+    cubic unless one of them is that cubic, and the last duration's optimum (rescaled)."""
+    starts = [(k, planners[k]) for k in members]
+    if not any(k in _DEFAULT_START for k in members):
+        starts.insert(0, ("cubic", None))
+    if previous is not None:
+        starts.insert(0, ("last duration", _rescaled(previous, duration)))
+    return starts
+
+
+def _empty_study(durations, nodes) -> OptimalityStudy:
+    study = OptimalityStudy(durations, nodes)
+    nan = np.full(len(durations), np.nan)
+    for p in PLANNERS:
+        study.values[p] = {m: nan.copy() for m in OPTIMALITY_COSTS}
+        study.optimum[p] = {m: nan.copy() for m in OPTIMALITY_COSTS}
+        study.converged[p] = {m: np.zeros(len(durations), bool) for m in OPTIMALITY_COSTS}
+        study.starts[p] = {m: [""] * len(durations) for m in OPTIMALITY_COSTS}
+        study.energy_bound[p] = nan.copy()
+        study.work[p] = nan.copy()
+    study.free = {m: nan.copy() for m in OPTIMALITY_COSTS}
+    return study
+
+
+def _record(study, i, problem, member, trajectory, e, ends, m, best):
+    """Planner `member`'s measure `m` at duration `i`, against the group's optimum."""
+    leg, qa, qb = problem.leg, problem.qa, problem.qb
+    va, vb = ends
+    study.values[member][m][i] = _measure(trajectory, e, m, problem.samples)
+    # ∫Σ|τᵢq̇ᵢ|dt ≥ |∫τᵀq̇ dt| = |ΔT + ΔV|: a hard lower bound on work.
+    de = leg.kinetic_energy(qb, vb) - leg.kinetic_energy(qa, va)
+    de = de + leg.potential_energy(qb) - leg.potential_energy(qa)
+    study.energy_bound[member][i] = abs(float(de))
+    study.work[member][i] = float(e.work)  # unsmoothed
+    if best is not None:
+        study.optimum[member][m][i] = best.value
+        study.converged[member][m][i] = True
+        study.starts[member][m][i] = best.start
+
+
 def optimality_study(
     durations=OPTIMALITY_DURATIONS,
     *,
@@ -115,9 +215,12 @@ def optimality_study(
     """Every planner as a multiple of the minimum-effort optimum with the same boundary
     conditions, at each duration (see the module docstring). Defaults: the paper's leg
     and its states 0 and 1, `MotorModel()` for the currents. With `progress`, a tqdm
-    bar over the durations says which optimum is being solved."""
-    from .models.chain import SWING_LEG_STATE_0, SWING_LEG_STATE_1, swing_leg
+    bar over the durations says which optimum is being solved.
 
+    Each duration's optima are started from every planner of their group and from the
+    last duration's optimum with the same boundary conditions and measure (a warm
+    start: the same polynomial in normalised time); the first duration's from the
+    default cubic. Ascending durations warm-start best."""
     leg = swing_leg() if leg is None else leg
     motor = MotorModel() if motor is None else motor
     qa = jnp.asarray(SWING_LEG_STATE_0 if qa is None else qa, dtype=float)
@@ -131,60 +234,38 @@ def optimality_study(
         "copper_loss": optimal.CopperLoss(motor),
         "work": optimal.MechanicalWork(),
     }
-    study = OptimalityStudy(durations, nodes)
-    nan = np.full(len(durations), np.nan)
-    for p in PLANNERS:
-        study.values[p] = {m: nan.copy() for m in OPTIMALITY_COSTS}
-        study.optimum[p] = {m: nan.copy() for m in OPTIMALITY_COSTS}
-        study.converged[p] = {m: np.zeros(len(durations), bool) for m in OPTIMALITY_COSTS}
-        study.starts[p] = {m: [""] * len(durations) for m in OPTIMALITY_COSTS}
-        study.energy_bound[p] = nan.copy()
-        study.work[p] = nan.copy()
-    study.free = {m: nan.copy() for m in OPTIMALITY_COSTS}
+    study = _empty_study(durations, nodes)
+    last: dict = {}  # (group, measure) -> the last duration's _Best
     tick = bar(len(durations), "optimality study", progress, unit="duration")
     for i, T in enumerate(durations):
         note = f"{float(T):g} s"
         T = jnp.asarray(T)
+        problem = _Problem(leg, qa, qb, T, nodes, motor, samples)
         passive = passive_motion(leg, qa, qb, T)
         study.passive_duration = float(passive.duration)  # the branch's fastest found
         passive = passive if passive.result == RESULTS.successful else None
         planners = _planners(leg, qa, qb, T, geo, passive)
         efforts = {k: effort(leg, tr, samples=samples, motor=motor) for k, tr in planners.items()}
-        for m, cost in costs.items():
+        for m in _FREE_END_MEASURES:
+            cost = costs[m]
             note_on(tick, f"{note}: {m}, free ends")
-            opt = optimal.minimum_effort(leg, qa, qb, T, cost=cost, nodes=nodes)
-            e = effort(leg, opt.trajectory, samples=samples, motor=motor)
-            study.free[m][i] = _measure(opt.trajectory, e, m, samples) if opt.success else np.nan
+            previous = last.get(("free", m))  # one start: the last optimum, else the cubic
+            start = ("cubic", None) if previous is None else ("last duration", None)
+            best = _best_of(problem, None, None, cost, m, [(start[0], _rescaled(previous, T))])
+            last[("free", m)] = best
+            study.free[m][i] = np.nan if best is None else best.value
         groups: dict[str, list[str]] = {}
         for k in planners:
             groups.setdefault(_GROUP[k], []).append(k)
         for group, members in groups.items():
-            va, vb = _ends(planners[members[0]])
+            ends = _ends(planners[members[0]])
             for m, cost in costs.items():
                 note_on(tick, f"{note}: {m}, {group}")
-                best = None
-                starts = [("cubic", None)] + [(k, planners[k]) for k in members]
-                for name, guess in starts:
-                    opt = optimal.minimum_effort(
-                        leg, qa, qb, T, va=va, vb=vb, cost=cost, nodes=nodes, guess=guess
-                    )
-                    if not bool(opt.success):
-                        continue
-                    e = effort(leg, opt.trajectory, samples=samples, motor=motor)
-                    value = _measure(opt.trajectory, e, m, samples)
-                    if best is None or value < best[0]:
-                        best = (value, name)
+                starts = _starts(members, planners, last.get((group, m)), T)
+                best = _best_of(problem, *ends, cost, m, starts)
+                last[(group, m)] = best
                 for k in members:
-                    study.values[k][m][i] = _measure(planners[k], efforts[k], m, samples)
-                    # ∫Σ|τᵢq̇ᵢ|dt ≥ |∫τᵀq̇ dt| = |ΔT + ΔV|: a hard lower bound on work.
-                    de = leg.kinetic_energy(qb, vb) - leg.kinetic_energy(qa, va)
-                    de = de + leg.potential_energy(qb) - leg.potential_energy(qa)
-                    study.energy_bound[k][i] = abs(float(de))
-                    study.work[k][i] = float(efforts[k].work)  # unsmoothed
-                    if best is not None:
-                        study.optimum[k][m][i] = best[0]
-                        study.converged[k][m][i] = True
-                        study.starts[k][m][i] = best[1]
+                    _record(study, i, problem, k, planners[k], efforts[k], ends, m, best)
         advance(tick)
     close(tick)
     return study
@@ -217,7 +298,10 @@ def optimality_markdown(study: OptimalityStudy) -> str:
         opt_cells = []
         for g, p in (("rest to rest", GEODESIC_R2R), ("geodesic ends", GEODESIC)):
             opt_cells.append((g, study.optimum[p][m]))
-        opt_cells.append(("free end velocities", study.free[m]))
+        if m in _FREE_END_MEASURES:
+            opt_cells.append(("free end velocities", study.free[m]))
+        else:
+            lines.append("| *optimum, free end velocities* | not computed: it does not converge |")
         if m == "work":
             bound = study.energy_bound[GEODESIC_R2R]
             opt_cells.append(("bound", bound))

@@ -52,6 +52,7 @@ __all__ = [
     "TorqueSquared",
     "CopperLoss",
     "MechanicalWork",
+    "WeightedTorqueSquared",
     "COSTS",
     "Optimum",
     "CollocationTrajectory",
@@ -70,12 +71,31 @@ class AbstractCost(eqx.Module):
     def __call__(self, torque: Array, velocity: Array) -> Scalar:
         """The integrand at one instant, from the joint torques (N m) and velocities."""
 
+    def compiled_form(self, n_joints: int, dtype) -> "AbstractCost":
+        """The same integrand as the solver compiles it. Costs that are one function of
+        different data (`∫τᵀτ dt` and copper loss are both `∫ Σ wᵢ τᵢ² dt`) return one
+        class holding that data as arrays, so that they share one compiled program."""
+        return self
+
+
+class WeightedTorqueSquared(AbstractCost):
+    """`∫ Σ wᵢ τᵢ² dt` with per-joint weights `w` (shape `(n,)`): the compiled form of
+    [`TorqueSquared`][] (`w = 1`) and [`CopperLoss`][] (`w = R / (k_t N η)²`)."""
+
+    weights: Array
+
+    def __call__(self, torque, velocity):
+        return jnp.sum(self.weights * torque**2)
+
 
 class TorqueSquared(AbstractCost):
     """`∫ τᵀτ dt` (N² m² s): the `torque_sq` measure of [`gaitgeo.effort`][]."""
 
     def __call__(self, torque, velocity):
         return jnp.sum(torque**2)
+
+    def compiled_form(self, n_joints, dtype):
+        return WeightedTorqueSquared(jnp.ones(n_joints, dtype))
 
 
 class CopperLoss(AbstractCost):
@@ -86,6 +106,11 @@ class CopperLoss(AbstractCost):
     def __call__(self, torque, velocity):
         i = self.motor.current(torque)
         return jnp.sum(jnp.broadcast_to(jnp.asarray(self.motor.resistance), i.shape) * i**2)
+
+    def compiled_form(self, n_joints, dtype):
+        unit = self.motor.current(jnp.ones(n_joints, dtype))  # A per N m, per joint
+        r = jnp.broadcast_to(jnp.asarray(self.motor.resistance, dtype), (n_joints,))
+        return WeightedTorqueSquared(jnp.asarray(r * unit**2, dtype))
 
 
 class MechanicalWork(AbstractCost):
@@ -256,12 +281,17 @@ def _reduced_gradient(y, problem: _Problem):
 
 
 class _NewtonState(eqx.Module):
+    """The accepted point's cost, gradient and Hessian. `evaluated` is false before the
+    first step, which only evaluates the first guess: the costly `value_grad_hess` is
+    then traced once per program (in `step`), not twice (`init` and `step`)."""
+
     initial: Scalar
     value: Scalar
     grad: Array
     hess: Array
     radius: Scalar
     converged: Array
+    evaluated: Array
     step: Array
 
 
@@ -313,9 +343,13 @@ class _TrustRegionNewton(optx.AbstractRootFinder):
     norm: Callable = optx.max_norm
 
     def init(self, fn, y, args, options, f_struct, aux_struct, tags):
-        value, grad, hess = args.value_grad_hess(y)
+        # A zero gradient and unit Hessian make the first step zero: it evaluates `y`.
+        m, dtype = y.size, y.dtype
+        nan = jnp.asarray(jnp.nan, dtype)
+        false = jnp.array(False)
+        one = jnp.asarray(1.0, dtype)
         return _NewtonState(
-            value, value, grad, hess, jnp.asarray(1.0, value.dtype), jnp.array(False), jnp.array(0)
+            nan, nan, jnp.zeros_like(y), jnp.eye(m, dtype=dtype), one, false, false, jnp.array(0)
         )
 
     def step(self, fn, y, args, options, state, tags):
@@ -328,32 +362,36 @@ class _TrustRegionNewton(optx.AbstractRootFinder):
         predicted = -(gs @ s + 0.5 * s @ (hs @ s))
         y_new = y + (s / d).reshape(y.shape)
         value, grad, hess = args.value_grad_hess(y_new)
+        first = ~state.evaluated
+        initial = jnp.where(first, value, state.initial)
         actual = state.value - value
         # Relative to the cost, or to a millionth of the first guess's when the optimum
         # is zero (free end velocities without gravity: the geodesic).
-        scale = jnp.abs(state.value) + 1e-6 * jnp.abs(state.initial)
+        scale = jnp.abs(state.value) + 1e-6 * jnp.abs(initial)
         rounding = 1e4 * jnp.finfo(value.dtype).eps * scale  # J's own evaluation noise
         finite = jnp.isfinite(value) & jnp.all(jnp.isfinite(s))
         rho = actual / jnp.where(predicted > 0, predicted, jnp.inf)
         tiny = predicted <= rounding
-        accept = finite & ((rho > 1e-4) | (tiny & (actual >= -rounding)))
+        accept = first | (finite & ((rho > 1e-4) | (tiny & (actual >= -rounding))))
         radius = jnp.where(
             finite & (rho > 0.75) & ~interior,
             2 * state.radius,
             jnp.where(finite & (rho > 0.25), state.radius, 0.25 * jnp.sqrt(s @ s)),
         )
         radius = jnp.where(tiny & accept, 2 * state.radius, radius)
+        radius = jnp.where(first, state.radius, radius)
         # The Newton decrement test, at the current point: the full Newton step fits and
         # predicts a gain below tolerance (the gain of the quadratic model is exact to
         # rounding; the measured gain `actual` is noisier).
-        converged = finite & interior & (predicted <= self.rtol * scale + self.atol)
+        converged = ~first & finite & interior & (predicted <= self.rtol * scale + self.atol)
         new = _NewtonState(
-            state.initial,
+            initial,
             jnp.where(accept, value, state.value),
             jnp.where(accept, grad, state.grad),
             jnp.where(accept, hess, state.hess),
             jnp.clip(radius, 1e-14, 1e6),
             converged,
+            jnp.array(True),
             state.step + 1,
         )
         return jnp.where(accept, y_new, y), new, None
@@ -519,8 +557,8 @@ def minimum_effort(
             f"polynomial's coefficients, leaving none free. Use nodes >= {need} (32 is "
             "the default)."
         )
-    cost = _as_cost(cost, model)
     qa, qb, va, vb, duration = strong_types((qa, qb, va, vb, duration))
+    cost = _as_cost(cost, model).compiled_form(n, qa.dtype)
     points = 2 * nodes if points is None else int(points)
     if points < nodes:
         raise ValueError(f"points={points} must be at least nodes={nodes}.")
@@ -556,7 +594,10 @@ def _minimum_effort(model, cost, qa, qb, va, vb, duration, nodes, points, q0, rt
     t_nodes = (tr["x"] + 1) * (duration / 2)
     y0 = tr["R"].T @ (q0 - problem.positions(jnp.zeros((tr["R"].shape[1], qa.shape[0]), dtype)))
     solver = _TrustRegionNewton(rtol=rtol, atol=0.0)
-    sol = optx.root_find(_reduced_gradient, solver, y0, problem, max_steps=max_steps, throw=False)
+    # One more step than Newton steps: the first only evaluates the guess (_NewtonState).
+    sol = optx.root_find(
+        _reduced_gradient, solver, y0, problem, max_steps=max_steps + 1, throw=False
+    )
     y = sol.value
     q = problem.positions(y)
     s = 2 / duration
@@ -578,7 +619,7 @@ def _minimum_effort(model, cost, qa, qb, va, vb, duration, nodes, points, q0, rt
         torque=torque,
         cost=value,
         result=result,
-        iterations=sol.stats["num_steps"],
+        iterations=sol.stats["num_steps"] - 1,
         gradient_norm=jnp.max(jnp.abs(jax.lax.stop_gradient(state.grad))),
         trajectory=traj,
     )

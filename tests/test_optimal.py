@@ -172,6 +172,11 @@ def test_vmap_solves_each_problem_and_compiles_once(leg):
     optimal.minimum_effort(leg, qa[3], QB, 0.7, va=ZERO, vb=ZERO, nodes=NODES)
     optimal.minimum_effort(swing_leg("rod"), qa[1], QB, 0.9, va=ZERO, vb=ZERO, nodes=NODES)
     assert TRACES["minimum_effort"] == before  # new states, durations and parameters
+    # ∫τᵀτ dt and copper loss (any motor) are one weighted sum of squares: one program.
+    for motor in (gaitgeo.MotorModel(), gaitgeo.MotorModel(resistance=0.5, gear_ratio=80.0)):
+        cost = optimal.CopperLoss(motor)
+        optimal.minimum_effort(leg, qa[0], QB, 0.6, va=ZERO, vb=ZERO, nodes=NODES, cost=cost)
+    assert TRACES["minimum_effort"] == before
 
 
 class _LimitedLeg(gaitgeo.AbstractRobotModel):
