@@ -22,7 +22,7 @@ lint: $(STAMP)
 # One pytest invocation: the tests and the notebooks (01-05 in one kernel), two workers;
 # files in collection order, which conftest.py starts with the longest (the notebooks).
 test: $(STAMP) lint
-	$(PY) -m pytest -q -n 2 --dist loadfile --no-loadscope-reorder
+	$(PY) -m pytest -q -n 2 --dist loadfile --no-loadscope-reorder --durations=20
 
 bench: $(STAMP)
 	$(PY) benchmarks/bvp_throughput.py

@@ -115,11 +115,6 @@ def small_inverse(m: Array) -> Array:
     return spd_solve(m.T @ m, m.T)
 
 
-def result_message(result: RESULTS) -> str:
-    """The message of a concrete (scalar) result code."""
-    return RESULTS._index_to_message[int(np.asarray(result._value))]
-
-
 def raise_if_failed(out, what: str = "solve"):
     """`throw=True` for anything with `result` and `success` fields (a `Geodesic`, ...).
 

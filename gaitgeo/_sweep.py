@@ -465,15 +465,3 @@ def _assemble(parts, joint_names) -> SweepResult:
     cols["result_name"] = np.array([RESULT_NAMES.get(int(c), "unknown") for c in cols["result"]])
     ordered = {k: cols[k] for k in _ORDER if k in cols}
     return SweepResult(ordered, joint_names)
-
-
-def load_parts(directory, n_chunks, joint_names) -> SweepResult:
-    """Assemble a finished sweep from the part files in `directory` (all hosts' parts)."""
-    missing = [k for k in range(n_chunks) if not os.path.exists(part_path(directory, k))]
-    if missing:
-        raise FileNotFoundError(
-            f"{len(missing)} of {n_chunks} chunks are missing from {directory} (first: "
-            f"{missing[0]}); run the sweep again with resume to compute them."
-        )
-    parts = [_load_part(part_path(directory, k)) for k in range(n_chunks)]
-    return _assemble(parts, joint_names)
