@@ -4,7 +4,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test lint bench bench-quick clean
+.PHONY: demo test lint docs bench bench-quick clean
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -19,9 +19,13 @@ lint: $(STAMP)
 	$(VENV)/bin/ruff check gaitgeo tests benchmarks
 	$(VENV)/bin/ruff format --check gaitgeo tests benchmarks
 
+# The docs site (mkdocs-material + mkdocstrings), strictly: a broken cross-reference fails.
+docs: $(STAMP)
+	NO_MKDOCS_2_WARNING=1 $(VENV)/bin/mkdocs build --strict --quiet
+
 # One pytest invocation: the tests and the notebooks (01-05 in one kernel), two workers;
 # files in collection order, which conftest.py starts with the longest (the notebooks).
-test: $(STAMP) lint
+test: $(STAMP) lint docs
 	$(PY) -m pytest -q -n 2 --dist loadfile --no-loadscope-reorder --durations=20
 
 bench: $(STAMP)
@@ -39,4 +43,4 @@ bench-quick: $(STAMP)
 	$(PY) benchmarks/sweep_scaling.py --sizes 1000 10000
 
 clean:
-	rm -rf $(VENV) .pytest_cache .ruff_cache
+	rm -rf $(VENV) .pytest_cache .ruff_cache site

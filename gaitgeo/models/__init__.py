@@ -7,6 +7,7 @@ and can be passed wherever a metric is expected.
 from .._motor import ActuatedModel as ActuatedModel
 from .._motor import with_motors as with_motors
 from ._registry import MODELS as MODELS
+from ._registry import ModelSpec as ModelSpec
 from ._registry import get_model as get_model
 from ._registry import model_spec as model_spec
 from .chain import GRAVITY as GRAVITY
