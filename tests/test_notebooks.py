@@ -40,10 +40,19 @@ def _back_to_back(paths):
     return session
 
 
+# A cell's time limit guards against a hang; it is not a speed target (those are
+# benchmarks). Notebook 05's optimality study takes 3 min alone on a slow 2-core machine
+# and over 10 min there beside the other test worker.
+CELL_TIMEOUT_S = 1800
+
+
 def test_notebooks_execute_back_to_back_in_one_kernel(tmp_path):
     session = _back_to_back(NOTEBOOKS)
     client = nbclient.NotebookClient(
-        session, timeout=600, kernel_name="python3", resources={"metadata": {"path": str(tmp_path)}}
+        session,
+        timeout=CELL_TIMEOUT_S,
+        kernel_name="python3",
+        resources={"metadata": {"path": str(tmp_path)}},
     )
     os.environ.setdefault("MPLBACKEND", "Agg")
     try:
