@@ -44,6 +44,9 @@ from jax.sharding import PartitionSpec as P  # noqa: E402
 from gaitgeo import RESULTS, optimal  # noqa: E402
 from gaitgeo.models import SWING_LEG_STATE_0, SWING_LEG_STATE_1, swing_leg  # noqa: E402
 
+sys.path.insert(0, str(Path(__file__).parent))
+from _floor import three_link_floor  # noqa: E402
+
 sys.path.insert(0, str(Path(__file__).parent.parent / "tests"))
 RESULTS_PATH = Path(__file__).parent / "results" / "optimal_control.json"
 
@@ -145,7 +148,10 @@ def main(argv=None):
     leg = swing_leg()
     qa, qb, T = problems(max(args.batches))
     devices = jax.devices()
-    report = {"device": str(devices[0]), "n_devices": len(devices), "rows": []}
+    floor = three_link_floor()
+    print(f"3-link floor (one batched 8-step integration, batch 4096): {floor:.0f}/s", flush=True)
+    report = {"device": str(devices[0]), "n_devices": len(devices), "floor_per_s": floor}
+    report["rows"] = []
     for nodes in args.nodes:
         runs = []
         for b in args.batches:
