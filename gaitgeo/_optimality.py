@@ -250,8 +250,8 @@ def optimality_study(
             cost = costs[m]
             note_on(tick, f"{note}: {m}, free ends")
             previous = last.get(("free", m))  # one start: the last optimum, else the cubic
-            start = ("cubic", None) if previous is None else ("last duration", None)
-            best = _best_of(problem, None, None, cost, m, [(start[0], _rescaled(previous, T))])
+            name = "cubic" if previous is None else "last duration"
+            best = _best_of(problem, None, None, cost, m, [(name, _rescaled(previous, T))])
             last[("free", m)] = best
             study.free[m][i] = np.nan if best is None else best.value
         groups: dict[str, list[str]] = {}
