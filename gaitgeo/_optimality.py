@@ -185,16 +185,20 @@ def _empty_study(durations, nodes) -> OptimalityStudy:
     return study
 
 
-def _record(study, i, problem, member, trajectory, e, ends, m, best):
-    """Planner `member`'s measure `m` at duration `i`, against the group's optimum."""
+def _record_bounds(study, i, problem, member, e, ends):
+    """Planner `member`'s unsmoothed work at duration `i` and its hard lower bound."""
     leg, qa, qb = problem.leg, problem.qa, problem.qb
     va, vb = ends
-    study.values[member][m][i] = _measure(trajectory, e, m, problem.samples)
     # ∫Σ|τᵢq̇ᵢ|dt ≥ |∫τᵀq̇ dt| = |ΔT + ΔV|: a hard lower bound on work.
     de = leg.kinetic_energy(qb, vb) - leg.kinetic_energy(qa, va)
     de = de + leg.potential_energy(qb) - leg.potential_energy(qa)
     study.energy_bound[member][i] = abs(float(de))
     study.work[member][i] = float(e.work)  # unsmoothed
+
+
+def _record(study, i, problem, member, trajectory, e, m, best):
+    """Planner `member`'s measure `m` at duration `i`, against the group's optimum."""
+    study.values[member][m][i] = _measure(trajectory, e, m, problem.samples)
     if best is not None:
         study.optimum[member][m][i] = best.value
         study.converged[member][m][i] = True
@@ -259,13 +263,15 @@ def optimality_study(
             groups.setdefault(_GROUP[k], []).append(k)
         for group, members in groups.items():
             ends = _ends(planners[members[0]])
+            for k in members:
+                _record_bounds(study, i, problem, k, efforts[k], ends)
             for m, cost in costs.items():
                 note_on(tick, f"{note}: {m}, {group}")
                 starts = _starts(members, planners, last.get((group, m)), T)
                 best = _best_of(problem, *ends, cost, m, starts)
                 last[(group, m)] = best
                 for k in members:
-                    _record(study, i, problem, k, planners[k], efforts[k], ends, m, best)
+                    _record(study, i, problem, k, planners[k], efforts[k], m, best)
         advance(tick)
     close(tick)
     return study
