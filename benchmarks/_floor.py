@@ -8,7 +8,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import gaitgeo
-from gaitgeo._fixed import GeodesicField, rk_flow, tableau_of
+from gaitgeo._flow.fixed_step import GeodesicField, rk_flow, tableau_of
 
 
 def three_link_floor(batch: int = 4096, repeats: int = 5) -> float:

@@ -247,7 +247,7 @@ def throughput(args, metric, reference, qa_all, qb_all):
 
 
 def floor(metric, reference, n):
-    from gaitgeo._fixed import GeodesicField, rk_flow, tableau_of
+    from gaitgeo._flow.fixed_step import GeodesicField, rk_flow, tableau_of
 
     qa, v0 = reference.q[:n, 0], reference.v0[:n]
     tab = tableau_of(gaitgeo.Shooting().solver)

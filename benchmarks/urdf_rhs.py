@@ -10,7 +10,9 @@ throughput for the paper's 3-link leg, a 6-joint humanoid leg (Unitree G1, left)
 - Shooting: `gaitgeo.solve_batch(model, qa, qb, Shooting())` on every CPU device,
   boundary states 0.15 rad around the middle of the joint ranges (see `states`),
   BVP/s (second call), with the count of each result code; `--default-method` adds
-  the default method (energy warm start, then shooting) on the same rows.
+  the default method on the same rows, in `solve_batch`'s two passes (shooting on every
+  row, then the whole method on the failed rows) and in one pass (the whole method on
+  every row), for the ratio of each to shooting's throughput.
 
 Results: `benchmarks/results/urdf_rhs.json`.
 """
@@ -30,6 +32,7 @@ import jax.scipy.linalg as jsl  # noqa: E402
 import numpy as np  # noqa: E402
 
 import gaitgeo  # noqa: E402
+from gaitgeo._solution import RESULT_NAMES, result_code  # noqa: E402
 
 gaitgeo.use_cpu_devices()  # one CPU device per core: the benchmark owns its process
 
@@ -107,9 +110,9 @@ def pinocchio_rhs(preset, q, v, rows=512):
 
 def spd_solve_ns(n: int, batch: int = 4096, repeats: int = 20) -> dict:
     """ns per solve of a batch of `n x n` SPD systems on one device: the written-out
-    `L D Lᵀ` of `gaitgeo._linalg.spd_solve` against LAPACK's Cholesky (`cho_factor`,
+    `L D Lᵀ` of `gaitgeo._geometry.linalg.spd_solve` against LAPACK's Cholesky (`cho_factor`,
     `cho_solve`), the choice `spd_solve` makes for `n <= 12`."""
-    from gaitgeo._linalg import spd_solve
+    from gaitgeo._geometry.linalg import spd_solve
 
     rng = np.random.default_rng(0)
     a = rng.normal(size=(batch, n, n))
@@ -135,15 +138,24 @@ def shooting(model, batch, method):
     geo = gaitgeo.solve_batch(model, qa, qb, method)
     jax.block_until_ready(geo)
     steady = time.perf_counter() - t
-    codes, counts = np.unique(np.asarray(geo.result._value), return_counts=True)
+    codes, counts = np.unique(np.asarray(result_code(geo.result)), return_counts=True)
     return {
         "batch": batch,
         "first_s": first,
         "bvp_per_s": batch / steady,
         "peak_rss_mib": peak_rss_mib(),
         "solved": int(np.sum(np.asarray(geo.success))),
-        "results": {gaitgeo._sweep.RESULT_NAMES[int(c)]: int(k) for c, k in zip(codes, counts)},
+        "results": {RESULT_NAMES[int(c)]: int(k) for c, k in zip(codes, counts)},
     }
+
+
+class OnePassDefault(gaitgeo.WarmStartShooting):
+    """The default method as `solve_batch` ran it before its two passes: the whole
+    method on every row, its gated extras opening for every slab with a row in need."""
+
+    @property
+    def batch_passes(self):
+        return self, None
 
 
 def main():
@@ -187,6 +199,11 @@ def main():
                 row["default"]["bvp_per_s"] / row["shooting"]["bvp_per_s"]
             )
             print(name, "default", json.dumps(row["default"]), flush=True)
+            row["default_one_pass"] = shooting(model, args.batch, OnePassDefault())
+            row["default_one_pass_over_shooting"] = (
+                row["default_one_pass"]["bvp_per_s"] / row["shooting"]["bvp_per_s"]
+            )
+            print(name, "default, one pass", json.dumps(row["default_one_pass"]), flush=True)
         out[name] = row
         print(name, json.dumps(row), flush=True)
         RESULTS.write_text(json.dumps(out, indent=2) + "\n")  # after every row

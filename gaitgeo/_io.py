@@ -2,6 +2,7 @@
 and an atomic rename."""
 
 import csv
+import hashlib
 import os
 import re
 import socket
@@ -28,6 +29,20 @@ def is_stale_tmp(name: str) -> bool:
     except OSError:
         return False
     return False
+
+
+def fingerprint(*parts) -> str:
+    """A SHA-256 of `parts` (strings, numbers and arrays, by value): what a checkpoint
+    records of the job that wrote it, so that a resume of a different job is refused."""
+    h = hashlib.sha256()
+    for part in parts:
+        if isinstance(part, str):
+            h.update(part.encode())
+        else:
+            arr = np.ascontiguousarray(np.asarray(part))
+            h.update(f"{arr.dtype}{arr.shape}".encode())
+            h.update(arr.tobytes())
+    return h.hexdigest()
 
 
 def atomic_write(path: str, write: Callable[[str], None], suffix: str = "") -> None:

@@ -39,10 +39,12 @@ class Phases:
         return f"Time: {parts} (total {total:.1f} s)."
 
 
-def bar(total: int, desc: str, progress: bool, unit: str = "solve"):
+def bar(total: int, desc: str, progress: bool, unit: str = "solve", initial: int = 0):
     """A tqdm bar, or `None` without `progress` (use it through `note_on`, `advance`
-    and `close`, which accept `None`)."""
-    return tqdm(total=total, desc=desc, unit=unit, leave=False) if progress else None
+    and `close`, which accept `None`). `initial`: work already done (a resumed job)."""
+    if not progress:
+        return None
+    return tqdm(total=total, initial=initial, desc=desc, unit=unit, leave=False, smoothing=0.1)
 
 
 def note_on(progress_bar, note: str) -> None:
@@ -51,9 +53,12 @@ def note_on(progress_bar, note: str) -> None:
         progress_bar.set_postfix_str(note)
 
 
-def advance(progress_bar) -> None:
+def advance(progress_bar, n: int = 1, **postfix) -> None:
+    """Advance the bar (if any) by `n`, showing `postfix` (e.g. failures so far)."""
     if progress_bar is not None:
-        progress_bar.update(1)
+        progress_bar.update(n)
+        if postfix:
+            progress_bar.set_postfix(refresh=False, **postfix)
 
 
 def close(progress_bar) -> None:

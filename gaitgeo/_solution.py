@@ -72,7 +72,23 @@ _HERMITE = np.array(  # NumPy: importing gaitgeo must not start a JAX backend
 )
 
 
-def _powers(t, k: int):
+def result_code(result: RESULTS) -> Array:
+    """The integer code of a `RESULTS` value, per element (what sweep files store): the
+    one leaf of its pytree."""
+    (code,) = jax.tree_util.tree_leaves(result)
+    return jnp.asarray(code, jnp.int32)
+
+
+#: The name of each integer code. equinox has no public way to list an enumeration's
+#: members; this is gaitgeo's one use of its `_name_to_item`.
+#: (NumPy, not JAX: importing gaitgeo must not start a JAX backend, see `use_cpu_devices`.)
+RESULT_NAMES = {
+    int(np.asarray(jax.tree_util.tree_leaves(item)[0])): name
+    for name, item in RESULTS._name_to_item.items()
+}
+
+
+def monomials(t, k: int):
     # Integer powers (`lax.integer_pow`): differentiable at t = 0, unlike `t ** arange`.
     return jnp.stack([jnp.ones_like(t)] + [t**i for i in range(1, k)])
 
@@ -153,7 +169,7 @@ class Geodesic(eqx.Module):
         k = jnp.clip(jnp.searchsorted(nodes, s, side="right") - 1, 0, nodes.shape[0] - 2)
         h = nodes[k + 1] - nodes[k]
         t = (s - nodes[k]) / h
-        powers = _powers(t, 6)
+        powers = monomials(t, 6)
         basis = jnp.asarray(_HERMITE, dtype=t.dtype) @ powers
         return (
             basis[0] * self.q[k]

@@ -4,21 +4,16 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jax.sharding import Mesh, NamedSharding
-from jax.sharding import PartitionSpec as P
 
-from ._base import AbstractGeodesicSolver
-from ._custom_types import Array, Config, Velocity
-from ._metric import Metric, as_metric
-from ._misc import (
-    check_config,
-    check_pair,
-    count_trace,
-    raise_if_failed,
-    screen_inputs,
-    screened_result,
-)
+from ._checks import check_config, check_pair, raise_if_failed, screen_inputs, screened_result
+from ._custom_types import Config, Velocity
+from ._geometry.metric import Metric
+from ._sharding import RowLayout, padded_rows, row_sharding
 from ._solution import RESULTS, Geodesic
+from ._solver.base import AbstractGeodesicSolver
+from ._solver.warm_start import WarmStartShooting
+from ._trace import count_trace
+from .models._base import as_metric
 
 
 def solve_geodesic(
@@ -70,15 +65,17 @@ def solve_geodesic(
         geo.v0, geo.length, geo.success
         ```
     """
-    geo = _solve_geodesic(as_metric(metric), qa, qb, method, v_guess)
+    geo = compiled_solve(as_metric(metric), qa, qb, method, v_guess)
     return raise_if_failed(geo, "solve_geodesic") if throw else geo
 
 
 @eqx.filter_jit
-def _solve_geodesic(metric, qa, qb, method, v_guess) -> Geodesic:
-    """The compiled solve: one trace per (metric function, shapes, dtypes, method)."""
+def compiled_solve(metric, qa, qb, method, v_guess) -> Geodesic:
+    """The compiled solve: one trace per (metric function, shapes, dtypes, method).
+
+    The interface for callers that compile their own program around solves (the
+    design objectives): a metric, not a model, and no `throw`."""
     count_trace("solve_geodesic")
-    from ._warm import WarmStartShooting
 
     if method is None:
         method = WarmStartShooting()
@@ -125,12 +122,21 @@ def solve_batch(
         sizes the buffers of the default method's gated energy warm start whether it
         runs or not, 397 MiB per 512 rows on the G1's 6-joint leg (second derivatives
         of the tree's mass matrix), and the whole batch of 4,096 rows once held
-        14.6 GB. The gated extras of the default method run per chunk, only in the
-        chunks that need them.
+        14.6 GB;
+    - a composite method (the default, [`gaitgeo.WarmStartShooting`][]) runs in two
+        passes ([`gaitgeo.AbstractGeodesicSolver.batch_passes`][]): its main shooting
+        on every row, then the whole method on the rows that failed, compacted into
+        slabs of 8 rows per device. Its extras (the energy warm start, the 64-step
+        rescue) are gated, and a gate opens for every row of the slab it is in: in
+        one pass, one hard row in 4,096 made its whole chunk pay for the rescue. The
+        rows are the same method's answers either way, each within its tolerance.
+        Under a transformation (`jit`, `grad`), where the failed rows are not known
+        on the host, it is one pass of the whole method.
 
     Rows are padded (by repeating the last row) to a whole number of chunks on every
     device; the padding is dropped before returning. Compiled once per (metric
-    function, shapes, method, devices, chunk). With the default `throw=False` every
+    function, shapes, method, devices, chunk; the second pass, once per method and
+    devices). With the default `throw=False` every
     row carries its own `result`; `throw=True` raises if any row failed.
     """
     metric = as_metric(metric)
@@ -143,42 +149,50 @@ def solve_batch(
     if not (isinstance(chunk_size, int) and chunk_size >= 1):
         raise ValueError(f"solve_batch(chunk_size=...) must be a positive int; got {chunk_size!r}.")
     devices = list(jax.local_devices() if devices is None else devices)
-    rows = qa.shape[0]
-    layout = RowLayout.of(rows, len(devices), chunk_size)
-    qa, qb = layout.stack(qa), layout.stack(qb)
-    if len(devices) > 1:
-        sharding = NamedSharding(Mesh(np.asarray(devices), ("rows",)), P(None, "rows"))
-        qa, qb = jax.device_put((qa, qb), sharding)
-    geo = jax.tree.map(layout.unstack, _solve_rows(metric, qa, qb, method))
+    method = WarmStartShooting() if method is None else method
+    if not isinstance(method, AbstractGeodesicSolver):
+        raise TypeError(
+            f"`method` must be a gaitgeo solver (Shooting, EnergyMinimisation, "
+            f"WarmStartShooting), got {type(method).__name__}."
+        )
+    first, retry = method.batch_passes
+    traced = any(isinstance(x, jax.core.Tracer) for x in jax.tree.leaves((metric, qa, qb)))
+    if traced or retry is None:  # under a transformation: one pass of the whole method
+        geo = _solve_laid_out(metric, qa, qb, method, devices, chunk_size)
+    else:
+        geo = _solve_laid_out(metric, qa, qb, first, devices, chunk_size)
+        geo = _retry_failed(metric, qa, qb, retry, geo, devices, chunk_size)
     return raise_if_failed(geo, "solve_batch") if throw else geo
 
 
-class RowLayout(eqx.Module):
-    """How a batch of `rows` is laid out: `steps` slabs of `devices x chunk` rows (one
-    slab when the rows are few), each slab's rows split over the devices, so that each
-    device solves `chunk` rows per step. Padding repeats the last row."""
+#: Rows per device in each slab of a batch's second pass (one program for every retry).
+_RETRY_ROWS_PER_DEVICE = 8
 
-    rows: int = eqx.field(static=True)
-    steps: int = eqx.field(static=True)
-    width: int = eqx.field(static=True)  # rows per slab: devices x chunk
 
-    @classmethod
-    def of(cls, rows: int, devices: int, chunk_size: int) -> "RowLayout":
-        per_device = -(-rows // devices)
-        chunk = min(chunk_size, per_device)
-        steps = -(-per_device // chunk)
-        return cls(rows, steps, devices * chunk)
+def _solve_laid_out(metric, qa, qb, method, devices, chunk_size) -> Geodesic:
+    """Every row of `(qa, qb)` by `method`, in slabs of `devices x chunk` rows."""
+    layout = RowLayout.of(qa.shape[0], len(devices), chunk_size)
+    qa, qb = layout.stack(qa), layout.stack(qb)
+    if len(devices) > 1:
+        qa, qb = jax.device_put((qa, qb), row_sharding(devices, axis=1))
+    return jax.tree.map(layout.unstack, _solve_rows(metric, qa, qb, method))
 
-    def stack(self, x: Array) -> Array:
-        """`(rows, ...)` to `(steps, width, ...)`."""
-        padded = self.steps * self.width
-        if padded != self.rows:
-            x = jnp.concatenate([x, jnp.repeat(x[-1:], padded - self.rows, axis=0)])
-        return x.reshape(self.steps, self.width, *x.shape[1:])
 
-    def unstack(self, x: Array) -> Array:
-        """`(steps, width, ...)` back to `(rows, ...)`, the padding dropped."""
-        return x.reshape(self.steps * self.width, *x.shape[2:])[: self.rows]
+def _retry_failed(metric, qa, qb, retry, geo: Geodesic, devices, chunk_size) -> Geodesic:
+    """The rows that failed in `geo`, solved again by `retry`, compacted into slabs of
+    a fixed width (one compiled program whatever their number), and written back."""
+    failed = np.flatnonzero(~np.asarray(geo.success))
+    if failed.size == 0:
+        return geo
+    per_device = min(_RETRY_ROWS_PER_DEVICE, chunk_size)
+    width = len(devices) * per_device
+    rows = failed[padded_rows(0, -(-failed.size // width) * width, failed.size)]
+    slabs = [
+        _solve_laid_out(metric, qa[idx], qb[idx], retry, devices, per_device)
+        for idx in rows.reshape(-1, width)
+    ]
+    again = jax.tree.map(lambda *x: jnp.concatenate(x)[: failed.size], *slabs)
+    return jax.tree.map(lambda a, b: a.at[failed].set(b), geo, again)
 
 
 @eqx.filter_jit
@@ -188,6 +202,6 @@ def _solve_rows(metric, qa, qb, method) -> Geodesic:
     count_trace("solve_batch")
 
     def slab(pair):
-        return jax.vmap(lambda a, b: _solve_geodesic(metric, a, b, method, None))(*pair)
+        return jax.vmap(lambda a, b: compiled_solve(metric, a, b, method, None))(*pair)
 
     return jax.lax.map(slab, (qa, qb))

@@ -15,7 +15,6 @@ Design:
   options; a later call with the same inputs skips the chunks already there.
 """
 
-import hashlib
 import json
 import os
 from collections.abc import Sequence
@@ -25,19 +24,18 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jax.sharding import Mesh, NamedSharding
-from jax.sharding import PartitionSpec as P
 
-from ._io import atomic_savez, atomic_write, is_stale_tmp, write_csv
-from ._io import tmp_suffix as tmp_suffix
-from ._metric import Metric, as_metric
-from ._misc import count_trace
-from ._model import AbstractRobotModel
-from ._solution import RESULTS
+from . import _progress
+from ._geometry.metric import Metric
+from ._io import atomic_savez, atomic_write, fingerprint, is_stale_tmp, write_csv
+from ._sharding import padded_rows, row_sharding
+from ._solution import RESULT_NAMES as RESULT_NAMES
+from ._solution import result_code
 from ._solve import solve_geodesic
+from ._trace import count_trace
+from .models._base import AbstractRobotModel, as_metric
 
 #: Result code (int) -> name, e.g. 0 -> "successful".
-RESULT_NAMES = {int(item._value): name for name, item in RESULTS._name_to_item.items()}
 
 MANIFEST = "manifest.json"
 _FORMAT_VERSION = 1
@@ -159,7 +157,7 @@ class _ChunkSolver(eqx.Module):
             "energy": geo.energy,
             "endpoint_error": geo.endpoint_error,
             "iterations": jnp.asarray(geo.iterations, jnp.int32),
-            "result": jnp.asarray(geo.result._value, jnp.int32),
+            "result": result_code(geo.result),
             "success": geo.success,
         }
         if self.path_nodes:
@@ -189,15 +187,10 @@ def _run_chunk(solver: _ChunkSolver, params, qa, qb):
 
 
 def _fingerprint(metric, qa, qb, grid, method, chunk_size, path_nodes) -> str:
-    h = hashlib.sha256()
-    h.update(f"v{_FORMAT_VERSION}|{chunk_size}|{path_nodes}|{qa.dtype}".encode())
-    h.update(f"{metric.fn.__module__}.{getattr(metric.fn, '__qualname__', metric.fn)}".encode())
-    h.update(repr(method).encode())
-    for x in (qa, qb):
-        h.update(np.ascontiguousarray(x).tobytes())
-    for leaf in jax.tree.leaves((metric.params, grid)):
-        h.update(np.ascontiguousarray(np.asarray(leaf)).tobytes())
-    return h.hexdigest()
+    fn = f"{metric.fn.__module__}.{getattr(metric.fn, '__qualname__', metric.fn)}"
+    options = f"v{_FORMAT_VERSION}|{chunk_size}|{path_nodes}|{qa.dtype}"
+    leaves = jax.tree.leaves((metric.params, grid))
+    return fingerprint(options, fn, repr(method), qa, qb, *leaves)
 
 
 class SweepCheckpointError(RuntimeError):
@@ -301,50 +294,16 @@ def sweep(
     Rows that fail do not abort the sweep: each carries its `result` code.
     """
     metric = as_metric(metric_or_model)
-    qa = np.asarray(qa)
-    qb = np.asarray(qb)
-    if not np.issubdtype(qa.dtype, np.floating):
-        qa = qa.astype(jnp.result_type(float))
-    qb = qb.astype(qa.dtype)
-    if qa.ndim != 2 or qb.shape != qa.shape:
-        raise ValueError(
-            f"sweep needs qa and qb of the same shape (rows, n); got {qa.shape} and {qb.shape}."
-        )
-    n_pairs, n = qa.shape
-    if n_pairs == 0:
-        raise ValueError("sweep got no boundary pairs (qa has 0 rows).")
-    metric.dimension(jnp.asarray(qa[0]))
-    if path_nodes and path_nodes < 2:
-        raise ValueError(f"path_nodes must be 0 or at least 2, got {path_nodes}.")
-    grid = None
-    n_sets = 1
-    if params_grid is not None:
-        if isinstance(params_grid, (list, tuple)):
-            params_grid = _stack_param_sets(params_grid)
-        n_sets = _grid_size(params_grid)
-        grid = params_grid
+    qa, qb = _check_pairs(metric, qa, qb, path_nodes)
+    grid, n_sets = _param_sets(params_grid)
+    n_pairs = qa.shape[0]
     rows = n_pairs * n_sets
-
     devices = list(jax.local_devices() if devices is None else devices)
-    n_dev = len(devices)
-    chunk = int(chunk_size)
-    if chunk < 1:
-        raise ValueError(f"chunk_size must be positive, got {chunk_size}.")
-    chunk = -(-chunk // n_dev) * n_dev
-    chunk = min(chunk, -(-rows // n_dev) * n_dev)
-    mesh = Mesh(np.array(devices), ("rows",)) if n_dev > 1 else None
-    solver = _ChunkSolver(metric, method, int(path_nodes), grid is not None)
-
-    def run(p, a, b):
-        return _run_chunk(solver, p, a, b)
-
-    sharding = NamedSharding(mesh, P("rows")) if mesh is not None else devices[0]
-
+    chunk = _chunk_size(chunk_size, rows, len(devices))
     pidx = jax.process_index() if process_index is None else process_index
     pcount = jax.process_count() if process_count is None else process_count
     n_chunks = -(-rows // chunk)
     mine = [k for k in range(n_chunks) if k % pcount == pidx]
-
     done = {}
     if checkpoint_dir is not None:
         manifest = {
@@ -356,83 +315,142 @@ def sweep(
             "chunks": n_chunks,
             "fingerprint": _fingerprint(metric, qa, qb, grid, method, chunk, path_nodes),
         }
-        _prepare_checkpoint(checkpoint_dir, manifest, resume)
-        for k in mine:
-            p = part_path(checkpoint_dir, k)
-            if os.path.exists(p):
-                part = _load_part(p)
-                if part is not None:
-                    done[k] = part
-
-    bar = None
-    if progress:
-        from tqdm.auto import tqdm
-
-        bar = tqdm(
-            total=sum(_chunk_rows(k, chunk, rows) for k in mine),
-            unit="rows",
-            desc="sweep",
-            smoothing=0.1,
-        )
-    failures = 0
-    for part in done.values():
-        failures += int(np.sum(~part["success"]))
-        if bar is not None:
-            bar.update(len(part["row"]))
-
-    params = metric.params
-
-    def inputs(k):
-        start = k * chunk
-        idx = np.arange(start, start + chunk)
-        idx = np.minimum(idx, rows - 1)  # pad by repeating the last row
-        pair, pset = idx // n_sets, idx % n_sets
-        a, b = qa[pair], qb[pair]
-        p = params if grid is None else jax.tree.map(lambda x: x[pset], grid)
-        a = jax.device_put(a, sharding)
-        b = jax.device_put(b, sharding)
-        if grid is not None:
-            p = jax.tree.map(lambda x: jax.device_put(x, sharding) if eqx.is_array(x) else x, p)
-        return p, a, b
-
-    parts = dict(done)
-    todo = [k for k in mine if k not in done]
-    pending = None  # (k, device outputs): dispatch chunk k+1 before reading chunk k
+        done = _resume(checkpoint_dir, manifest, resume, mine)
+    chunks = _Chunks(
+        _ChunkSolver(metric, method, int(path_nodes), grid is not None),
+        qa,
+        qb,
+        metric.params,
+        grid,
+        n_sets,
+        chunk,
+        rows,
+        row_sharding(devices),
+    )
+    bar = _progress.bar(sum(chunks.rows_of(k) for k in mine), "sweep", progress, unit="rows")
     try:
-        for i in range(len(todo) + 1):
-            nxt = None
-            if i < len(todo):
-                k = todo[i]
-                nxt = (k, run(*inputs(k)))
-            if pending is not None:
-                k0, out = pending
-                part = _host_part(k0, out, chunk, rows, n_sets)
-                if checkpoint_dir is not None:
-                    _atomic_savez(part_path(checkpoint_dir, k0), part)
-                parts[k0] = part
-                failures += int(np.sum(~part["success"]))
-                if bar is not None:
-                    bar.update(len(part["row"]))
-                    bar.set_postfix(failures=failures, refresh=False)
-            pending = nxt
+        parts = _run_chunks(chunks, [k for k in mine if k not in done], done, bar, checkpoint_dir)
     finally:
-        if bar is not None:
-            bar.close()
-    return _assemble([parts[k] for k in sorted(parts)], _joint_names(metric_or_model, n))
+        _progress.close(bar)
+    return _assemble([parts[k] for k in sorted(parts)], _joint_names(metric_or_model, qa.shape[1]))
 
 
-def _chunk_rows(k, chunk, rows):
-    return min(chunk, rows - k * chunk)
+def _check_pairs(metric, qa, qb, path_nodes):
+    """The boundary pairs as floating NumPy arrays of one shape `(rows, n)`, checked
+    against the metric's dimension, before any work."""
+    qa = np.asarray(qa)
+    qb = np.asarray(qb)
+    if not np.issubdtype(qa.dtype, np.floating):
+        qa = qa.astype(jnp.result_type(float))
+    qb = qb.astype(qa.dtype)
+    if qa.ndim != 2 or qb.shape != qa.shape:
+        raise ValueError(
+            f"sweep needs qa and qb of the same shape (rows, n); got {qa.shape} and {qb.shape}."
+        )
+    if qa.shape[0] == 0:
+        raise ValueError("sweep got no boundary pairs (qa has 0 rows).")
+    metric.dimension(jnp.asarray(qa[0]))
+    if path_nodes and path_nodes < 2:
+        raise ValueError(f"path_nodes must be 0 or at least 2, got {path_nodes}.")
+    return qa, qb
 
 
-def _host_part(k, out, chunk, rows, n_sets):
-    valid = _chunk_rows(k, chunk, rows)
-    part = {key: np.asarray(v)[:valid] for key, v in out.items()}
-    row = np.arange(k * chunk, k * chunk + valid)
-    part["row"] = row
-    part["pair"] = row // n_sets
-    part["param_set"] = row % n_sets
-    return part
+def _param_sets(params_grid):
+    """`(grid, n_sets)`: the parameter sets stacked along a leading axis (`None` and 1
+    without a grid)."""
+    if params_grid is None:
+        return None, 1
+    if isinstance(params_grid, (list, tuple)):
+        params_grid = _stack_param_sets(params_grid)
+    return params_grid, _grid_size(params_grid)
+
+
+def _chunk_size(chunk_size, rows: int, n_dev: int) -> int:
+    """Rows per compiled call: `chunk_size` rounded up to a multiple of the device count,
+    and no more than the rows need."""
+    chunk = int(chunk_size)
+    if chunk < 1:
+        raise ValueError(f"chunk_size must be positive, got {chunk_size}.")
+    chunk = -(-chunk // n_dev) * n_dev
+    return min(chunk, -(-rows // n_dev) * n_dev)
+
+
+def _resume(directory, manifest, resume, mine) -> dict:
+    """Check (or start) the checkpoint folder; the parts of this process's chunks that
+    are already written, by chunk index."""
+    _prepare_checkpoint(directory, manifest, resume)
+    done = {}
+    for k in mine:
+        p = part_path(directory, k)
+        if os.path.exists(p):
+            part = _load_part(p)
+            if part is not None:
+                done[k] = part
+    return done
+
+
+@dataclass(frozen=True)
+class _Chunks:
+    """The sweep cut into chunks of `chunk` rows: each chunk's inputs, placed on the
+    devices, and its outputs brought back to the host as a part."""
+
+    solver: _ChunkSolver
+    qa: np.ndarray
+    qb: np.ndarray
+    params: object
+    grid: object
+    n_sets: int
+    chunk: int
+    rows: int
+    sharding: object
+
+    def rows_of(self, k: int) -> int:
+        return min(self.chunk, self.rows - k * self.chunk)
+
+    def dispatch(self, k: int):
+        """Start chunk `k` on the devices (asynchronously); its device outputs."""
+        idx = padded_rows(k * self.chunk, self.chunk, self.rows)
+        pair, pset = idx // self.n_sets, idx % self.n_sets
+        a = jax.device_put(self.qa[pair], self.sharding)
+        b = jax.device_put(self.qb[pair], self.sharding)
+        p = self.params
+        if self.grid is not None:
+            p = jax.tree.map(
+                lambda x: jax.device_put(x[pset], self.sharding) if eqx.is_array(x) else x,
+                self.grid,
+            )
+        return _run_chunk(self.solver, p, a, b)
+
+    def part(self, k: int, out) -> dict:
+        """Chunk `k`'s outputs on the host, without its padding, with row indices."""
+        valid = self.rows_of(k)
+        part = {key: np.asarray(v)[:valid] for key, v in out.items()}
+        row = np.arange(k * self.chunk, k * self.chunk + valid)
+        part["row"] = row
+        part["pair"] = row // self.n_sets
+        part["param_set"] = row % self.n_sets
+        return part
+
+
+def _run_chunks(chunks: _Chunks, todo, done: dict, bar, checkpoint_dir) -> dict:
+    """Every chunk in `todo`, each dispatched before the previous one is read back (so
+    the devices never wait for the host), each part saved as soon as it is read."""
+    parts = dict(done)
+    failures = sum(int(np.sum(~part["success"])) for part in done.values())
+    _progress.advance(bar, sum(len(part["row"]) for part in done.values()))
+    pending = None  # (k, device outputs)
+    for i in range(len(todo) + 1):
+        nxt = (todo[i], chunks.dispatch(todo[i])) if i < len(todo) else None
+        if pending is not None:
+            k, out = pending
+            part = chunks.part(k, out)
+            if checkpoint_dir is not None:
+                _atomic_savez(part_path(checkpoint_dir, k), part)
+            parts[k] = part
+            failures += int(np.sum(~part["success"]))
+            _progress.advance(bar, len(part["row"]), failures=failures)
+        pending = nxt
+    return parts
 
 
 _ORDER = (

@@ -5,10 +5,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._base import AbstractGeodesicSolver
+from ._motion.trajectory import GeodesicTrajectory
 from ._solution import Geodesic
 from ._solve import solve_geodesic
-from ._trajectory import GeodesicTrajectory
+from ._solver.base import AbstractGeodesicSolver
 from .models.lipm import LIPM2D
 
 #: The six critical points of the paper's walking cycle (§3.4): rows (θ, h), rad and m.

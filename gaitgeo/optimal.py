@@ -40,12 +40,13 @@ import jax.numpy as jnp
 import numpy as np
 import optimistix as optx
 
+from ._checks import check_config, check_duration
 from ._custom_types import Array, Config, Scalar
-from ._misc import check_config, count_trace, strong_types
-from ._model import AbstractRobotModel
-from ._motor import ActuatedModel, MotorModel
+from ._motion.trajectory import AbstractTrajectory
 from ._solution import RESULTS
-from ._trajectory import AbstractTrajectory, _check_duration
+from ._trace import count_trace, strong_types
+from .models._base import AbstractRobotModel
+from .models._motor import ActuatedModel, MotorModel
 
 __all__ = [
     "AbstractCost",
@@ -547,7 +548,7 @@ def minimum_effort(
     qb = check_config("qb", qb, n)
     va = _check_velocity("va", va, n, model)
     vb = _check_velocity("vb", vb, n, model)
-    duration = _check_duration(duration)
+    duration = check_duration(duration)
     nodes = int(nodes)
     need = 2 + (va is not None) + (vb is not None) + 1
     if nodes < need:

@@ -1,7 +1,7 @@
 """Compiled once, cached: repeated calls with new values must not re-trace.
 
 Every public entry point is an `equinox.filter_jit` program; gaitgeo counts the
-traces of each (`gaitgeo._misc.TRACES`, incremented only while tracing). These tests
+traces of each (`gaitgeo._trace.TRACES`, incremented only while tracing). These tests
 call the entry points eagerly, as a notebook user does, with new endpoints and new
 masses each time.
 """
@@ -13,7 +13,7 @@ import pytest
 from helpers import QA_LEG, QB_LEG
 
 import gaitgeo
-from gaitgeo._misc import TRACES
+from gaitgeo._trace import TRACES
 
 RNG = np.random.default_rng(1)
 
@@ -111,3 +111,29 @@ def test_solve_batch_matches_vmap_and_caches():
     assert TRACES == before
     with pytest.raises(ValueError, match="same shape"):
         gaitgeo.solve_batch(leg, qa, qb[:3])
+
+
+class _CoarseThenFine(gaitgeo.Shooting):
+    """A composite in the manner of the default: a 3-step shooting for every row, this
+    (8-step) shooting for the rows that it fails on."""
+
+    @property
+    def batch_passes(self):
+        return gaitgeo.Shooting(steps=3), self
+
+
+def test_solve_batch_solves_the_failed_rows_again_compacted():
+    leg = gaitgeo.models.swing_leg()
+    rng = np.random.default_rng(5)  # its own draw: the case must be a mix
+    qa = jnp.asarray(QA_LEG + 0.01 * rng.normal(size=(12, 3)))
+    qb = jnp.asarray(QB_LEG + 0.01 * rng.normal(size=(12, 3)))
+    qb = qb.at[::3].add(jnp.array([0.6, -0.5, 0.4]))  # longer paths: 3 steps are too few
+    coarse = gaitgeo.solve_batch(leg, qa, qb, gaitgeo.Shooting(steps=3))
+    fine = gaitgeo.solve_batch(leg, qa, qb, gaitgeo.Shooting())
+    both = gaitgeo.solve_batch(leg, qa, qb, _CoarseThenFine())
+    failed = ~np.asarray(coarse.success)
+    assert failed.any() and (~failed).any()  # the case is a mix
+    assert np.asarray(fine.success).all() and np.asarray(both.success).all()
+    # The rows the first pass solved are its answers; the others are the fine method's.
+    np.testing.assert_array_equal(np.asarray(both.q)[~failed], np.asarray(coarse.q)[~failed])
+    np.testing.assert_allclose(np.asarray(both.q)[failed], np.asarray(fine.q)[failed], atol=1e-12)

@@ -13,9 +13,8 @@ import pytest
 
 import gaitgeo
 from gaitgeo import cli, design
-from gaitgeo._misc import TRACES
-from gaitgeo.design import _optimise
-from gaitgeo.design._spec import load_spec, read_history
+from gaitgeo._trace import TRACES
+from gaitgeo.design import _optimise, load_spec, read_history
 
 LIPM_SPEC = design.example_specs()["lipm_step"]
 
@@ -125,6 +124,25 @@ def test_convex_toy_with_active_bounds_reaches_its_kkt_point():
     assert np.all(x[:, :3] >= 0.0) and np.all(x[:, 3] <= 1.5)  # every iterate feasible
     assert np.all(np.diff(res.history["value"]) <= 1e-12)  # monotone (line search)
     assert TRACES["design_step"] - before <= 1  # one program for every step
+
+
+def _plain_quadratic(p):
+    w = jnp.arange(1.0, 4.0)
+    return jnp.sum(w * (p["x"] - jnp.array([1.0, -2.0, 3.0])) ** 2) + (p["y"] - 2.0) ** 2
+
+
+def test_a_plain_function_is_an_objective_compiled_once():
+    # What optax and optimistix users pass: a JAX function of the parameters.
+    before = TRACES["design_step"]
+    res = design.optimise(
+        _plain_quadratic, _START, lower={"x": 0.0}, upper={"y": 1.5}, tol=1e-10, progress=False
+    )
+    assert res.converged and res.iterations >= 2
+    np.testing.assert_allclose(res.params["x"], [1.0, 0.0, 3.0], atol=1e-9)
+    assert res.value == pytest.approx(8.25, rel=1e-12)
+    assert TRACES["design_step"] - before == 1  # one program for every step
+    with pytest.raises(TypeError, match="objective"):
+        design.optimise(3.0, _START, progress=False)
 
 
 def test_fixed_sum_with_bounds_is_kept_at_every_iterate():

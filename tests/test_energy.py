@@ -14,7 +14,7 @@ from helpers import (
 )
 
 import gaitgeo
-from gaitgeo._energy import block_tridiagonal_solve
+from gaitgeo._solver.energy import block_tridiagonal_solve
 
 LEG = gaitgeo.models.swing_leg()
 LIPM = gaitgeo.models.lipm2d()

@@ -12,6 +12,7 @@ from helpers import QA_LEG, QB_LEG, lipm_line_error
 
 import gaitgeo
 from gaitgeo import cli, paper
+from gaitgeo._motion.measures import integrate
 from gaitgeo.gait import LIPM_CRITICAL_POINTS, lipm_walking_cycle
 
 scipy_interpolate = pytest.importorskip("scipy.interpolate")
@@ -54,9 +55,9 @@ def test_minimum_jerk_boundary_conditions_and_closed_form_action():
 
 def test_integrate_simpson_and_trapezoid():
     t = jnp.linspace(0.0, 2.0, 11)
-    assert float(gaitgeo._effort.integrate(t, t**3)) == pytest.approx(4.0, rel=1e-13)
+    assert float(integrate(t, t**3)) == pytest.approx(4.0, rel=1e-13)
     t = jnp.linspace(0.0, 2.0, 10)  # even: trapezoid, exact for linear functions
-    assert float(gaitgeo._effort.integrate(t, 3 * t + 1)) == pytest.approx(8.0, rel=1e-13)
+    assert float(integrate(t, 3 * t + 1)) == pytest.approx(8.0, rel=1e-13)
 
 
 @pytest.fixture(scope="module")

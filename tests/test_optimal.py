@@ -10,7 +10,7 @@ from helpers import QA_LEG, QB_LEG
 
 import gaitgeo
 from gaitgeo import optimal
-from gaitgeo._misc import TRACES
+from gaitgeo._trace import TRACES
 from gaitgeo.models import PlanarChain, swing_leg, with_motors
 
 casadi_reference = pytest.importorskip("casadi_reference", reason="needs casadi")
@@ -235,8 +235,9 @@ def test_bad_inputs_get_clear_errors_or_result_codes(leg):
 
 
 def test_optimality_study_measures_each_planner_against_its_own_optimum(tmp_path):
-    from gaitgeo import _plots, paper
-    from gaitgeo._optimality import PLANNERS, write_optimality
+    from gaitgeo import paper
+    from gaitgeo.paper import plots
+    from gaitgeo.paper.optimality import PLANNERS, write_optimality
 
     study = paper.optimality_study((0.5,), nodes=NODES)
     ratio = study.ratio
@@ -255,7 +256,7 @@ def test_optimality_study_measures_each_planner_against_its_own_optimum(tmp_path
     assert study.optimum[paper.CUBIC_R2R]["torque_sq"] == study.optimum[paper.MIN_JERK]["torque_sq"]
     md, csv_path, png = tmp_path / "o.md", tmp_path / "o.csv", tmp_path / "o.png"
     write_optimality(study, str(md), str(csv_path))
-    _plots.optimality(study, str(png))
+    plots.optimality(study, str(png))
     text = md.read_text()
     assert "Verdict" in text and "n/a" in text and "x |" in text
     assert len(csv_path.read_text().splitlines()) == 1 + len(PLANNERS) * 3

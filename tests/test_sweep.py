@@ -14,6 +14,7 @@ import pytest
 
 import gaitgeo
 from gaitgeo import _sweep, cli
+from gaitgeo._io import tmp_suffix
 
 LIPM = gaitgeo.models.lipm2d()
 METHOD = gaitgeo.Shooting()
@@ -120,7 +121,7 @@ def test_checkpoint_resume_recomputes_only_missing_chunks(tmp_path, monkeypatch)
     ).stdout.strip()
     host = __import__("socket").gethostname()
     stale = os.path.join(ckpt, f"part-00000001.npz.tmp-{host}-{dead}.npz")
-    live = os.path.join(ckpt, f"part-00000009.npz{_sweep.tmp_suffix()}.npz")
+    live = os.path.join(ckpt, f"part-00000009.npz{tmp_suffix()}.npz")
     for f in (stale, live):
         open(f, "w").close()
     written = []

@@ -5,7 +5,7 @@ with a timeout, so that a hang fails the test instead of stalling the suite).
 calls LAPACK's `eigh` on a batch of 8 matrices of 96 x 96 per device inside the Newton
 loop. With jaxlib 0.10 and an intra-op pool of one thread per core, this stopped with
 every thread idle, both pool workers blocked in `jax::ParallelBatchMap` (see
-`gaitgeo._devices`). `gaitgeo.use_cpu_devices(2)` sizes the pool so that it cannot.
+`gaitgeo._sharding`). `gaitgeo.use_cpu_devices(2)` sizes the pool so that it cannot.
 
     python tests/two_device_lapack.py [rows] [nodes]   # prints "solved K of N"
 """

@@ -17,9 +17,11 @@ from ._objective import Scenarios as Scenarios
 from ._objective import gait_effort as gait_effort
 from ._optimise import DesignResult as DesignResult
 from ._optimise import optimise as optimise
+from ._report import before_after as before_after
+from ._report import read_history as read_history
+from ._run import run_spec as run_spec
 from ._spec import SpecError as SpecError
 from ._spec import example_specs as example_specs
 from ._spec import load_spec as load_spec
-from ._spec import run_spec as run_spec
 from ._studies import LIPMStepDesign as LIPMStepDesign
 from ._studies import SwingLegDesign as SwingLegDesign

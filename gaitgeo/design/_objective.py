@@ -7,13 +7,13 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
-from .._base import AbstractGeodesicSolver
 from .._custom_types import Array
-from .._effort import MEASURES, _effort
-from .._misc import count_trace, strong_types
-from .._motor import ActuatedModel, MotorModel
-from .._solve import _solve_geodesic
-from .._trajectory import TIMINGS, CubicSpline, GeodesicTrajectory, MinimumJerk
+from .._motion.measures import MEASURES, compiled_effort
+from .._motion.trajectory import TIMINGS, CubicSpline, GeodesicTrajectory, MinimumJerk
+from .._solve import compiled_solve
+from .._solver.base import AbstractGeodesicSolver
+from .._trace import count_trace, strong_types
+from ..models._motor import ActuatedModel, MotorModel
 
 PLANNERS = ("geodesic", "cubic", "minimum-jerk")
 
@@ -151,7 +151,7 @@ class GaitEffort(eqx.Module):
             qb_ = jnp.where(feasible, qb, 0.0)
             t_ = jnp.where(feasible, duration, 1.0)
             if self.planner == "geodesic":
-                geo = _solve_geodesic(model.metric, qa_, qb_, self.method, None)
+                geo = compiled_solve(model.metric, qa_, qb_, self.method, None)
                 traj = GeodesicTrajectory(geo, t_, self.timing)
                 ok = geo.success
             elif self.planner == "cubic":
@@ -160,7 +160,7 @@ class GaitEffort(eqx.Module):
             else:
                 traj = MinimumJerk(qa_, qb_, t_)
                 ok = jnp.asarray(True)
-            eff = _effort(model, traj, self.samples, motor)
+            eff = compiled_effort(model, traj, self.samples, motor)
             vals = {k: getattr(eff, k) / per for k in names}
             return vals, feasible, ok & feasible
 

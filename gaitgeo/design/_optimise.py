@@ -16,6 +16,7 @@ exactly at the points satisfying the first-order (KKT) conditions, and `converge
 means its largest component is at most `tol`.
 """
 
+import dataclasses
 import math
 import os
 from collections.abc import Callable
@@ -28,8 +29,8 @@ import jax.tree_util as jtu
 import numpy as np
 import optax
 
-from .._io import atomic_savez
-from .._misc import count_trace, strong_types
+from .. import _io, _progress
+from .._trace import count_trace, strong_types
 from ._objective import COMPILER_OPTIONS
 
 _BISECTIONS = 80  # halves a bracket of width ~1e3 to below float64 resolution
@@ -198,20 +199,30 @@ class DesignResult(eqx.Module):
     message: str
 
 
+class _Iterate(eqx.Module):
+    """The optimiser's state between steps: the point `z` (scaled), the scaled value and
+    gradient there, the optax state, and the variables that were free at the last step."""
+
+    z: jax.Array
+    value: jax.Array
+    grad: jax.Array
+    opt_state: Any
+    free: jax.Array
+
+
+class _StepResult(eqx.Module):
+    """What one [`_step`][] did: the new iterate (the old one if no trial was
+    accepted), whether a trial was accepted, the trials made, and the largest component
+    of the projected gradient at the new iterate."""
+
+    iterate: _Iterate
+    accepted: jax.Array
+    trials: jax.Array
+    projected_gradient: jax.Array
+
+
 @eqx.filter_jit(compiler_options=COMPILER_OPTIONS)
-def _step(
-    problem: _Problem,
-    optimiser,
-    line_search: bool,
-    quasi_newton: bool,
-    z,
-    value,
-    grad,
-    opt_state,
-    prev_free,
-    reset,
-    init,
-):
+def _step(problem: "_Problem", run: "_Run", it: _Iterate, reset, init) -> _StepResult:
     """One iteration: a direction from the optax optimiser, then points `P(z + α u)`,
     `α = 1, ½, ¼, …`, until one is acceptable. The objective is evaluated at one site
     only (the loop's body), so it is compiled once. With `init` the step is zero and
@@ -221,6 +232,8 @@ def _step(
     the active set changes (or on `reset`): curvature pairs from steps that moved
     variables now held at a bound describe the wrong subspace."""
     count_trace("design_step")
+    optimiser, line_search, quasi_newton = run.optimiser, run.line_search, run.quasi_newton
+    z, value, grad, opt_state, prev_free = it.z, it.value, it.grad, it.opt_state, it.free
     feas = problem.feasible
     free = feas.free(z, grad)
     r = feas.restrict(grad, free)
@@ -270,7 +283,7 @@ def _step(
     g_new = jnp.where(keep, grad, g_new)
     new_state = jtu.tree_map(lambda a, b: jnp.where(keep, a, b), opt_state, new_state)
     pg = jnp.max(jnp.abs(feas.projected_gradient(z_new, g_new)))
-    return z_new, v_new, g_new, new_state, accepted, trials, pg, free
+    return _StepResult(_Iterate(z_new, v_new, g_new, new_state, free), accepted, trials, pg)
 
 
 def _bound_vector(name, bound, params0, layout, default) -> jax.Array:
@@ -352,8 +365,10 @@ def optimise(
 
     **Arguments:**
 
-    - `objective`: a [`GaitEffort`][] or any object with `value_and_grad(params)`
-        (jitted by you) returning a scalar and a gradient like `params`.
+    - `objective`: a plain JAX function `params -> scalar` (what optax and optimistix
+        take: its value and gradient are traced into the step program, compiled once
+        per function object), a [`GaitEffort`][], or any object with
+        `value_and_grad(params)` returning a scalar and a gradient like `params`.
     - `params0`: the starting design, a pytree (usually a dict) of float arrays.
     - `optimiser`: an optax `GradientTransformation`; default L-BFGS
         (`optax.lbfgs(learning_rate=1.0, linesearch=None)`) with the projected
@@ -385,8 +400,62 @@ def optimise(
     **Raises:** `ValueError` if `params0` is outside the bounds (naming the variable),
     a constraint is malformed, or the objective is not finite at `params0`.
     """
+    objective = _as_objective(objective)
     layout = _layout(params0)
     x0 = layout.ravel(jtu.tree_map(lambda a: jnp.asarray(a, float), params0))
+    feasible, s = _scaled_feasible_set(params0, layout, x0, lower, upper, fixed_sum, scale)
+    if optimiser is None:
+        optimiser = _default_optimiser()
+        line_search = True if line_search is None else line_search
+    run = _Run(optimiser, bool(line_search), optimiser is _DEFAULT)
+    z0 = x0 / s
+    problem = _Problem(objective, layout, feasible, s, jnp.ones((), z0.dtype))
+    problem, it, f0 = _start(run, problem, z0)
+    history, start = _History.start(f0, feasible, it, s), 0
+    fingerprint = _io.fingerprint(
+        "optimise", np.asarray([layout.size, feasible.targets.shape[0]]), x0
+    )
+    if checkpoint is not None and resume and os.path.exists(checkpoint):
+        history, start = _load(checkpoint, fingerprint, it)
+    elif callback is not None:
+        callback(0, history.row(0))
+    loop = _Loop(steps, tol, progress, checkpoint, fingerprint, callback)
+    k, message = _iterate(run, problem, history, start, loop)
+    return _result(problem, history, k, tol, message)
+
+
+class _Run(eqx.Module):
+    """The optimiser and how it is stepped (static for the step program)."""
+
+    optimiser: Any
+    line_search: bool
+    quasi_newton: bool
+
+
+class _FunctionObjective(eqx.Module):
+    """A plain function `params -> scalar` as a design objective: its value and gradient
+    by `jax.value_and_grad`, traced into the step program (compiled once per function)."""
+
+    fn: Callable
+
+    def value_and_grad(self, params):
+        return jax.value_and_grad(self.fn)(params)
+
+
+def _as_objective(objective):
+    if hasattr(objective, "value_and_grad"):
+        return objective
+    if callable(objective):
+        return _FunctionObjective(objective)
+    raise TypeError(
+        "optimise: `objective` must be a function of the parameters returning a scalar, "
+        f"or have a `value_and_grad(params)` method; got {type(objective).__name__}."
+    )
+
+
+def _scaled_feasible_set(params0, layout, x0, lower, upper, fixed_sum, scale):
+    """The bounds and fixed sums as a [`_Feasible`][] set in scaled variables, and the
+    scale `s`. Raises `ValueError` naming the variable if the start is outside it."""
     names = _names(params0, layout)
     lo = _bound_vector("lower", lower, params0, layout, -jnp.inf)
     hi = _bound_vector("upper", upper, params0, layout, jnp.inf)
@@ -411,118 +480,141 @@ def optimise(
         [s[idx[0]] for idx in groups]
     )
     s = jnp.asarray(s)
-    feasible = _Feasible(lo / s, hi / s, jnp.asarray(member), jnp.asarray(targets))
-    z0 = x0 / s
+    return _Feasible(lo / s, hi / s, jnp.asarray(member), jnp.asarray(targets)), s
 
-    if optimiser is None:
-        optimiser = _default_optimiser()
-        line_search = True if line_search is None else line_search
-    line_search = bool(line_search)
 
-    # The value scale comes from the first evaluation, made by the step program itself
-    # (init mode) so that the objective is compiled once: run it with scale 1 first.
+def _start(run: _Run, problem: "_Problem", z0):
+    """The first evaluation, made by the step program itself (init mode, `problem` with
+    value scale 1) so that the objective is compiled once; returns the problem with its
+    value scale `|f(x0)|`, the scaled first iterate and `f(x0)`."""
     dtype = z0.dtype
-    problem = _Problem(objective, layout, feasible, s, jnp.ones((), dtype))
     # Strong dtypes throughout: a weakly typed scalar here would make the next call
     # a different program (a second compilation of the whole objective).
     with jax.numpy_dtype_promotion("standard"):
-        opt_state = strong_types(optimiser.init(z0))
-    quasi_newton = optimiser is _DEFAULT
-    free = jnp.ones(z0.shape, bool)
-    z, value, grad, _, _, _, _, free = _step(
-        problem,
-        optimiser,
-        line_search,
-        quasi_newton,
-        z0,
-        jnp.zeros((), dtype),
-        jnp.zeros_like(z0),
-        opt_state,
-        free,
-        jnp.asarray(True),
-        jnp.asarray(True),
+        opt_state = strong_types(run.optimiser.init(z0))
+    blank = _Iterate(
+        z0, jnp.zeros((), dtype), jnp.zeros_like(z0), opt_state, jnp.ones(z0.shape, bool)
     )
-    f0 = float(value)
-    if not (math.isfinite(f0) and bool(jnp.all(jnp.isfinite(grad)))):
+    first = _step(problem, run, blank, jnp.asarray(True), jnp.asarray(True)).iterate
+    f0 = float(first.value)
+    if not (math.isfinite(f0) and bool(jnp.all(jnp.isfinite(first.grad)))):
         raise ValueError(
             f"optimise: the objective is not finite at the start (value {f0}); the "
             "starting design is infeasible (a key state out of reach, or a failed "
             "solve: see objective.evaluate(params0))."
         )
     vscale = abs(f0) if f0 != 0 else 1.0
-    problem = _Problem(objective, layout, feasible, s, jnp.asarray(vscale, dtype))
-    value, grad = value / vscale, grad / vscale
-    pg0 = float(jnp.max(jnp.abs(feasible.projected_gradient(z, grad))))
-    history = {
-        "value": [f0],
-        "projected_gradient": [pg0],
-        "step": [0.0],
-        "trials": [1],
-        "x": [np.asarray(z * s)],
-    }
-    start = 0
-    fingerprint = np.asarray([layout.size, len(groups)] + list(np.asarray(x0)))
-    if checkpoint is not None and resume and os.path.exists(checkpoint):
-        z, value, grad, opt_state, free, history, start = _load(checkpoint, fingerprint, opt_state)
-    elif callback is not None:
-        callback(0, {key: v[0] for key, v in history.items()})
-    message = "budget exhausted"
-    bar = _progress(progress, steps, start)
+    problem = eqx.tree_at(lambda p: p.value_scale, problem, jnp.asarray(vscale, dtype))
+    first = eqx.tree_at(
+        lambda i: (i.value, i.grad), first, (first.value / vscale, first.grad / vscale)
+    )
+    return problem, first, f0
+
+
+class _History:
+    """Per iteration (row 0 is the start): value, projected gradient, step, trials and
+    the flat variables; and the last iterate, for the result."""
+
+    def __init__(self, columns: dict[str, list], last_iterate: "_Iterate"):
+        self.columns, self.last_iterate = columns, last_iterate
+
+    @classmethod
+    def start(cls, f0, feasible, it, scale) -> "_History":
+        pg0 = float(jnp.max(jnp.abs(feasible.projected_gradient(it.z, it.grad))))
+        columns = {
+            "value": [f0],
+            "projected_gradient": [pg0],
+            "step": [0.0],
+            "trials": [1],
+            "x": [np.asarray(it.z * scale)],
+        }
+        return cls(columns, it)
+
+    def row(self, k: int) -> dict:
+        return {key: v[k] for key, v in self.columns.items()}
+
+    def append(self, row: dict, it: "_Iterate") -> None:
+        for key, v in row.items():
+            self.columns[key].append(v)
+        self.last_iterate = it
+
+
+def _attempt(problem, run: _Run, it: _Iterate) -> _StepResult:
+    """One step; if the quasi-Newton direction fails, once more from steepest descent."""
+    out = _step(problem, run, it, jnp.asarray(False), jnp.asarray(False))
+    if run.quasi_newton and not bool(out.accepted):
+        out = _step(problem, run, it, jnp.asarray(True), jnp.asarray(False))
+    return out
+
+
+@dataclasses.dataclass(frozen=True)
+class _Loop:
+    """When to stop, and what to do after each step."""
+
+    steps: int
+    tol: float
+    progress: bool
+    checkpoint: str | os.PathLike | None
+    fingerprint: str
+    callback: Callable[[int, dict], None] | None
+
+
+def _iterate(run: _Run, problem, history: _History, start: int, loop: _Loop):
+    """Step from the history's last iterate until the projected gradient is within
+    `tol`, the budget is spent or the line search fails; checkpoint, report and show
+    progress after every step. Returns the steps taken and why it stopped."""
+    steps, tol, checkpoint, callback = loop.steps, loop.tol, loop.checkpoint, loop.callback
+    it = history.last_iterate
+    bar = _progress.bar(steps, "design", loop.progress, unit="step", initial=start)
     k = start
+    vscale = float(problem.value_scale)
     try:
-        pg = history["projected_gradient"][-1]
+        pg = history.columns["projected_gradient"][-1]
         while True:
             if pg <= tol:
-                message = f"converged: projected gradient {pg:.2e} <= tol {tol:g}"
-                break
+                return k, f"converged: projected gradient {pg:.2e} <= tol {tol:g}"
             if k >= steps:
-                message = (
-                    f"budget exhausted after {k} steps: projected gradient {pg:.2e} > tol {tol:g}"
+                return (
+                    k,
+                    f"budget exhausted after {k} steps: projected gradient {pg:.2e} > tol {tol:g}",
                 )
-                break
-            args = (problem, optimiser, line_search, quasi_newton, z, value, grad, opt_state)
-            out = _step(*args, free, jnp.asarray(False), jnp.asarray(False))
-            if quasi_newton and not bool(out[4]):
-                # The quasi-Newton direction failed: once more from steepest descent.
-                out = _step(*args, free, jnp.asarray(True), jnp.asarray(False))
-            z_new, value, grad, opt_state, accepted, trials, pg, free = out
-            if not bool(accepted):
-                message = (
+            out = _attempt(problem, run, it)
+            if not bool(out.accepted):
+                return k, (
                     f"line search failed at step {k + 1}: no point along the step decreased the "
-                    f"objective (or had a finite value) in {int(trials)} trials"
+                    f"objective (or had a finite value) in {int(out.trials)} trials"
                 )
-                break
-            step = float(jnp.max(jnp.abs(z_new - z)))
-            z, pg, k = z_new, float(pg), k + 1
+            step = float(jnp.max(jnp.abs(out.iterate.z - it.z)))
+            it, pg, k = out.iterate, float(out.projected_gradient), k + 1
             row = {
-                "value": float(value) * vscale,
+                "value": float(it.value) * vscale,
                 "projected_gradient": pg,
                 "step": step,
-                "trials": int(trials),
-                "x": np.asarray(z * s),
+                "trials": int(out.trials),
+                "x": np.asarray(it.z * problem.scale),
             }
-            for key, v in row.items():
-                history[key].append(v)
+            history.append(row, it)
             if checkpoint is not None:
-                _save(checkpoint, fingerprint, z, value, grad, opt_state, free, history, k)
+                _save(checkpoint, loop.fingerprint, it, history, k)
             if callback is not None:
                 callback(k, row)
-            if bar is not None:
-                bar.update(1)
-                bar.set_postfix(objective=f"{row['value']:.6g}", pg=f"{pg:.1e}")
+            _progress.advance(bar, objective=f"{row['value']:.6g}", pg=f"{pg:.1e}")
     finally:
-        if bar is not None:
-            bar.close()
-    x = z * s
-    grad_x = layout.unravel(grad * vscale / s)
+        _progress.close(bar)
+
+
+def _result(problem, history: _History, k: int, tol: float, message: str) -> "DesignResult":
+    it = history.last_iterate
+    vscale, s, layout = float(problem.value_scale), problem.scale, problem.layout
+    pg = history.columns["projected_gradient"][-1]
     return DesignResult(
-        params=layout.unravel(x),
-        value=float(value) * vscale,
-        grad=grad_x,
+        params=layout.unravel(it.z * s),
+        value=float(it.value) * vscale,
+        grad=layout.unravel(it.grad * vscale / s),
         projected_gradient=float(pg),
         converged=bool(pg <= tol),
         iterations=k,
-        history={key: np.asarray(v) for key, v in history.items()},
+        history={key: np.asarray(v) for key, v in history.columns.items()},
         message=message,
     )
 
@@ -538,39 +630,30 @@ def _default_optimiser():
     return _DEFAULT
 
 
-def _progress(progress, steps, start):
-    if not progress:
-        return None
-    from tqdm.auto import tqdm
-
-    return tqdm(total=steps, initial=start, desc="design", unit="step", leave=False)
-
-
-def _save(path, fingerprint, z, value, grad, opt_state, free, history, k):
-    leaves = jtu.tree_leaves(opt_state)
+def _save(path, fingerprint, it: _Iterate, history: _History, k: int) -> None:
     data = {
-        "fingerprint": fingerprint,
-        "z": np.asarray(z),
-        "value": np.asarray(value),
-        "grad": np.asarray(grad),
+        "fingerprint": np.asarray(fingerprint),
+        "z": np.asarray(it.z),
+        "value": np.asarray(it.value),
+        "grad": np.asarray(it.grad),
         "k": np.asarray(k),
-        "free": np.asarray(free),
-        **{f"state_{i}": np.asarray(x) for i, x in enumerate(leaves)},
-        **{f"history_{key}": np.asarray(v) for key, v in history.items()},
+        "free": np.asarray(it.free),
+        **{f"state_{i}": np.asarray(x) for i, x in enumerate(jtu.tree_leaves(it.opt_state))},
+        **{f"history_{key}": np.asarray(v) for key, v in history.columns.items()},
     }
-    atomic_savez(str(path), data)
+    _io.atomic_savez(str(path), data)
 
 
-def _load(path, fingerprint, opt_state_template):
+def _load(path, fingerprint, template: _Iterate):
+    """The iterate, history and step count saved at `path`, checked against the problem
+    (`fingerprint`); `template` gives the optax state's structure and dtypes."""
     with np.load(path) as f:
-        if f["fingerprint"].shape != fingerprint.shape or not np.array_equal(
-            f["fingerprint"], fingerprint
-        ):
+        if str(f["fingerprint"]) != fingerprint:
             raise ValueError(
                 f"optimise: the checkpoint {path} belongs to a different design problem "
                 "(other variables or starting point); remove it or resume the run it is from."
             )
-        leaves, treedef = jtu.tree_flatten(opt_state_template)
+        leaves, treedef = jtu.tree_flatten(template.opt_state)
         state = jtu.tree_unflatten(
             treedef,
             [
@@ -578,15 +661,14 @@ def _load(path, fingerprint, opt_state_template):
                 for i, x in enumerate(leaves)
             ],
         )
-        history = {
+        columns = {
             key[len("history_") :]: list(f[key]) for key in f.files if key.startswith("history_")
         }
-        return (
+        it = _Iterate(
             jnp.asarray(f["z"]),
             jnp.asarray(f["value"]),
             jnp.asarray(f["grad"]),
             state,
             jnp.asarray(f["free"]),
-            history,
-            int(f["k"]),
         )
+        return _History(columns, it), int(f["k"])

@@ -1,4 +1,5 @@
-"""Design studies from TOML specs: parsing with precise errors, running, and reports.
+"""Design studies from TOML specs, parsed with precise errors (running them: `_run.py`;
+their reports: `_report.py`).
 
 A spec names a study (`[study]`: the model and its scenarios), the design variables
 with bounds (`[variables]`), constraints (`[constraints]`), the objective
@@ -9,8 +10,6 @@ or an infeasible starting key state raises [`SpecError`][] naming the key and th
 reason, before anything is written.
 """
 
-import csv
-import json
 import math
 import os
 import tomllib
@@ -21,11 +20,10 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from .._effort import MEASURES
-from .._io import atomic_write, write_csv
-from .._trajectory import TIMINGS
+from .._motion.measures import MEASURES
+from .._motion.trajectory import TIMINGS
+from .._solver import EnergyMinimisation, Shooting
 from ._objective import PLANNERS, gait_effort
-from ._optimise import DesignResult, _layout, _names, optimise
 from ._studies import SWING_LEG_UNITS, LIPMStepDesign, SwingLegDesign
 
 
@@ -91,16 +89,14 @@ class DesignSpec:
     source: dict = field(default_factory=dict)
 
     def method(self, tight: bool = False):
-        import gaitgeo
-
         if tight:
             # The independent check: adaptive diffrax integration (not the fixed-step
             # flow the study used) at tight tolerances.
-            return gaitgeo.Shooting(steps=None, tol=1e-10, rtol=1e-11, atol=1e-11)
+            return Shooting(steps=None, tol=1e-10, rtol=1e-11, atol=1e-11)
         return {
             "default": None,
-            "shooting": gaitgeo.Shooting(),
-            "energy": gaitgeo.EnergyMinimisation(),
+            "shooting": Shooting(),
+            "energy": EnergyMinimisation(),
         }[self.method_name]
 
     def objective(self, *, tight: bool = False):
@@ -163,11 +159,32 @@ def load_spec(path: str | os.PathLike) -> DesignSpec:
 
 
 def parse_spec(raw: dict) -> DesignSpec:
-    """Validate a spec given as a dict (the parsed TOML)."""
+    """Validate a spec given as a dict (the parsed TOML): each table in turn, then
+    whether the study's key states are reachable at the start."""
     _check_keys("spec", raw, _SECTIONS)
     for section in _SECTIONS:
         if section in raw and not isinstance(raw[section], dict):
             raise SpecError(f"[{section}] must be a table.")
+    name, study, units = _parse_study(raw)
+    params0, lower, upper = _parse_variables(raw, name, study)
+    spec = DesignSpec(
+        study_name=name,
+        study=study,
+        params0=params0,
+        lower=lower,
+        upper=upper,
+        fixed_sum=_parse_constraints(raw, params0),
+        **_parse_objective(raw),
+        **_parse_optimiser(raw),
+        units=units,
+        source=raw,
+    )
+    _check_reachable(spec)
+    return spec
+
+
+def _parse_study(raw: dict):
+    """`[study]`: the study's name, the study built from its options, and its units."""
     study_t = dict(raw.get("study", {}))
     name = study_t.pop("name", None)
     if name not in _STUDIES:
@@ -188,7 +205,11 @@ def parse_spec(raw: dict) -> DesignSpec:
         raise SpecError(f"[study]: {e}") from None
     # The LIPM study's per-scenario variable is `speed`.
     units = {**units, **{k: units.get(k, "") for k in study.defaults}}
+    return name, study, units
 
+
+def _parse_variables(raw: dict, name: str, study):
+    """`[variables]`: the start, lower and upper bound of each design variable."""
     variables = raw.get("variables", {})
     if not variables:
         raise SpecError("[variables]: the spec has no design variables.")
@@ -229,7 +250,11 @@ def parse_spec(raw: dict) -> DesignSpec:
                 f"variables.{var}: the start {np.asarray(start).tolist()} is outside its bounds "
                 f"[{lo:g}, {hi:g}]."
             )
+    return params0, lower, upper
 
+
+def _parse_constraints(raw: dict, params0) -> list[tuple[str, ...]]:
+    """`[constraints]`: the fixed-sum groups."""
     cons = dict(raw.get("constraints", {}))
     _check_keys("[constraints]", cons, ("fixed_sum",))
     fixed_sum = []
@@ -253,7 +278,11 @@ def parse_spec(raw: dict) -> DesignSpec:
     flat = [g for group in fixed_sum for g in group]
     if len(flat) != len(set(flat)):
         raise SpecError("constraints.fixed_sum: a variable appears in two groups.")
+    return fixed_sum
 
+
+def _parse_objective(raw: dict) -> dict:
+    """`[objective]`: measure, planner, method, timing and samples (`DesignSpec` fields)."""
     obj = dict(raw.get("objective", {}))
     _check_keys("[objective]", obj, _OBJECTIVE_KEYS)
     measure = obj.get("measure", "copper_loss")
@@ -289,7 +318,17 @@ def parse_spec(raw: dict) -> DesignSpec:
     samples = obj.get("samples", 101)
     if isinstance(samples, bool) or not isinstance(samples, int) or samples < 3:
         raise SpecError(f"objective.samples: expected an integer >= 3, got {samples!r}.")
+    return {
+        "measure": measure,
+        "planner": planner,
+        "method_name": method_name,
+        "timing": timing,
+        "samples": samples,
+    }
 
+
+def _parse_optimiser(raw: dict) -> dict:
+    """`[optimiser]`: name, learning rate, steps, tolerance, line search."""
     opt = dict(raw.get("optimiser", {}))
     _check_keys("[optimiser]", opt, _OPTIMISER_KEYS)
     opt_name = opt.get("name", "lbfgs")
@@ -317,29 +356,13 @@ def parse_spec(raw: dict) -> DesignSpec:
     line_search = opt.get("line_search")
     if line_search is not None and not isinstance(line_search, bool):
         raise SpecError(f"optimiser.line_search: expected true or false, got {line_search!r}.")
-
-    spec = DesignSpec(
-        name,
-        study,
-        params0,
-        lower,
-        upper,
-        fixed_sum,
-        measure,
-        planner,
-        method_name,
-        timing,
-        samples,
-        opt_name,
-        lr,
-        steps,
-        tol,
-        line_search,
-        units,
-        raw,
-    )
-    _check_reachable(spec)
-    return spec
+    return {
+        "optimiser_name": opt_name,
+        "learning_rate": lr,
+        "steps": steps,
+        "tol": tol,
+        "line_search": line_search,
+    }
 
 
 def _check_reachable(spec: DesignSpec) -> None:
@@ -367,210 +390,3 @@ def _describe_scenario(spec: DesignSpec, i: int) -> str:
 
 
 # -- running and reporting -------------------------------------------------------------
-
-
-def _flat_names(params) -> list[str]:
-    """Column names of the flat variables, in the optimiser's (pytree) order."""
-    return _names(params, _layout(params))
-
-
-def write_history(path: str, history: dict, names: list[str]) -> None:
-    cols = {
-        "iteration": np.arange(len(history["value"]), dtype=float),
-        "objective": np.asarray(history["value"], float),
-        "projected_gradient": np.asarray(history["projected_gradient"], float),
-        "step": np.asarray(history["step"], float),
-        "trials": np.asarray(history["trials"], float),
-    }
-    x = np.asarray(history["x"], float).reshape(len(history["value"]), -1)
-    for j, n in enumerate(names):
-        cols[n] = x[:, j]
-    write_csv(path, cols)
-
-
-def read_history(path: str) -> dict[str, np.ndarray]:
-    """`history.csv` as columns (for tests and notebooks)."""
-    with open(path, newline="") as f:
-        rows = list(csv.DictReader(f))
-    return {k: np.asarray([float(r[k]) for r in rows]) for k in rows[0]} if rows else {}
-
-
-def run_spec(spec: DesignSpec, out: str, *, resume: bool = False, progress: bool = True):
-    """Run a spec into the folder `out`.
-
-    Writes `history.csv` after every step (and a checkpoint, so that `resume=True`
-    continues a killed run from its last completed step), then, when the optimiser
-    stops: `best.json`, `before_after.md` and `.csv` (every effort measure of the
-    initial and the optimised design, re-solved at tight tolerance) and
-    `convergence.png` (if matplotlib is installed). Returns the
-    [`DesignResult`][] and the before/after table.
-    """
-    os.makedirs(out, exist_ok=True)
-    checkpoint = os.path.join(out, "checkpoint.npz")
-    history_csv = os.path.join(out, "history.csv")
-    names = _flat_names(spec.params0)
-    objective = spec.objective()
-
-    def on_step(k, row):
-        hist["value"].append(row["value"])
-        for key in ("projected_gradient", "step", "trials", "x"):
-            hist[key].append(row[key])
-        write_history(history_csv, hist, names)
-
-    hist = {"value": [], "projected_gradient": [], "step": [], "trials": [], "x": []}
-    if resume and os.path.exists(checkpoint):
-        with np.load(checkpoint) as f:
-            for key in hist:
-                hist[key] = list(f[f"history_{key}"])
-    result = optimise(
-        objective,
-        spec.params0,
-        optimiser=spec.optimiser(),
-        lower=spec.lower or None,
-        upper=spec.upper or None,
-        fixed_sum=spec.fixed_sum,
-        steps=spec.steps,
-        tol=spec.tol,
-        line_search=spec.line_search,
-        progress=progress,
-        checkpoint=checkpoint,
-        resume=resume,
-        callback=on_step,
-    )
-    write_history(history_csv, result.history, names)
-    table = before_after(
-        spec, spec.params0, result.params, values=(result.history["value"][0], result.value)
-    )
-    _write_report(out, spec, result, table, names)
-    return result, table
-
-
-def before_after(spec: DesignSpec, params0, params, values=None) -> list[dict]:
-    """Every effort measure (mean over the scenarios, as the objective) for two designs,
-    re-solved with an independent tight-tolerance solver and 401 samples, beside the
-    objective as the study computed it (`values`: those two numbers if known, e.g.
-    from the optimiser's history; computed otherwise)."""
-    tight = spec.objective(tight=True)
-    rows = []
-    ev0, ev1 = tight.evaluate(params0), tight.evaluate(params)
-    for name, (unit, desc) in MEASURES.items():
-        a = float(np.mean(np.asarray(ev0.measures[name])))
-        b = float(np.mean(np.asarray(ev1.measures[name])))
-        rows.append(
-            {
-                "measure": name,
-                "unit": unit,
-                "initial": a,
-                "optimised": b,
-                "ratio": b / a if a != 0 else math.nan,
-                "description": desc,
-            }
-        )
-    rows.append(
-        {
-            "measure": "objective (tight re-solve)",
-            "unit": "",
-            "initial": float(ev0.value),
-            "optimised": float(ev1.value),
-            "ratio": float(ev1.value) / float(ev0.value),
-            "description": "the study's objective, re-solved at tight tolerance",
-        }
-    )
-    if values is None:
-        study_obj = spec.objective()
-        values = (study_obj(params0), study_obj(params))
-    v0, v1 = float(values[0]), float(values[1])
-    rows.append(
-        {
-            "measure": "objective (as optimised)",
-            "unit": "",
-            "initial": v0,
-            "optimised": v1,
-            "ratio": v1 / v0,
-            "description": "the objective with the study's own solver",
-        }
-    )
-    rows.append(
-        {
-            "measure": "all scenarios solved",
-            "unit": "",
-            "initial": float(np.all(ev0.success)),
-            "optimised": float(np.all(ev1.success)),
-            "ratio": math.nan,
-            "description": "1 if every scenario's tight re-solve succeeded",
-        }
-    )
-    return rows
-
-
-def _write_report(out, spec, result: DesignResult, table, names):
-    best = {
-        "study": spec.study_name,
-        "converged": result.converged,
-        "message": result.message,
-        "iterations": result.iterations,
-        "objective": result.value,
-        "projected_gradient": result.projected_gradient,
-        "params": {k: np.asarray(v).tolist() for k, v in result.params.items()},
-        "start": {k: np.asarray(v).tolist() for k, v in spec.params0.items()},
-        "grad": {k: np.asarray(v).tolist() for k, v in result.grad.items()},
-        "units": {k: spec.units.get(k, "") for k in result.params},
-    }
-    atomic_write(
-        os.path.join(out, "best.json"),
-        lambda tmp: open(tmp, "w").write(json.dumps(best, indent=2) + "\n"),
-    )
-    cols = ("measure", "unit", "initial", "optimised", "ratio")
-
-    def write_table_csv(tmp):
-        with open(tmp, "w", newline="") as f:
-            w = csv.writer(f)
-            w.writerow(cols)
-            for r in table:
-                w.writerow([r[c] if isinstance(r[c], str) else repr(r[c]) for c in cols])
-
-    atomic_write(os.path.join(out, "before_after.csv"), write_table_csv)
-    atomic_write(
-        os.path.join(out, "before_after.md"),
-        lambda tmp: open(tmp, "w").write(before_after_markdown(spec, result, table)),
-    )
-    from .._plots import design_convergence
-
-    try:
-        design_convergence(os.path.join(out, "convergence.png"), result.history)
-    except ImportError:  # pragma: no cover - matplotlib is optional
-        pass
-
-
-def before_after_markdown(spec, result: DesignResult, table) -> str:
-    lines = [
-        f"# Design study: {spec.study_name}",
-        "",
-        f"{'Converged' if result.converged else 'Not converged'} after {result.iterations} "
-        f"steps ({result.message}).",
-        "",
-        "| variable | start | optimised | unit |",
-        "|---|---|---|---|",
-    ]
-    for k, v in result.params.items():
-        lines.append(f"| {k} | {_fmt(spec.params0[k])} | {_fmt(v)} | {spec.units.get(k, '')} |")
-    lines += [
-        "",
-        "Effort measures, mean over the scenarios, re-solved with an independent "
-        "tight-tolerance solver (adaptive diffrax shooting, tol 1e-10, 401 samples):",
-        "",
-        "| measure | unit | initial | optimised | optimised / initial |",
-        "|---|---|---|---|---|",
-    ]
-    for r in table:
-        ratio = "" if math.isnan(r["ratio"]) else f"{r['ratio']:.4f}"
-        a, b = f"{r['initial']:.6g}", f"{r['optimised']:.6g}"
-        lines.append(f"| {r['measure']} | {r['unit']} | {a} | {b} | {ratio} |")
-    return "\n".join(lines) + "\n"
-
-
-def _fmt(x) -> str:
-    x = np.asarray(x)
-    if x.ndim == 0:
-        return f"{float(x):.6g}"
-    return "[" + ", ".join(f"{float(v):.4g}" for v in x.ravel()) + "]"

@@ -5,7 +5,8 @@ import jax
 import jax.numpy as jnp
 
 from .._custom_types import Array
-from .._motor import MotorModel, with_motors
+from ..models._base import GRAVITY
+from ..models._motor import MotorModel, with_motors
 from ..models.chain import (
     SWING_LEG_COM_OFFSETS,
     SWING_LEG_LENGTHS,
@@ -13,7 +14,7 @@ from ..models.chain import (
     PlanarChain,
     swing_foot_state,
 )
-from ..models.lipm import GRAVITY, LIPM2D
+from ..models.lipm import LIPM2D
 from ._objective import Scenarios
 
 

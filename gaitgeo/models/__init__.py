@@ -4,13 +4,19 @@ Every model has a `.metric` ([`gaitgeo.Metric`][]), `joint_names` and `joint_uni
 and can be passed wherever a metric is expected.
 """
 
-from .._motor import ActuatedModel as ActuatedModel
-from .._motor import with_motors as with_motors
+from ._base import GRAVITY as GRAVITY
+from ._base import AbstractRobotModel as AbstractRobotModel
+from ._base import as_metric as as_metric
+from ._base import coriolis_torques as coriolis_torques
+from ._base import inverse_dynamics as inverse_dynamics
+from ._motor import ActuatedModel as ActuatedModel
+from ._motor import MotorModel as MotorModel
+from ._motor import with_motors as with_motors
 from ._registry import MODELS as MODELS
 from ._registry import ModelSpec as ModelSpec
 from ._registry import get_model as get_model
 from ._registry import model_spec as model_spec
-from .chain import GRAVITY as GRAVITY
+from ._registry import resolve_model as resolve_model
 from .chain import SWING_LEG_STATE_0 as SWING_LEG_STATE_0
 from .chain import SWING_LEG_STATE_1 as SWING_LEG_STATE_1
 from .chain import PlanarChain as PlanarChain

@@ -1,18 +1,17 @@
-"""Named models for the command line and sweeps: `get_model("swing-leg", m3=3.5)`."""
+"""Named models for the command line and sweeps: `get_model("swing-leg", m3=3.5)`, and
+[`resolve_model`][], which turns any model name a user types (a named model, a
+shipped robot, `urdf:PATH`) into a model."""
 
+import os
 from collections.abc import Callable
 from dataclasses import dataclass
 
 import jax.numpy as jnp
 
-from .chain import (
-    GRAVITY,
-    SWING_LEG_COM_OFFSETS,
-    SWING_LEG_LENGTHS,
-    SWING_LEG_MASSES,
-    swing_leg,
-)
+from ._base import GRAVITY
+from .chain import SWING_LEG_COM_OFFSETS, SWING_LEG_LENGTHS, SWING_LEG_MASSES, swing_leg
 from .lipm import LIPM2D
+from .urdf import ROBOT_PRESETS, example_robots_dir, from_urdf, robot_preset
 
 
 @dataclass(frozen=True)
@@ -107,3 +106,50 @@ def get_model(name: str, **params: float):
             f"parameters: {', '.join(f'{k} ({spec.units[k]})' for k in spec.defaults)}."
         )
     return spec.build(**{**spec.defaults, **params})
+
+
+def resolve_model(
+    name: str,
+    *,
+    params: dict[str, float] | None = None,
+    joints: list[str] | None = None,
+    lock: dict[str, float] | None = None,
+):
+    """The model a user names: a named model (`swing-leg`, `lipm`, ...: see
+    [`MODELS`][]) with `params` overriding its physical parameters; a shipped robot
+    (`g1-left-leg`, ...: [`ROBOT_PRESETS`][]), optionally on other `joints`; or
+    `urdf:PATH` with `joints` (parents first). `lock` sets a URDF robot's other joints
+    (rad or m; default 0).
+
+    Raises `ValueError` saying what does not fit (naming the argument in backticks, which
+    the command line replaces by its option): an unknown name or parameter,
+    `params` for a URDF robot (its parameters come from the file), `joints` or `lock`
+    for a model that is not one, `urdf:PATH` without `joints`; and
+    [`URDFError`][] (a `ValueError`) for a file that cannot be read as a tree.
+    """
+    params, lock = dict(params or {}), dict(lock or {})
+    if not (name.startswith("urdf:") or name in ROBOT_PRESETS):
+        if joints or lock:
+            raise ValueError(
+                f"`joints` and `lock` select the joints of a URDF robot; model {name!r} is "
+                "not one (use urdf:PATH or a preset)."
+            )
+        try:
+            return get_model(name, **params)
+        except ValueError as e:
+            raise ValueError(
+                f"{e} Robots from URDF: {', '.join(ROBOT_PRESETS)} or urdf:PATH."
+            ) from None
+    if params:
+        raise ValueError(
+            f"`params` does not apply to URDF robots (model {name!r}): their parameters "
+            "come from the file."
+        )
+    if name.startswith("urdf:"):
+        if not joints:
+            raise ValueError(f"model {name}: name the joints to plan for with `joints`.")
+        return from_urdf(name[len("urdf:") :], list(joints), lock=lock)
+    if joints:
+        path = os.path.join(example_robots_dir(), ROBOT_PRESETS[name].path)
+        return from_urdf(path, list(joints), lock=lock)
+    return robot_preset(name, lock=lock)

@@ -6,9 +6,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._custom_types import Array, Config, Scalar
-from .._metric import Metric
-from .._model import AbstractRobotModel
-from .lipm import GRAVITY
+from .._geometry.metric import Metric
+from ._base import GRAVITY, AbstractRobotModel
 
 
 def _as_vector(name: str, x, n: int | None) -> Array:

@@ -4,10 +4,8 @@ import equinox as eqx
 import jax.numpy as jnp
 
 from .._custom_types import Array, BoolScalar, Config, Scalar
-from .._metric import Metric
-from .._model import AbstractRobotModel
-
-GRAVITY = 9.80665  # m/s², standard gravity (also gaitgeo.models.GRAVITY)
+from .._geometry.metric import Metric
+from ._base import GRAVITY, AbstractRobotModel
 
 
 def _lipm_metric(q: Config, params) -> Array:

@@ -24,11 +24,11 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
+import optimistix as optx
 
 from .._custom_types import Array, Config, Scalar, Velocity
-from .._metric import Metric
-from .._model import AbstractRobotModel
-from .lipm import GRAVITY
+from .._geometry.metric import Metric
+from ._base import GRAVITY, AbstractRobotModel
 
 _MOVING = ("revolute", "continuous", "prismatic")
 _KNOWN = (*_MOVING, "fixed", "floating", "planar")
@@ -315,7 +315,6 @@ class URDFModel(AbstractRobotModel):
 
 @eqx.filter_jit
 def _solve_ik(model, frame, target_p, target_r, q0, tol, max_steps):
-    import optimistix as optx
 
     def residual(q, args):
         del args

@@ -1,0 +1,181 @@
+"""`AbstractRobotModel`: the interface every robot model implements, and what every
+caller needs from a model: [`as_metric`][] and the inverse-dynamics dispatch.
+
+In the style of `diffrax.AbstractSolver`: an abstract equinox Module whose abstract
+variables (`AbstractVar`) and methods a concrete model must supply, with the rest
+derived from them once, here. gaitgeo's solvers, dynamics, effort measures, sweeps and
+command line accept any subclass, and test `isinstance(model, AbstractRobotModel)`
+rather than probing attributes.
+"""
+
+import abc
+from typing import Any
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+
+from .._custom_types import Array, BoolScalar, Config, Matrix, Scalar, Velocity
+from .._geometry.lagrangian import lagrangian_inverse_dynamics
+from .._geometry.metric import Metric
+from .._trace import count_trace
+
+GRAVITY = 9.80665  # m/s², standard gravity (also gaitgeo.models.GRAVITY)
+
+
+def _model_mass_matrix(q, model):
+    return model.mass_matrix(q)
+
+
+class AbstractRobotModel(eqx.Module):
+    """A robot: configuration space, kinetic-energy metric, gravity and joint limits.
+
+    Concrete models: [`gaitgeo.models.PlanarChain`][] (the paper's swing leg),
+    [`gaitgeo.models.LIPM2D`][] (its inverted pendulum), [`gaitgeo.models.URDFModel`][]
+    (any fixed-base URDF tree) and [`gaitgeo.models.ActuatedModel`][] (any of them
+    with motors).
+
+    **Subclasses supply:**
+
+    - `joint_names`, `joint_units`: tuples of strings, as static fields
+        (`eqx.field(static=True)`) or properties, so that they are not pytree leaves.
+    - `mass_matrix(q)`: `M(q)`, `(n, n)`.
+    - `potential_energy(q)`: `V(q)` in J (gravity).
+
+    and may override `metric` (a cheaper closed form, a domain, limits, a
+    model-supplied `C(q, q̇)q̇`), `inverse_dynamics`, and the limits, which default
+    to none (±inf).
+
+    **Derived here:** `n_joints`, `metric` (`M` with the position limits),
+    `kinetic_energy`, `lagrangian`, `gravity_torques` (`∂V/∂q`), `inverse_dynamics`
+    (autodiff of the Lagrangian), `coriolis_torques`.
+    """
+
+    joint_names: eqx.AbstractVar[tuple[str, ...]]
+    joint_units: eqx.AbstractVar[tuple[str, ...]]
+
+    def __check_init__(self):
+        strings = [x for x in jax.tree.leaves(self) if isinstance(x, str)]
+        if strings:
+            raise TypeError(
+                f"{type(self).__name__} has strings among its pytree leaves ({strings[:3]}): "
+                "declare joint_names and joint_units as static fields, "
+                "`joint_names: tuple[str, ...] = eqx.field(static=True)`, or as properties."
+            )
+
+    @abc.abstractmethod
+    def mass_matrix(self, q: Config) -> Matrix:
+        """`M(q)`, the mass matrix (the kinetic-energy metric), shape `(n, n)`."""
+
+    @abc.abstractmethod
+    def potential_energy(self, q: Config) -> Scalar:
+        """`V(q)`, the gravitational potential energy (J)."""
+
+    @property
+    def n_joints(self) -> int:
+        return len(self.joint_names)
+
+    # -- limits (none by default) ---------------------------------------------------
+    @property
+    def position_limits(self) -> tuple[Array, Array] | None:
+        """`(lower, upper)` joint position limits (rad or m), or `None` for none."""
+        return None
+
+    @property
+    def velocity_limits(self) -> Array:
+        """Joint speed limits `|q̇_i| ≤ v_i` (rad/s or m/s); inf where none."""
+        return jnp.full(self.n_joints, jnp.inf)
+
+    @property
+    def effort_limits(self) -> Array:
+        """Joint effort limits `|τ_i| ≤ τ_i` (N m or N); inf where none."""
+        return jnp.full(self.n_joints, jnp.inf)
+
+    # -- derived ----------------------------------------------------------------------
+    @property
+    def metric(self) -> Metric:
+        """The kinetic-energy metric `M(q)`, with the model's position limits."""
+        return Metric(_model_mass_matrix, self, limits=self.position_limits)
+
+    def within_limits(self, q: Config) -> BoolScalar:
+        """True where `q` is within the position limits (always, without limits)."""
+        return self.metric.within_limits(q)
+
+    def kinetic_energy(self, q: Config, qd: Velocity) -> Scalar:
+        """`T = ½ q̇ᵀ M(q) q̇` (J)."""
+        return self.metric.kinetic_energy(q, qd)
+
+    def lagrangian(self, q: Config, qd: Velocity) -> Scalar:
+        """`L = T − V` (J)."""
+        return self.kinetic_energy(q, qd) - self.potential_energy(q)
+
+    def gravity_torques(self, q: Config) -> Array:
+        """`G(q) = ∂V/∂q`: the joint torques (or forces) that hold the robot still at `q`."""
+        return jax.grad(self.potential_energy)(q)
+
+    def inverse_dynamics(
+        self, q: Config, qd: Velocity, qdd: Velocity, *, gravity: bool = True
+    ) -> Array:
+        """Joint torques `τ = M(q)q̈ + C(q, q̇)q̇ + G(q)`; with `gravity=False` the
+        inertial part alone. By autodiff of the Lagrangian (see
+        [`gaitgeo.inverse_dynamics`][]), or as `M q̈ + C q̇ + G` where the metric
+        carries the model's own `coriolis`."""
+        metric = self.metric
+        if metric.coriolis is None:
+            return lagrangian_inverse_dynamics(metric, self.potential_energy, q, qd, qdd, gravity)
+        # The model's own C(q, q̇)q̇ (a Newton–Euler recursion): M q̈ + C q̇ (+ G).
+        tau = metric(q) @ qdd + metric.coriolis(q, qd, metric.params)
+        return tau + self.gravity_torques(q) if gravity else tau
+
+    def coriolis_torques(self, q: Config, qd: Velocity) -> Array:
+        """`C(q, q̇) q̇`, the Coriolis and centrifugal torques."""
+        return self.inverse_dynamics(q, qd, jnp.zeros_like(qd), gravity=False)
+
+
+def inverse_dynamics(
+    model: Any, q: Config, qd: Velocity, qdd: Velocity, *, gravity: bool = True
+) -> Array:
+    """Joint torques `τ = M(q)q̈ + C(q, q̇)q̇ + G(q)` for any model or metric.
+
+    **Arguments:**
+
+    - `model`: a robot model ([`gaitgeo.AbstractRobotModel`][]: its own
+        `inverse_dynamics`, by default autodiff of its Lagrangian) or a bare
+        [`gaitgeo.Metric`][] (no gravity).
+    - `q`, `qd`, `qdd`: configuration, velocity and acceleration, shape `(n,)`.
+    - `gravity`: include the gravity torques `G(q)`. Ignored (treated as `False`) for a
+        bare metric.
+
+    `jax.vmap` it over samples of a trajectory; it is differentiable in every
+    argument and in the model's parameters.
+    """
+    return _inverse_dynamics(model, q, qd, qdd, gravity)
+
+
+@eqx.filter_jit
+def _inverse_dynamics(model, q, qd, qdd, gravity):
+    count_trace("inverse_dynamics")
+    if isinstance(model, AbstractRobotModel):
+        return model.inverse_dynamics(q, qd, qdd, gravity=gravity)
+    return lagrangian_inverse_dynamics(as_metric(model), None, q, qd, qdd, False)
+
+
+def coriolis_torques(model: Any, q: Config, qd: Velocity) -> Array:
+    """`C(q, q̇) q̇`, the Coriolis and centrifugal torques (inverse dynamics at `q̈ = 0`)."""
+    return inverse_dynamics(model, q, qd, jnp.zeros_like(qd), gravity=False)
+
+
+def as_metric(obj: Any) -> Metric:
+    """Return `obj` if it is a [`gaitgeo.Metric`][], or `obj.metric` for a robot model
+    (a [`gaitgeo.AbstractRobotModel`][]).
+
+    Raises `TypeError` for anything else.
+    """
+    if isinstance(obj, Metric):
+        return obj
+    if isinstance(obj, AbstractRobotModel):
+        return obj.metric
+    raise TypeError(
+        f"Expected a gaitgeo.Metric or a robot model (gaitgeo.AbstractRobotModel), got "
+        f"{type(obj).__name__}."
+    )

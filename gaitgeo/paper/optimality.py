@@ -1,0 +1,389 @@
+"""How far from optimal is each planner? (`gaitgeo paper`, notebook 05, issue 12.)
+
+For the paper's swing leg between its states 0 and 1, at each duration, every planner's
+∫τᵀτ dt, copper loss and mechanical work (with gravity) as a multiple of the
+minimum-effort motion ([`gaitgeo.optimal.minimum_effort`][]) *with the same boundary
+conditions*: rest to rest for the rest-to-rest planners, the uniform geodesic's end
+velocities for it and the velocity-matched spline, the passive motion's own end
+velocities for the Jacobi geodesic.
+
+The optimum is local: the discrete problem is not convex (gravity), and the best of
+several starts is kept (the default cubic, and each planner of the group with the same
+boundary conditions). A ratio is therefore a lower bound on how far that planner is from
+the true optimum, and exact when the global optimum was found.
+"""
+
+import csv
+from dataclasses import dataclass, field
+
+import jax.numpy as jnp
+import numpy as np
+
+from .. import optimal
+from .._motion.measures import effort, integrate
+from .._motion.passive import passive_motion
+from .._progress import advance, bar, close, note_on
+from .._solution import RESULTS
+from .._solve import solve_geodesic
+from ..models._motor import MotorModel
+from ..models.chain import SWING_LEG_STATE_0, SWING_LEG_STATE_1, swing_leg
+from .planners import (
+    CUBIC_MATCHED,
+    CUBIC_R2R,
+    GEODESIC,
+    GEODESIC_R2R,
+    JACOBI,
+    MIN_JERK,
+    planned_trajectories,
+)
+
+#: Durations of the study (s): the issue's range, 0.3 to 2 s.
+OPTIMALITY_DURATIONS = (0.3, 0.5, 0.75, 1.0, 1.5, 2.0)
+#: Costs minimised, each named as its measure in `gaitgeo.MEASURES`.
+OPTIMALITY_COSTS = ("torque_sq", "copper_loss", "work")
+PLANNERS = (GEODESIC, GEODESIC_R2R, JACOBI, CUBIC_R2R, CUBIC_MATCHED, MIN_JERK)
+_GROUP = {
+    GEODESIC: "geodesic ends",
+    CUBIC_MATCHED: "geodesic ends",
+    GEODESIC_R2R: "rest to rest",
+    CUBIC_R2R: "rest to rest",
+    MIN_JERK: "rest to rest",
+    JACOBI: "passive ends",
+}
+#: Planners that are the default cubic start of `minimum_effort` for their group's
+#: boundary conditions (the Hermite cubic through the end states): not started twice.
+_DEFAULT_START = (CUBIC_R2R, CUBIC_MATCHED)
+#: Measures whose optimum with free end velocities is computed. The smoothed work's is
+#: not: its Newton iteration ran out of its 256 steps at every duration of the study
+#: (measured; the work transcription is issue 23's), so its row would be NaN anyway.
+_FREE_END_MEASURES = ("torque_sq", "copper_loss")
+
+
+@dataclass
+class OptimalityStudy:
+    """Results of [`optimality_study`][]: `values[planner][measure]` and
+    `optimum[planner][measure]` are arrays over `durations` (NaN where the planner has no
+    motion, e.g. no passive motion takes that long), `ratio` their quotient, and
+    `converged[planner][measure]` whether the optimum's solve succeeded. `work[planner]` is
+    the unsmoothed mechanical work and `energy_bound[planner]` its lower bound
+    `|ΔT + ΔV|`; `free[measure]` the optimum with free end velocities."""
+
+    durations: np.ndarray
+    nodes: int
+    values: dict = field(default_factory=dict)
+    optimum: dict = field(default_factory=dict)
+    converged: dict = field(default_factory=dict)
+    starts: dict = field(default_factory=dict)
+    free: dict = field(default_factory=dict)
+    energy_bound: dict = field(default_factory=dict)
+    work: dict = field(default_factory=dict)
+    passive_duration: float = float("nan")
+
+    @property
+    def ratio(self) -> dict:
+        return {
+            p: {m: self.values[p][m] / self.optimum[p][m] for m in self.values[p]}
+            for p in self.values
+        }
+
+
+def _planners(leg, qa, qb, T, geo, passive):
+    out = planned_trajectories(qa, qb, T, geo)
+    if passive is not None:
+        out[JACOBI] = passive.trajectory()
+    return {k: out[k] for k in PLANNERS if k in out}
+
+
+def _measure(trajectory, e, m: str, samples: int) -> float:
+    """The measure `m` of a trajectory's `Effort`; `work` with the same smoothing as its
+    minimisation (`√(p² + ε²) − ε` per joint), so that planner and optimum are measured
+    alike (the smoothing lowers work by at most ε per joint and second)."""
+    if m != "work":
+        return float(getattr(e, m))
+    eps = optimal.MechanicalWork().smoothing
+    power = e.torque * trajectory.sample(samples).qd
+    return float(integrate(e.t, jnp.sum(jnp.sqrt(power**2 + eps**2) - eps, axis=-1)))
+
+
+def _ends(trajectory):
+    _, va, _, _ = trajectory.derivatives(0.0)
+    _, vb, _, _ = trajectory.derivatives(trajectory.duration)
+    return va, vb
+
+
+@dataclass
+class _Problem:
+    """One duration's boundary conditions and what measures a motion there."""
+
+    leg: object
+    qa: jnp.ndarray
+    qb: jnp.ndarray
+    duration: jnp.ndarray
+    nodes: int
+    motor: MotorModel
+    samples: int
+
+
+@dataclass
+class _Best:
+    """The lowest optimum of one problem over its starts: its measured value, the name
+    of the start that reached it and the `Optimum` itself (the next duration's warm
+    start)."""
+
+    value: float
+    start: str
+    optimum: optimal.Optimum
+
+
+def _rescaled(best: _Best | None, duration) -> optimal.CollocationTrajectory | None:
+    """The last duration's optimum as a guess for `duration`: the same polynomial in
+    normalised time `2t/T − 1` (its end velocities are then projected onto the new
+    boundary conditions by `minimum_effort`)."""
+    if best is None:
+        return None
+    return optimal.CollocationTrajectory(best.optimum.trajectory.coefficients, duration)
+
+
+def _best_of(problem: _Problem, va, vb, cost, m: str, starts) -> _Best | None:
+    """Minimise `cost` from each `(name, guess)` start; the successful optimum of lowest
+    measure `m`, or `None` when none succeeded."""
+    best = None
+    for name, guess in starts:
+        opt = optimal.minimum_effort(
+            problem.leg, problem.qa, problem.qb, problem.duration, va=va, vb=vb, cost=cost,
+            nodes=problem.nodes, guess=guess,
+        )  # fmt: skip
+        if not bool(opt.success):
+            continue
+        e = effort(problem.leg, opt.trajectory, samples=problem.samples, motor=problem.motor)
+        value = _measure(opt.trajectory, e, m, problem.samples)
+        if best is None or value < best.value:
+            best = _Best(value, name, opt)
+    return best
+
+
+def _starts(members, planners, previous: _Best | None, duration):
+    """Where a group's optimum is started from: each planner of the group, the default
+    cubic unless one of them is that cubic, and the last duration's optimum (rescaled)."""
+    starts = [(k, planners[k]) for k in members]
+    if not any(k in _DEFAULT_START for k in members):
+        starts.insert(0, ("cubic", None))
+    if previous is not None:
+        starts.insert(0, ("last duration", _rescaled(previous, duration)))
+    return starts
+
+
+def _empty_study(durations, nodes) -> OptimalityStudy:
+    study = OptimalityStudy(durations, nodes)
+    nan = np.full(len(durations), np.nan)
+    for p in PLANNERS:
+        study.values[p] = {m: nan.copy() for m in OPTIMALITY_COSTS}
+        study.optimum[p] = {m: nan.copy() for m in OPTIMALITY_COSTS}
+        study.converged[p] = {m: np.zeros(len(durations), bool) for m in OPTIMALITY_COSTS}
+        study.starts[p] = {m: [""] * len(durations) for m in OPTIMALITY_COSTS}
+        study.energy_bound[p] = nan.copy()
+        study.work[p] = nan.copy()
+    study.free = {m: nan.copy() for m in OPTIMALITY_COSTS}
+    return study
+
+
+def _record_bounds(study, i, problem, member, e, ends):
+    """Planner `member`'s unsmoothed work at duration `i` and its hard lower bound."""
+    leg, qa, qb = problem.leg, problem.qa, problem.qb
+    va, vb = ends
+    # ∫Σ|τᵢq̇ᵢ|dt ≥ |∫τᵀq̇ dt| = |ΔT + ΔV|: a hard lower bound on work.
+    de = leg.kinetic_energy(qb, vb) - leg.kinetic_energy(qa, va)
+    de = de + leg.potential_energy(qb) - leg.potential_energy(qa)
+    study.energy_bound[member][i] = abs(float(de))
+    study.work[member][i] = float(e.work)  # unsmoothed
+
+
+def _record(study, i, problem, member, trajectory, e, m, best):
+    """Planner `member`'s measure `m` at duration `i`, against the group's optimum."""
+    study.values[member][m][i] = _measure(trajectory, e, m, problem.samples)
+    if best is not None:
+        study.optimum[member][m][i] = best.value
+        study.converged[member][m][i] = True
+        study.starts[member][m][i] = best.start
+
+
+def optimality_study(
+    durations=OPTIMALITY_DURATIONS,
+    *,
+    leg=None,
+    qa=None,
+    qb=None,
+    nodes: int = 32,
+    motor: MotorModel | None = None,
+    samples: int = 401,
+    progress: bool = False,
+) -> OptimalityStudy:
+    """Every planner as a multiple of the minimum-effort optimum with the same boundary
+    conditions, at each duration (see the module docstring). Defaults: the paper's leg
+    and its states 0 and 1, `MotorModel()` for the currents. With `progress`, a tqdm
+    bar over the durations says which optimum is being solved.
+
+    Each duration's optima are started from every planner of their group and from the
+    last duration's optimum with the same boundary conditions and measure (a warm
+    start: the same polynomial in normalised time); the first duration's from the
+    default cubic. Ascending durations warm-start best."""
+    leg = swing_leg() if leg is None else leg
+    motor = MotorModel() if motor is None else motor
+    qa = jnp.asarray(SWING_LEG_STATE_0 if qa is None else qa, dtype=float)
+    qb = jnp.asarray(SWING_LEG_STATE_1 if qb is None else qb, dtype=float)
+    durations = np.asarray(durations, dtype=float)
+    if durations.ndim != 1 or not np.all(durations > 0):
+        raise ValueError(f"durations must be a 1-D list of positive times, got {durations}.")
+    geo = solve_geodesic(leg, qa, qb)
+    costs = {
+        "torque_sq": optimal.TorqueSquared(),
+        "copper_loss": optimal.CopperLoss(motor),
+        "work": optimal.MechanicalWork(),
+    }
+    study = _empty_study(durations, nodes)
+    last: dict = {}  # (group, measure) -> the last duration's _Best
+    tick = bar(len(durations), "optimality study", progress, unit="duration")
+    for i, T in enumerate(durations):
+        note = f"{float(T):g} s"
+        T = jnp.asarray(T)
+        problem = _Problem(leg, qa, qb, T, nodes, motor, samples)
+        passive = passive_motion(leg, qa, qb, T)
+        study.passive_duration = float(passive.duration)  # the branch's fastest found
+        passive = passive if passive.result == RESULTS.successful else None
+        planners = _planners(leg, qa, qb, T, geo, passive)
+        efforts = {k: effort(leg, tr, samples=samples, motor=motor) for k, tr in planners.items()}
+        for m in _FREE_END_MEASURES:
+            cost = costs[m]
+            note_on(tick, f"{note}: {m}, free ends")
+            previous = last.get(("free", m))  # one start: the last optimum, else the cubic
+            name = "cubic" if previous is None else "last duration"
+            best = _best_of(problem, None, None, cost, m, [(name, _rescaled(previous, T))])
+            last[("free", m)] = best
+            study.free[m][i] = np.nan if best is None else best.value
+        groups: dict[str, list[str]] = {}
+        for k in planners:
+            groups.setdefault(_GROUP[k], []).append(k)
+        for group, members in groups.items():
+            ends = _ends(planners[members[0]])
+            for k in members:
+                _record_bounds(study, i, problem, k, efforts[k], ends)
+            for m, cost in costs.items():
+                note_on(tick, f"{note}: {m}, {group}")
+                starts = _starts(members, planners, last.get((group, m)), T)
+                best = _best_of(problem, *ends, cost, m, starts)
+                last[(group, m)] = best
+                for k in members:
+                    _record(study, i, problem, k, planners[k], efforts[k], m, best)
+        advance(tick)
+    close(tick)
+    return study
+
+
+def optimality_markdown(study: OptimalityStudy) -> str:
+    """The study as Markdown: one table per measure (planners by durations, each a
+    multiple of the optimum), the optima themselves, and the verdict."""
+    ratio = study.ratio
+    heads = " | ".join(f"{T:g} s" for T in study.durations)
+    lines = [
+        "## How far from optimal? Each planner as a multiple of the minimum-effort motion",
+        "",
+        "The optimum has the planner's own end positions and velocities and duration, and "
+        "minimises that measure under the full dynamics with gravity (`gaitgeo.optimal."
+        f"minimum_effort`, {study.nodes} LGL nodes, best of several starts; a local optimum, "
+        "so each ratio is a lower bound). Work is minimised and measured with the absolute "
+        "value smoothed (ε = 0.01 W). Every value is measured the same way, by "
+        "`gaitgeo.effort` on 401 samples. 'n/a': no passive motion on the branch that "
+        "`gaitgeo.passive_motion` follows (the shortest Jacobi-metric path) takes that long; "
+        f"the one it finds lasts {study.passive_duration:.3g} s. The last row is the least "
+        "effort with the end velocities free.",
+        "",
+    ]
+    for m in OPTIMALITY_COSTS:
+        lines += [f"### {m}", "", f"| planner | {heads} |", "|---|" + "---|" * len(study.durations)]
+        for p in PLANNERS:
+            cells = ["n/a" if not np.isfinite(r) else f"{r:.3f}x" for r in ratio[p][m]]
+            lines.append(f"| {p} | " + " | ".join(cells) + " |")
+        opt_cells = []
+        for g, p in (("rest to rest", GEODESIC_R2R), ("geodesic ends", GEODESIC)):
+            opt_cells.append((g, study.optimum[p][m]))
+        if m in _FREE_END_MEASURES:
+            opt_cells.append(("free end velocities", study.free[m]))
+        else:
+            lines.append("| *optimum, free end velocities* | not computed: it does not converge |")
+        if m == "work":
+            bound = study.energy_bound[GEODESIC_R2R]
+            opt_cells.append(("bound", bound))
+        for g, vals in opt_cells:
+            lines.append(f"| *optimum, {g}* | " + " | ".join(f"{v:.4g}" for v in vals) + " |")
+        lines.append("")
+    lines += ["### Verdict (computed from the tables above)", ""]
+    lines += optimality_verdict(study)
+    return "\n".join(lines) + "\n"
+
+
+def optimality_verdict(study: OptimalityStudy) -> list[str]:
+    ratio = study.ratio
+    out = []
+    for m in OPTIMALITY_COSTS:
+        best = []
+        for i, T in enumerate(study.durations):
+            r = {p: ratio[p][m][i] for p in PLANNERS if np.isfinite(ratio[p][m][i])}
+            k = min(r, key=r.get)
+            best.append(f"{T:g} s: {k} {r[k]:.2f}x")
+        out.append(f"- {m}: the planner closest to optimal at each duration: " + "; ".join(best))
+    g = ratio[GEODESIC]["torque_sq"]
+    c = ratio[CUBIC_R2R]["torque_sq"]
+    out.append(
+        f"- The paper's geodesic (uniform timing) needs {np.nanmin(g):.2f}x to {np.nanmax(g):.2f}x "
+        f"the least ∫τᵀτ dt for its boundary conditions over {study.durations[0]:g}-"
+        f"{study.durations[-1]:g} s; the rest-to-rest cubic spline {np.nanmin(c):.2f}x to "
+        f"{np.nanmax(c):.2f}x of its own optimum."
+    )
+    free = study.free["torque_sq"]
+    out.append(
+        "- With the end velocities free, the least ∫τᵀτ dt is "
+        + ", ".join(f"{v:.3g}" for v in free)
+        + f" N² m² s at {', '.join(f'{T:g}' for T in study.durations)} s: where it is near "
+        "zero, a passive motion between the states exists on another branch than the one "
+        "the Jacobi-metric search follows."
+    )
+    w = np.array([study.work[p] for p in PLANNERS])
+    b = np.array([study.energy_bound[p] for p in PLANNERS])
+    r = np.array([ratio[p]["work"] for p in PLANNERS])
+    ok = np.isfinite(w) & np.isfinite(b)
+    out.append(
+        f"- Mechanical work (unsmoothed): every planner is within "
+        f"{np.nanmax(w[ok] / b[ok]) - 1:.1%} of the hard lower bound |ΔT + ΔV| "
+        "(∫Σ|τᵢq̇ᵢ|dt ≥ |∫τᵀq̇ dt|): lifting the leg costs what it costs, and no planner "
+        "wastes much. The computed work optimum is *not* a valid reference: "
+        f"{int(np.sum(r[np.isfinite(r)] < 1))} of {int(np.sum(np.isfinite(r)))} ratios are "
+        "below 1, because the optimiser's quadrature does not resolve the kinks of the "
+        "smoothed |τᵢq̇ᵢ| (measured on 401 samples, its optimum is worse than the planners)."
+    )
+    within = [
+        f"{p} at {T:g} s ({ratio[p]['torque_sq'][i]:.3f}x)"
+        for p in PLANNERS
+        for i, T in enumerate(study.durations)
+        if np.isfinite(ratio[p]["torque_sq"][i]) and ratio[p]["torque_sq"][i] <= 1.10
+    ]
+    out.append(
+        "- Within 10 % of optimal in ∫τᵀτ dt: " + ("; ".join(within) if within else "none") + "."
+    )
+    return out
+
+
+def write_optimality(study: OptimalityStudy, out_md: str, out_csv: str) -> None:
+
+    with open(out_md, "w") as f:
+        f.write(optimality_markdown(study))
+    with open(out_csv, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["planner", "measure", "duration_s", "value", "optimum", "ratio", "start"])
+        for p in PLANNERS:
+            for m in OPTIMALITY_COSTS:
+                for i, T in enumerate(study.durations):
+                    v, o = study.values[p][m][i], study.optimum[p][m][i]
+                    w.writerow([p, m, T, repr(v), repr(o), repr(v / o), study.starts[p][m][i]])
+
+
+__all__ = ["OptimalityStudy", "optimality_study", "optimality_markdown", "write_optimality"]
