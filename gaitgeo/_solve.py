@@ -125,8 +125,9 @@ def solve_batch(
         14.6 GB;
     - a composite method (the default, [`gaitgeo.WarmStartShooting`][]) runs in two
         passes ([`gaitgeo.AbstractGeodesicSolver.batch_passes`][]): its main shooting
-        on every row, then the whole method on the rows that failed, compacted into
-        slabs of 8 rows per device. Its extras (the energy warm start, the 64-step
+        on every row, then the whole method on the rows that failed (but not on paths
+        outside the joint limits, which no method mends), compacted into slabs of 8
+        rows per device. Its extras (the energy warm start, the 64-step
         rescue) are gated, and a gate opens for every row of the slab it is in: in
         one pass, one hard row in 4,096 made its whole chunk pay for the rescue. The
         rows are the same method's answers either way, each within its tolerance.
@@ -180,8 +181,14 @@ def _solve_laid_out(metric, qa, qb, method, devices, chunk_size) -> Geodesic:
 
 def _retry_failed(metric, qa, qb, retry, geo: Geodesic, devices, chunk_size) -> Geodesic:
     """The rows that failed in `geo`, solved again by `retry`, compacted into slabs of
-    a fixed width (one compiled program whatever their number), and written back."""
-    failed = np.flatnonzero(~np.asarray(geo.success))
+    a fixed width (one compiled program whatever their number), and written back.
+
+    A path outside the joint limits is not retried: it is the geodesic (a finer flow or
+    another start finds the same one), and retrying the 49 such rows of 4,096 on the
+    G1 leg (with its one other failed row) took longer than the first pass over all
+    4,096."""
+    retried = jnp.invert(geo.success) & (geo.result != RESULTS.joint_limits_exceeded)
+    failed = np.flatnonzero(np.asarray(retried))
     if failed.size == 0:
         return geo
     per_device = min(_RETRY_ROWS_PER_DEVICE, chunk_size)
