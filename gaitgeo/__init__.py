@@ -2,7 +2,10 @@
 
 import importlib.metadata
 
-from . import _resources  # noqa: F401  (installs the memory-mapping guard)
+from . import (
+    _resources,  # noqa: F401  (installs the memory-mapping guard)
+    _xla_flags,  # noqa: F401  (first: sets XLA flags before anything compiles)
+)
 from . import design as design
 from . import gait as gait
 from . import models as models

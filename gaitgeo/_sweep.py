@@ -148,8 +148,7 @@ class _ChunkSolver(eqx.Module):
     batched_params: bool = eqx.field(static=True)
 
     def one(self, params, qa, qb):
-        m = self.metric
-        metric = Metric(m.fn, params, m.domain, m.limits, m.coriolis)
+        metric = self.metric.with_params(params)
         geo = solve_geodesic(metric, qa, qb, self.method, throw=False)
         out = {
             "v0": geo.v0,

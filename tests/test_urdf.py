@@ -1,5 +1,5 @@
-"""Robots from URDF against Pinocchio (CRBA, generalized gravity, RNEA), the paper's leg
-written as URDF, malformed files, and gradients with respect to a link's mass."""
+"""Robots from URDF against Pinocchio (CRBA, generalized gravity, RNEA, ABA), the paper's
+leg written as URDF, malformed files, and gradients with respect to a link's mass."""
 
 import os
 import re
@@ -20,12 +20,14 @@ ROBOTS = gaitgeo.models.example_robots_dir()
 @jax.jit
 def _dynamics(model, q, qd, qdd):
     def one(q, qd, qdd):
-        return (
-            model.mass_matrix(q),
-            model.gravity_torques(q),
-            model.inverse_dynamics(q, qd, qdd),
-            model.potential_energy(q),
-        )
+        return {
+            "M": model.mass_matrix(q),
+            "G": model.gravity_torques(q),
+            "tau": model.inverse_dynamics(q, qd, qdd),
+            "aba": model.forward_dynamics(q, qd, qdd),  # qdd read as a torque
+            "dV": jax.grad(model.potential_energy)(q),
+            "V": model.potential_energy(q),
+        }
 
     return jax.vmap(one)(q, qd, qdd)
 
@@ -56,14 +58,16 @@ def _pinocchio_reference(xml_or_path, joints, q, qd, qdd, g=9.80665):
         M = np.triu(M) + np.triu(M, 1).T
         G = pin.computeGeneralizedGravity(red, data, qp)
         tau = pin.rnea(red, data, qp, vp, ap)
-        out.append((M[np.ix_(iv, iv)], G[iv], tau[iv]))
+        acc = pin.aba(red, data, qp, vp, ap)  # ap read as a torque
+        out.append((M[np.ix_(iv, iv)], G[iv], tau[iv], acc[iv]))
     return [np.stack(x) for x in zip(*out)]
 
 
 def _random_states(model, k=6, seed=0):
     rng = np.random.default_rng(seed)
-    lo = np.maximum(np.asarray(model.lower), -2.5)
-    hi = np.minimum(np.asarray(model.upper), 2.5)
+    lower, upper = model.position_limits
+    lo = np.maximum(np.asarray(lower), -2.5)
+    hi = np.minimum(np.asarray(upper), 2.5)
     q = rng.uniform(lo, hi, size=(k, model.n_joints))
     return q, rng.normal(size=q.shape), rng.normal(size=q.shape)
 
@@ -76,11 +80,17 @@ def test_shipped_robots_match_pinocchio(preset):
     model = gaitgeo.models.robot_preset(preset)
     path, joints, _ = gaitgeo.models.ROBOT_PRESETS[preset]
     q, qd, qdd = _random_states(model)
-    M, G, tau, _ = _dynamics(model, jnp.asarray(q), jnp.asarray(qd), jnp.asarray(qdd))
-    M_ref, G_ref, tau_ref = _pinocchio_reference(os.path.join(ROBOTS, path), joints, q, qd, qdd)
+    out = _dynamics(model, jnp.asarray(q), jnp.asarray(qd), jnp.asarray(qdd))
+    M, G, tau, acc = out["M"], out["G"], out["tau"], out["aba"]
+    np.testing.assert_allclose(out["dV"], G, atol=1e-10, rtol=0)  # G by Newton–Euler is ∂V/∂q
+    refs = _pinocchio_reference(os.path.join(ROBOTS, path), joints, q, qd, qdd)
+    M_ref, G_ref, tau_ref, acc_ref = refs
     np.testing.assert_allclose(M, M_ref, atol=1e-10, rtol=0)
     np.testing.assert_allclose(G, G_ref, atol=1e-10, rtol=0)
     np.testing.assert_allclose(tau, tau_ref, atol=1e-10, rtol=0)
+    # The articulated-body algorithm: accelerations of a few rad/s² to ~1e4 for the
+    # light distal links of a quadruped; relative to their scale.
+    np.testing.assert_allclose(acc, acc_ref, atol=1e-10 * (1 + np.abs(acc_ref).max()), rtol=0)
     assert np.all(np.linalg.eigvalsh(np.asarray(M)) > 0)
 
 
@@ -122,7 +132,8 @@ def test_unusual_axes_origins_and_joint_kinds_match_pinocchio():
     model = from_urdf(_UNUSUAL, joints, lock={"j4": 0.3})
     assert model.kinds == ("revolute", "prismatic", "revolute")
     q, qd, qdd = _random_states(model, seed=1)
-    M, G, tau, _ = _dynamics(model, jnp.asarray(q), jnp.asarray(qd), jnp.asarray(qdd))
+    out = _dynamics(model, jnp.asarray(q), jnp.asarray(qd), jnp.asarray(qdd))
+    M, G, tau, acc = out["M"], out["G"], out["tau"], out["aba"]
     # Pinocchio's own reduction with j4 at 0.3 rad, for the reference.
     full = pin.buildModelFromXML(_UNUSUAL)
     q_ref = pin.neutral(full)
@@ -137,6 +148,8 @@ def test_unusual_axes_origins_and_joint_kinds_match_pinocchio():
         np.testing.assert_allclose(M[k], Mr, atol=1e-10, rtol=0)
         np.testing.assert_allclose(G[k], pin.computeGeneralizedGravity(red, data, qp), atol=1e-10)
         np.testing.assert_allclose(tau[k], pin.rnea(red, data, qp, qd[k], qdd[k]), atol=1e-10)
+        acc_ref = pin.aba(red, data, qp, qd[k], qdd[k])
+        np.testing.assert_allclose(acc[k], acc_ref, atol=1e-10 * (1 + np.abs(acc_ref).max()))
 
 
 def _paper_leg_urdf():
@@ -167,7 +180,8 @@ def test_the_papers_leg_as_urdf_is_swing_leg():
     model = from_urdf(_paper_leg_urdf(), ["hip", "knee", "ankle"])
     leg = gaitgeo.models.swing_leg()
     q, qd, qdd = _random_states(model, seed=2)
-    M, G, tau, V = _dynamics(model, jnp.asarray(q), jnp.asarray(qd), jnp.asarray(qdd))
+    out = _dynamics(model, jnp.asarray(q), jnp.asarray(qd), jnp.asarray(qdd))
+    M, G, tau, V = out["M"], out["G"], out["tau"], out["V"]
     for k in range(q.shape[0]):
         qk = jnp.asarray(q[k])
         np.testing.assert_allclose(M[k], leg.mass_matrix(qk), atol=1e-13)
@@ -237,20 +251,24 @@ def test_gradient_with_respect_to_a_link_mass_matches_finite_differences():
 
 
 def _autodiff_metric(model):
-    """The same metric without the tree's Newton–Euler `C(q, v)v`: autodiff of `M`."""
+    """The same metric without the tree's own dynamics: autodiff of `M`."""
     return gaitgeo.Metric(gaitgeo.models.urdf._urdf_metric, model)
 
 
-@pytest.mark.parametrize("which", ["unusual", "g1-legs"])
-def test_newton_euler_coriolis_matches_autodiff_of_the_mass_matrix(which):
-    # Two derivations of the geodesic acceleration: Newton–Euler (Kane) in the model
-    # against autodiff of M (Euler–Lagrange), and their tangents, which shooting's
-    # Newton iteration uses.
-    if which == "unusual":
-        model = from_urdf(_UNUSUAL, ["j1", "j2", "j3"], lock={"j4": 0.3})
+@pytest.mark.parametrize("which", ["unusual with motors", "g1-legs"])
+def test_articulated_body_geodesic_matches_autodiff_of_the_mass_matrix(which):
+    # Two derivations of the geodesic acceleration: the tree's articulated-body
+    # algorithm against autodiff of M (Euler–Lagrange), and their tangents, which
+    # shooting's Newton iteration uses. With motors, the rotors' armature enters the
+    # articulated-body algorithm's pivots and the autodiff metric's diagonal.
+    if which == "unusual with motors":
+        model = gaitgeo.models.with_motors(
+            from_urdf(_UNUSUAL, ["j1", "j2", "j3"], lock={"j4": 0.3}),
+            gaitgeo.models.MotorModel(gear_ratio=jnp.array([50.0, 20.0, 80.0])),
+        )
     else:
         model = gaitgeo.models.robot_preset(which)
-    assert model.metric.coriolis is not None
+    assert model.metric.acceleration is not None
     q, v, t = (jnp.asarray(x) for x in _random_states(model, seed=3))
 
     def both(metric):

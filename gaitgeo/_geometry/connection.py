@@ -57,9 +57,12 @@ def geodesic_acceleration(metric: Metric, q: Config, v: Velocity) -> Velocity:
 
     `d²q/ds²`, shape `(n,)`. NaN where `M(q)` is not positive definite.
 
-    A metric with a model-supplied `coriolis` (a URDF tree's Newton–Euler terms) is
-    solved as `M q̈ = −C(q, v) v` instead.
+    A metric with a model-supplied `acceleration` (a URDF tree's articulated-body
+    algorithm) returns it; one with a model-supplied `coriolis` (Newton–Euler terms)
+    is solved as `M q̈ = −C(q, v) v`.
     """
+    if metric.acceleration is not None:
+        return metric.acceleration(q, v, metric.params, None)
     if metric.coriolis is not None:
         return -spd_solve(metric(q), metric.coriolis(q, v, metric.params))
     m, dm_v = jax.jvp(metric, (q,), (v,))

@@ -40,10 +40,17 @@ class Metric(eqx.Module):
         a constraint of the robot, not a degeneracy of the metric).
     - `coriolis`: optional `coriolis(q, v, params) -> C(q, v) v`, the Coriolis and
         centrifugal torques, supplied by a model that has a cheaper way to form them
-        than autodiff of `M` (a URDF tree's Newton–Euler recursion). When given,
-        [`gaitgeo.geodesic_acceleration`][] solves `M q̈ = −C(q, v) v` with it, and the
+        than autodiff of `M` (a URDF tree's Newton–Euler recursion). When given (and
+        no `acceleration`), [`gaitgeo.geodesic_acceleration`][] solves
+        `M q̈ = −C(q, v) v` with it, and the
         model is responsible for its agreement with `M` (the tests check it). Like
         `fn`, a static module-level function.
+    - `acceleration`: optional `acceleration(q, v, params, armature) -> q̈`, the
+        geodesic acceleration `−(M + diag(armature))⁻¹ C(q, v) v` computed by the
+        model's own forward dynamics without forming `M` (a URDF tree's
+        articulated-body algorithm); `armature` is `None` or an `(n,)` array that a
+        wrapper adds to the diagonal of `M` (rotors behind gearboxes). When given,
+        [`gaitgeo.geodesic_acceleration`][] returns it. A static module-level function.
 
     !!! example
 
@@ -67,6 +74,13 @@ class Metric(eqx.Module):
     coriolis: Callable[[Config, Velocity, Any], Velocity] | None = eqx.field(
         static=True, default=None
     )
+    acceleration: Callable[[Config, Velocity, Any, Any], Velocity] | None = eqx.field(
+        static=True, default=None
+    )
+
+    def with_params(self, params: Params) -> "Metric":
+        """The same metric with other parameters (a row of a parameter sweep)."""
+        return Metric(self.fn, params, self.domain, self.limits, self.coriolis, self.acceleration)
 
     def __call__(self, q: Config) -> Matrix:
         """`M(q)`, the `(n, n)` metric matrix at configuration `q`."""

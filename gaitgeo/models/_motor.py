@@ -78,6 +78,12 @@ def _armature_coriolis(q, v, params):
     return inner.coriolis(q, v, inner.params)
 
 
+def _armature_acceleration(q, v, params, armature):
+    inner, own = params
+    total = own if armature is None else own + armature
+    return inner.acceleration(q, v, inner.params, total.astype(q.dtype))
+
+
 class ActuatedModel(AbstractRobotModel):
     """A robot model with a motor behind every joint (see [`with_motors`][]).
 
@@ -121,6 +127,7 @@ class ActuatedModel(AbstractRobotModel):
             domain=None if inner.domain is None else _armature_domain,
             limits=inner.limits,
             coriolis=None if inner.coriolis is None else _armature_coriolis,
+            acceleration=None if inner.acceleration is None else _armature_acceleration,
         )
 
     def mass_matrix(self, q: Config) -> Array:

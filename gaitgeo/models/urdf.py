@@ -1,5 +1,5 @@
 """Robots from URDF: a JAX kinematic tree with the kinetic-energy metric, gravity and
-inverse dynamics, parsed by Pinocchio.
+inverse and forward dynamics, parsed by Pinocchio.
 
 Parsing, merging of fixed joints and locking of unselected joints are Pinocchio's
 (`buildModelFromUrdf`/`buildModelFromXML`, `buildReducedModel`): a maintained parser
@@ -8,11 +8,11 @@ URDF parser of its own. Before Pinocchio sees the file, the XML is checked here 
 what Pinocchio would accept silently or report vaguely (a joint type that is not
 revolute, continuous, prismatic or fixed on the selected chain, a moving link without
 `<inertial>`, a link with two parents, a selected joint that is not in the file),
-with errors that name the element. The dynamics are then gaitgeo's own, in JAX:
-forward kinematics over the (static) tree, `M(q) = Σ_b m_b J_vᵀJ_v + J_ωᵀ (R I Rᵀ)
-J_ω` with the body Jacobians in closed form, `V(q) = −Σ_b m_b ⟨g, c_b(q)⟩`, and
-inverse dynamics by autodiff of the Lagrangian; the tests compare them with
-Pinocchio's CRBA, generalized gravity and RNEA.
+with errors that name the element. The dynamics are then gaitgeo's own, in JAX
+(`_tree.py`): the composite-rigid-body algorithm for `M(q)`, recursive Newton–Euler for
+`τ` and `G(q)`, and the articulated-body algorithm for `q̈`, unrolled over the static
+tree on per-component arrays; the tests compare them with Pinocchio's CRBA, RNEA,
+generalized gravity and ABA.
 """
 
 import math
@@ -28,6 +28,7 @@ import optimistix as optx
 
 from .._custom_types import Array, Config, Scalar, Velocity
 from .._geometry.metric import Metric
+from . import _tree
 from ._base import GRAVITY, AbstractRobotModel
 
 _MOVING = ("revolute", "continuous", "prismatic")
@@ -71,6 +72,10 @@ def _urdf_coriolis(q, v, model):
     return model.coriolis_torques(q, v)
 
 
+def _urdf_acceleration(q, v, model, armature):
+    return model.forward_dynamics(q, v, armature=armature, gravity=False)
+
+
 class URDFModel(AbstractRobotModel):
     """A fixed-base kinematic tree of revolute and prismatic joints (from [`from_urdf`][]).
 
@@ -79,8 +84,17 @@ class URDFModel(AbstractRobotModel):
     moves along or about its unit `axes[i]` (in its own frame). Body `i` (with every
     fixed or locked link below it merged in) has mass `masses[i]`, centre of mass
     `coms[i]` and rotational inertia about it `inertias[i]` (3 x 3), in joint `i`'s
-    frame. Every array is differentiable (design studies through a real robot).
-    Configurations are joint positions in rad or m, in `joint_names` order.
+    frame. The tree, the axes and the placement rotations are static (Python
+    constants, so that the dynamics are unrolled over the tree with their zeros folded
+    away; see `gaitgeo/models/_tree.py`); every array (masses, centres of mass,
+    inertias, placement translations, gravity) is differentiable, for design studies
+    through a real robot. Configurations are joint positions in rad or m, in
+    `joint_names` order.
+
+    The dynamics are Featherstone's recursions in the world frame: `M(q)` by the
+    composite-rigid-body algorithm, `τ` by recursive Newton–Euler and `q̈` by the
+    articulated-body algorithm ([`forward_dynamics`][]), which is also the geodesic
+    right-hand side.
 
     Every link of the file that the model carries (a foot, a sole frame) is a named
     frame: `frame_names[k]` is fixed on body `frame_parents[k]` (−1: the base) at
@@ -88,9 +102,7 @@ class URDFModel(AbstractRobotModel):
     [`inverse_kinematics`][] the joint values that put it at a given pose.
     """
 
-    placement_rotation: Array
     placement_translation: Array
-    axes: Array
     masses: Array
     coms: Array
     inertias: Array
@@ -101,6 +113,8 @@ class URDFModel(AbstractRobotModel):
     effort_limit: Array
     frame_rotation: Array
     frame_translation: Array
+    placement_rotation: tuple[tuple[tuple[float, ...], ...], ...] = eqx.field(static=True)
+    axes: tuple[tuple[float, ...], ...] = eqx.field(static=True)
     parents: tuple[int, ...] = eqx.field(static=True)
     kinds: tuple[str, ...] = eqx.field(static=True)
     joint_names: tuple[str, ...] = eqx.field(static=True)
@@ -115,110 +129,75 @@ class URDFModel(AbstractRobotModel):
     def gravity(self) -> Array:
         return jnp.linalg.norm(self.gravity_vector)
 
-    def _ancestors(self) -> np.ndarray:
-        n = self.n_joints
-        anc = np.zeros((n, n), bool)  # anc[b, j]: joint j moves body b
-        for b in range(n):
-            j = b
-            while j >= 0:
-                anc[b, j] = True
-                j = self.parents[j]
-        return anc
+    @property
+    def tree(self) -> _tree.Tree:
+        """The static tree: parents, joint kinds, axes and placement rotations."""
+        return _tree.Tree(
+            self.parents,
+            tuple(k == "revolute" for k in self.kinds),
+            self.axes,
+            self.placement_rotation,
+        )
 
-    def kinematics(self, q: Config):
-        """World (base-frame) rotation `R` (n, 3, 3) and origin `p` (n, 3) of every joint
-        frame after its motion, the joint origins before it `o`, the joint axes `a` in
-        the world, and the centres of mass `c` (n, 3)."""
-        rots, poss, origins, axes = [], [], [], []
+    @property
+    def bodies(self) -> _tree.Bodies:
+        """The traced inertial parameters and placement translations."""
+        return _tree.Bodies(self.placement_translation, self.masses, self.coms, self.inertias)
+
+    def kinematics(self, q: Config) -> tuple[Array, Array]:
+        """World (base-frame) rotation `(n, 3, 3)` and origin `(n, 3)` of every joint
+        frame after its motion."""
+        kin = _tree.kinematics(self.tree, self.bodies, q)
         dtype = q.dtype
-        for i in range(self.n_joints):  # static tree, topological order
-            p = self.parents[i]
-            r_par = jnp.eye(3, dtype=dtype) if p < 0 else rots[p]
-            p_par = jnp.zeros(3, dtype) if p < 0 else poss[p]
-            r0 = r_par @ self.placement_rotation[i]
-            o = p_par + r_par @ self.placement_translation[i]
-            a = r0 @ self.axes[i]
-            if self.kinds[i] == "revolute":
-                r, pos = r0 @ _rodrigues(self.axes[i], q[i]), o
-            else:
-                r, pos = r0, o + a * q[i]
-            rots.append(r)
-            poss.append(pos)
-            origins.append(o)
-            axes.append(a)
-        R, P = jnp.stack(rots), jnp.stack(poss)
-        c = P + jnp.einsum("bij,bj->bi", R, self.coms)
-        return R, P, jnp.stack(origins), jnp.stack(axes), c
+        rot = jnp.stack([_tree.as_array(r, dtype) for r in kin.rotations])
+        pos = jnp.stack([_tree.as_array(p, dtype) for p in kin.origins])
+        return rot, pos
 
     def com_positions(self, q: Config) -> Array:
         """Centre of mass of every body in the base frame (m), shape `(n, 3)`."""
-        return self.kinematics(q)[4]
-
-    def _jacobians(self, q: Config):
-        """World axes `a`, joint origins `o`, centres of mass `c`, the COM velocity and
-        angular velocity Jacobians `jv`, `jw` (body, joint, 3) in closed form (a
-        revolute joint `j` above body `b` contributes `a_j × (c_b − o_j)` and `a_j`, a
-        prismatic one `a_j` and 0), and the world inertias `R_b I_b R_bᵀ`."""
-        R, _, o, a, c = self.kinematics(q)
-        anc = jnp.asarray(self._ancestors(), q.dtype)
-        jv = anc[..., None] * self._point_columns(c, o, a, q.dtype)
-        jw = anc[..., None] * self._revolute(q.dtype)[None, :, None] * a[None]
-        world_inertia = jnp.einsum("bik,bkl,bjl->bij", R, self.inertias, R)
-        return o, a, c, jv, jw, world_inertia
-
-    def _revolute(self, dtype) -> Array:
-        return jnp.asarray([k == "revolute" for k in self.kinds], dtype)
-
-    def _point_columns(self, x, o, a, dtype) -> Array:
-        """`∂ẋ_b/∂q̇_j` for points `x[b]` if joint `j` moves them: `a_j × (x_b − o_j)` for
-        a revolute joint, `a_j` for a prismatic one (no ancestor mask applied)."""
-        rev = self._revolute(dtype)[None, :, None]
-        lever = x[:, None, :] - o[None, :, :]
-        turn = jnp.cross(jnp.broadcast_to(a[None], lever.shape), lever)
-        return rev * turn + (1 - rev) * a[None]
+        R, P = self.kinematics(q)
+        return P + jnp.einsum("bij,bj->bi", R, self.coms)
 
     def mass_matrix(self, q: Config) -> Array:
-        """`M(q) = Σ_b m_b J_v,bᵀ J_v,b + J_ω,bᵀ R_b I_b R_bᵀ J_ω,b`, with the body
-        Jacobians in closed form (see `_jacobians`)."""
-        _, _, _, jv, jw, world_inertia = self._jacobians(q)
-        lin = jnp.einsum("b,bki,bli->kl", self.masses, jv, jv)
-        rot = jnp.einsum("bki,bij,blj->kl", jw, world_inertia, jw)
-        m = lin + rot
-        return 0.5 * (m + m.T)
+        """`M(q)` by the composite-rigid-body algorithm."""
+        return _tree.mass_matrix(self.tree, self.bodies, q)
 
     def coriolis_torques(self, q: Config, qd: Velocity) -> Array:
-        """`C(q, q̇) q̇` by Newton–Euler, projected on the joints (Kane's method):
-        `Σ_b J_v,bᵀ m_b c̈_b + J_ω,bᵀ (I_b ω̇_b + ω_b × I_b ω_b)` with the body
-        accelerations at `q̈ = 0`. Every joint axis is fixed in its body, so
-        `ȧ_j = ω_j × a_j`; the origin `o_j` moves with the parent body. Vectorised
-        over bodies and joints (no loop), and checked against Pinocchio's RNEA."""
-        o, a, c, jv, jw, world_inertia = self._jacobians(q)
-        dtype = q.dtype
-        anc_np = self._ancestors()
-        anc = jnp.asarray(anc_np, dtype)
-        above = jnp.asarray(anc_np & ~np.eye(self.n_joints, dtype=bool), dtype)
-        rev = self._revolute(dtype)
-        omega = jnp.einsum("bjk,j->bk", jw, qd)  # body angular velocities
-        c_dot = jnp.einsum("bjk,j->bk", jv, qd)  # COM velocities
-        o_dot = jnp.einsum("jkx,k->jx", above[..., None] * self._point_columns(o, o, a, dtype), qd)
-        a_dot = jnp.cross(omega, a)
-        lever = c[:, None, :] - o[None, :, :]
-        shape = lever.shape
-        turn = jnp.cross(jnp.broadcast_to(a_dot[None], shape), lever) + jnp.cross(
-            jnp.broadcast_to(a[None], shape), c_dot[:, None, :] - o_dot[None]
-        )
-        column_rate = rev[None, :, None] * turn + (1 - rev)[None, :, None] * a_dot[None]
-        c_acc = jnp.einsum("bj,bjx->bx", anc * qd[None], column_rate)
-        omega_dot = jnp.einsum("bj,jx->bx", anc * (rev * qd)[None], a_dot)
-        spin = jnp.einsum("bij,bj->bi", world_inertia, omega)
-        moment = jnp.einsum("bij,bj->bi", world_inertia, omega_dot) + jnp.cross(omega, spin)
-        force = self.masses[:, None] * c_acc
-        return jnp.einsum("bjx,bx->j", jv, force) + jnp.einsum("bjx,bx->j", jw, moment)
+        """`C(q, q̇) q̇` by recursive Newton–Euler at `q̈ = 0`, without gravity."""
+        return _tree.inverse_dynamics(self.tree, self.bodies, q, qd, None, None)
+
+    def gravity_torques(self, q: Config) -> Array:
+        """`G(q)` by recursive Newton–Euler at rest."""
+        return _tree.inverse_dynamics(self.tree, self.bodies, q, None, None, self.gravity_vector)
+
+    def inverse_dynamics(
+        self, q: Config, qd: Velocity, qdd: Velocity, *, gravity: bool = True
+    ) -> Array:
+        """`τ = M(q)q̈ + C(q, q̇)q̇ + G(q)` by recursive Newton–Euler (without `G` for
+        `gravity=False`)."""
+        g = self.gravity_vector if gravity else None
+        return _tree.inverse_dynamics(self.tree, self.bodies, q, qd, qdd, g)
+
+    def forward_dynamics(
+        self,
+        q: Config,
+        qd: Velocity,
+        tau: Array | None = None,
+        *,
+        gravity: bool = True,
+        armature: Array | None = None,
+    ) -> Array:
+        """`q̈ = (M(q) + diag(armature))⁻¹ (τ − C(q, q̇)q̇ − G(q))` by the
+        articulated-body algorithm, without forming `M`. `tau=None` is zero torque;
+        with `gravity=False` and no torque it is the geodesic acceleration."""
+        g = self.gravity_vector if gravity else None
+        return _tree.forward_dynamics(self.tree, self.bodies, q, qd, tau, g, armature)
 
     @property
     def metric(self) -> Metric:
-        """The kinetic-energy metric `M(q)` with the URDF's position limits, and the
-        tree's own `C(q, q̇)q̇` for the geodesic acceleration. Its parameters are the
+        """The kinetic-energy metric `M(q)` with the URDF's position limits, the tree's
+        own `C(q, q̇)q̇` for the inverse dynamics, and its articulated-body algorithm for
+        the geodesic acceleration. Its parameters are the
         model without its limits (which may be ±inf, and which solvers screen for
         non-finite values as they do every parameter): the limits travel as the
         metric's `limits`."""
@@ -228,7 +207,11 @@ class URDFModel(AbstractRobotModel):
             replace=(None, None, None, None),
         )
         return Metric(
-            _urdf_metric, dynamics, limits=(self.lower, self.upper), coriolis=_urdf_coriolis
+            _urdf_metric,
+            dynamics,
+            limits=(self.lower, self.upper),
+            coriolis=_urdf_coriolis,
+            acceleration=_urdf_acceleration,
         )
 
     @property
@@ -259,7 +242,7 @@ class URDFModel(AbstractRobotModel):
         """World (base-frame) rotation `(3, 3)` and position `(3,)` (m) of a named link
         frame (a foot, a sole) at configuration `q`."""
         k = self._frame_index(frame)
-        R, P, *_ = self.kinematics(q)
+        R, P = self.kinematics(q)
         b = self.frame_parents[k]
         if b < 0:
             return self.frame_rotation[k], self.frame_translation[k]
@@ -607,9 +590,9 @@ def _from_pinocchio(model, order, names, gravity, where) -> URDFModel:
         return jnp.asarray(np.asarray(x, float), f)
 
     return URDFModel(
-        placement_rotation=arr(rot),
+        placement_rotation=tuple(_tree.constant_mat(r) for r in rot),
         placement_translation=arr(trans),
-        axes=arr(axes),
+        axes=tuple(tuple(float(x) for x in a) for a in axes),
         masses=arr(masses),
         coms=arr(coms),
         inertias=arr(inertias),
