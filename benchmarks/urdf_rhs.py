@@ -2,8 +2,9 @@
 throughput for the paper's 3-link leg, a 6-joint humanoid leg (Unitree G1, left) and a
 12-joint lower body (G1, both legs), beside Pinocchio's own per-state evaluation.
 
-- JAX: `gaitgeo.geodesic_acceleration(model.metric, q, v)` jitted and vmapped over 4096
-  random states, ns per state (best of 5).
+- JAX: `gaitgeo.geodesic_acceleration(model.metric, q, v)` (for a URDF model the tree's
+  articulated-body algorithm; beside it the tree's CRBA + Newton–Euler + `L D Lᵀ`, and
+  autodiff of `M`) jitted and vmapped over 4096 random states, ns per state (best of 5).
 - Pinocchio: what a user of Pinocchio alone would write, a loop over states of `aba(q,
   v, 0)` (gravity off: the geodesic acceleration), ns per state; and, beside it,
   `crba` + `rnea(q, v, 0)` + `numpy.linalg.solve`.
@@ -185,7 +186,12 @@ def main():
         q, v = states(model, args.states)
         row = {"jax_rhs_ns_per_state": jax_rhs(model.metric, jnp.asarray(q), jnp.asarray(v))}
         if preset is not None:
-            # The same metric without the tree's Newton–Euler C(q, v)v: autodiff of M.
+            # The metric's right-hand side is the tree's articulated-body algorithm;
+            # beside it, the same tree's CRBA + Newton–Euler C(q, v)v + L D Lᵀ solve,
+            # and autodiff of its M (Euler–Lagrange).
+            m = model.metric
+            crba = gaitgeo.Metric(m.fn, m.params, limits=m.limits, coriolis=m.coriolis)
+            row["jax_crba_rnea_rhs_ns_per_state"] = jax_rhs(crba, jnp.asarray(q), jnp.asarray(v))
             plain = gaitgeo.Metric(gaitgeo.models.urdf._urdf_metric, model)
             row["jax_autodiff_rhs_ns_per_state"] = jax_rhs(plain, jnp.asarray(q), jnp.asarray(v))
             crba, aba = pinocchio_rhs(preset, q, v)

@@ -255,12 +255,14 @@ def _autodiff_metric(model):
     return gaitgeo.Metric(gaitgeo.models.urdf._urdf_metric, model)
 
 
-@pytest.mark.parametrize("which", ["unusual with motors", "g1-legs"])
+@pytest.mark.parametrize("which", ["unusual with motors", "bolt-legs"])
 def test_articulated_body_geodesic_matches_autodiff_of_the_mass_matrix(which):
     # Two derivations of the geodesic acceleration: the tree's articulated-body
     # algorithm against autodiff of M (Euler–Lagrange), and their tangents, which
     # shooting's Newton iteration uses. With motors, the rotors' armature enters the
-    # articulated-body algorithm's pivots and the autodiff metric's diagonal.
+    # articulated-body algorithm's pivots and the autodiff metric's diagonal. Bolt's
+    # legs: a tree of two branches (the G1's 12 joints take 4 min to compile here;
+    # their values are checked against Pinocchio above).
     if which == "unusual with motors":
         model = gaitgeo.models.with_motors(
             from_urdf(_UNUSUAL, ["j1", "j2", "j3"], lock={"j4": 0.3}),
