@@ -7,9 +7,11 @@ articulated-body algorithm (`q̈`), all in the world (base) frame, after Feather
 three row tuples, every spatial vector two 3-vectors, and every symmetric 6 x 6
 (articulated) inertia its three 3 x 3 blocks. Under `jax.vmap` each scalar becomes one
 array over the batch, so every operation is elementwise across the batch, which XLA's
-CPU backend fuses into a few vectorised loops; the same algebra written with batched
+CPU backend fuses into vectorised loops; the same algebra written with batched
 `einsum`s of 3 x 3 and 6 x 6 blocks lowers to many tiny `dot` kernels, several times
-slower.
+slower. (With XLA:CPU's legacy fusion emitters, which `import gaitgeo` selects: the
+new ones make these recursions exponential in the tree's depth; see
+`gaitgeo/_xla_flags.py`.)
 
 **Unrolled at trace time.** The tree (parents, joint kinds), the joint axes and the
 joints' placement rotations are Python constants: the recursions are unrolled over the
@@ -85,10 +87,6 @@ def total(terms) -> Scalar:
 
 def vadd(a: Vec, b: Vec) -> Vec:
     return tuple(add(x, y) for x, y in zip(a, b))
-
-
-def vsub(a: Vec, b: Vec) -> Vec:
-    return tuple(sub(x, y) for x, y in zip(a, b))
 
 
 def vscale(a: Vec, s) -> Vec:
@@ -203,9 +201,6 @@ class Force(NamedTuple):
 
     def __add__(self, other):
         return Force(vadd(self.n, other.n), vadd(self.f, other.f))
-
-    def __sub__(self, other):
-        return Force(vsub(self.n, other.n), vsub(self.f, other.f))
 
     def scale(self, s) -> "Force":
         return Force(vscale(self.n, s), vscale(self.f, s))
@@ -357,14 +352,6 @@ def world_inertias(kin: Kinematics, bodies: Bodies) -> list[Inertia]:
         com = vadd(o, matvec(r, _vec(bodies.coms[i])))
         out.append(body_inertia(bodies.masses[i], com, congruence(r, _mat(bodies.inertias[i]))))
     return out
-
-
-def _children(parents: Sequence[int]) -> list[list[int]]:
-    kids = [[] for _ in parents]
-    for i, p in enumerate(parents):
-        if p >= 0:
-            kids[p].append(i)
-    return kids
 
 
 def _ancestors(parents: Sequence[int], i: int) -> list[int]:
