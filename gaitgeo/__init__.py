@@ -4,7 +4,7 @@ import importlib.metadata
 
 from . import (
     _resources,  # noqa: F401  (installs the memory-mapping guard)
-    _xla_flags,  # noqa: F401  (first: sets XLA flags before anything compiles)
+    _xla_flags,  # noqa: F401  (sets XLA flags; no import here compiles anything)
 )
 from . import design as design
 from . import gait as gait

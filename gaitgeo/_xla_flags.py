@@ -1,5 +1,6 @@
-"""XLA flags that gaitgeo sets when it is imported (this module is its first import),
-each for a measured reason.
+"""XLA flags that gaitgeo sets when it is imported (nothing that `import gaitgeo` runs
+compiles a program, so they are in place for the first compilation), each for a
+measured reason.
 
 **XLA:CPU's new fusion emitters are turned off** (`--xla_cpu_use_fusion_emitters=false`,
 jaxlib 0.10). With them, the run time of a deep elementwise DAG inside one loop fusion
