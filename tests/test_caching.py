@@ -97,6 +97,12 @@ def test_other_entry_points_trace_once():
         gaitgeo.inverse_dynamics(other, qa[i], g.v0, g.a[0])
         gaitgeo.GeodesicTrajectory(g, 0.6).sample(101)
     assert TRACES == before, {k: TRACES[k] - before.get(k, 0) for k in TRACES}
+    # Another kind of trajectory is sampled by its own program; the measures are shared.
+    uniform = gaitgeo.effort(leg, gaitgeo.GeodesicTrajectory(geo, 0.5), samples=101)
+    jerk = gaitgeo.effort(leg, gaitgeo.MinimumJerk(qa[0], qb[0], 0.5), samples=101)
+    assert TRACES["effort"] == before["effort"]
+    assert TRACES["sample"] == before["sample"] + 1  # the minimum jerk's (the other's is cached)
+    assert float(uniform.kinetic_energy_variation) < 1e-9 < float(jerk.kinetic_energy_variation)
 
 
 def test_solve_batch_matches_vmap_and_caches():

@@ -14,7 +14,7 @@ from helpers import (
 )
 
 import gaitgeo
-from gaitgeo._solver.energy import block_tridiagonal_solve
+from gaitgeo._solver.energy import _blocks, block_tridiagonal_solve
 
 LEG = gaitgeo.models.swing_leg()
 LIPM = gaitgeo.models.lipm2d()
@@ -70,6 +70,37 @@ def test_newton_converges_quadratically():
     for a, b in usable:
         assert b <= 10.0 * a**2, errors
     assert errors[-1] < 1e-12
+
+
+@pytest.mark.parametrize("rule", ["midpoint", "hermite"])
+def test_the_first_derivative_hessian_leaves_out_a_term_of_order_h_squared(rule):
+    """`hessian="first-derivatives"`: the same gradient, a Hessian whose relative gap to
+    the exact one falls as h² (4x per halving of the spacing), the same optimum."""
+    metric = gaitgeo.as_metric(LEG)
+    gaps = []
+    for nodes in (9, 17):
+        method = gaitgeo.EnergyMinimisation(nodes=nodes, discretisation=rule)
+        z, free = method._initial(QA, QB, nodes)
+        z = z + 0.1 * jnp.sin(jnp.linspace(0.0, np.pi, nodes))[:, None] * free  # curved
+        g1, d1, u1 = _blocks(metric, z, free, rule, "first-derivatives")
+        g0, d0, u0 = _blocks(metric, z, free, rule, "exact")
+        np.testing.assert_allclose(g1, g0, rtol=1e-12, atol=1e-12)
+        scale = max(float(jnp.max(jnp.abs(d0))), float(jnp.max(jnp.abs(u0))))
+        gaps.append(max(float(jnp.max(jnp.abs(d1 - d0))), float(jnp.max(jnp.abs(u1 - u0)))) / scale)
+    assert 0 < gaps[1] < gaps[0] < 1e-2, gaps
+    assert 3.0 < gaps[0] / gaps[1] < 5.5, gaps
+    exact = gaitgeo.EnergyMinimisation(nodes=17, discretisation=rule, error_estimate=False)
+    first = gaitgeo.EnergyMinimisation(
+        nodes=17, discretisation=rule, error_estimate=False, hessian="first-derivatives"
+    )
+    a = gaitgeo.solve_geodesic(LEG, QA, QB, exact)
+    b = gaitgeo.solve_geodesic(LEG, QA, QB, first)
+    np.testing.assert_allclose(b.q, a.q, atol=1e-9)
+    assert int(b.iterations) <= int(a.iterations) + 4, (int(a.iterations), int(b.iterations))
+    with pytest.raises(ValueError, match="hessian"):
+        gaitgeo.EnergyMinimisation(hessian="gauss-newton")
+    with pytest.raises(ValueError, match="structured Newton"):
+        gaitgeo.EnergyMinimisation(solver="georce", hessian="first-derivatives")
 
 
 def _reference(metric, qa, qb):

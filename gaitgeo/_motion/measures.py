@@ -139,15 +139,23 @@ def effort(
     Torques come from [`gaitgeo.inverse_dynamics`][] (autodiff of the Lagrangian);
     torque rates `τ̇` are exact, by one more JVP along `(q̇, q̈, q⃛)`. The joint
     limits of the model are checked: see `Effort.limit_violations()`.
+
+    A trajectory is sampled first, in its own small program, so that the measures,
+    the costly part (inverse dynamics and its rate), compile once per model and
+    number of samples, whatever the kind of trajectory: the five planners of
+    [`gaitgeo.paper.swing_leg_comparison`][] share one program.
     """
     if motor is None:
         motor = model.motor if isinstance(model, ActuatedModel) else MotorModel()
+    if isinstance(trajectory, AbstractTrajectory):
+        trajectory = trajectory.sample(samples)
     return compiled_effort(model, trajectory, samples, motor)
 
 
 @eqx.filter_jit
 def compiled_effort(model, trajectory, samples, motor) -> Effort:
-    """The compiled body of [`effort`][]: one trace per (model, trajectory type, shapes).
+    """The compiled body of [`effort`][]: one trace per (model, trajectory type, shapes);
+    [`effort`][] passes samples, so one per (model, shapes).
 
     The interface for callers that compile their own program around it (the design
     objectives): `motor` is given, not defaulted."""

@@ -43,24 +43,29 @@ _GAUSS_WEIGHTS = (5.0 / 18.0, 8.0 / 18.0, 5.0 / 18.0)
 # -- discretisations -------------------------------------------------------------------
 
 
-def _segment_speed2(metric: Metric, za: Array, zb: Array, h: float, rule: str):
-    """`(q'ᵀ M q')` at the rule's quadrature points of one segment, and their weights."""
+def _segment_points(za: Array, zb: Array, h: float, rule: str):
+    """The rule's quadrature points of one segment: configurations `q` and `u = dq/ds`
+    (each `(k, n)`, linear in the segment's end states) and their weights."""
     if rule == "hermite":
         n = za.shape[0] // 2
         qa, va, qb, vb = za[:n], za[n:], zb[:n], zb[n:]
-        out = []
+        qs, us = [], []
         for t in _GAUSS:
             h00, h10 = 2 * t**3 - 3 * t**2 + 1, t**3 - 2 * t**2 + t
             h01, h11 = -2 * t**3 + 3 * t**2, t**3 - t**2
             d00, d10 = 6 * t**2 - 6 * t, 3 * t**2 - 4 * t + 1
             d01, d11 = -6 * t**2 + 6 * t, 3 * t**2 - 2 * t
-            q = h00 * qa + h10 * h * va + h01 * qb + h11 * h * vb
-            dq = (d00 * qa + d01 * qb) / h + d10 * va + d11 * vb  # dq/ds
-            out.append(jnp.dot(dq, metric(q) @ dq))
-        return jnp.stack(out), _GAUSS_WEIGHTS
-    dq = (zb - za) / h
+            qs.append(h00 * qa + h10 * h * va + h01 * qb + h11 * h * vb)
+            us.append((d00 * qa + d01 * qb) / h + d10 * va + d11 * vb)
+        return jnp.stack(qs), jnp.stack(us), _GAUSS_WEIGHTS
     where = 0.5 * (za + zb) if rule == "midpoint" else za
-    return jnp.dot(dq, metric(where) @ dq)[None], (1.0,)
+    return where[None], ((zb - za) / h)[None], (1.0,)
+
+
+def _segment_speed2(metric: Metric, za: Array, zb: Array, h: float, rule: str):
+    """`(q'ᵀ M q')` at the rule's quadrature points of one segment, and their weights."""
+    q, u, weights = _segment_points(za, zb, h, rule)
+    return jax.vmap(lambda x, dx: jnp.dot(dx, metric(x) @ dx))(q, u), weights
 
 
 def _segment_energy(metric, za, zb, h, rule):
@@ -105,27 +110,59 @@ def discrete_length(metric: Metric, q: Array) -> Scalar:
 _SEGMENTS_AT_ONCE = 4
 
 
-def _blocks(metric, z, free, rule):
-    """Gradient `(N+1, m)` and Hessian blocks (diagonal `(N+1, m, m)`, super-diagonal
-    `(N, m, m)`) of the energy, with pinned entries (`free == 0`) turned into identity
-    rows: the Newton step leaves them where they are."""
-    h = 1.0 / (z.shape[0] - 1)
-    m = z.shape[1]
+HESSIANS = ("exact", "first-derivatives")
 
-    def seg(pair):
-        return _segment_energy(metric, pair[:m], pair[m:], h, rule)
 
-    def grad_twice(pair):
-        g = jax.grad(seg)(pair)
+def _segment_exact(metric, pair, h, rule):
+    """Gradient `(2m,)` and exact Hessian `(2m, 2m)` of one segment's energy, by one
+    forward-over-reverse pass (the gradient is its primal)."""
+    m = pair.shape[0] // 2
+
+    def grad_twice(p):
+        g = jax.grad(lambda x: _segment_energy(metric, x[:m], x[m:], h, rule))(p)
         return g, g
 
+    return jax.jacfwd(grad_twice, has_aux=True)(pair)[::-1]
+
+
+def _segment_first_derivatives(metric, pair, h, rule):
+    """Gradient (exact) and Hessian without the metric's second derivatives of one
+    segment's energy `h Σ_t w_t u_tᵀ M(q_t) u_t`, `q_t = B_t z` and `u_t = C_t z` linear
+    in the segment's end states `z`:
+
+        ∇e  = h Σ w (2 Cᵀ M u + Bᵀ Jᵀ u),
+        ∇²e ≈ h Σ w (2 Cᵀ M C + 2 Cᵀ J B + 2 Bᵀ Jᵀ C),
+
+    `J = ∂(M u)/∂q` at fixed `u` (one forward-mode Jacobian of the metric). The term
+    left out, `h Bᵀ ∂²(uᵀ M u)/∂q² B`, is `O(h)` against the leading `O(1/h)`."""
+    m = pair.shape[0] // 2
+    q, u, weights = _segment_points(pair[:m], pair[m:], h, rule)
+    B = jax.jacfwd(lambda p: _segment_points(p[:m], p[m:], h, rule)[0])(pair)  # (k, n, 2m)
+    C = jax.jacfwd(lambda p: _segment_points(p[:m], p[m:], h, rule)[1])(pair)
+    dM, M = jax.vmap(jax.jacfwd(lambda x: (metric(x), metric(x)), has_aux=True))(q)
+    J = jnp.einsum("tikj,tk->tij", dM, u)  # dM[t, i, k, j] = ∂_j M_ik at q_t
+    w = h * jnp.asarray(weights, pair.dtype)
+    Mu = jnp.einsum("tik,tk->ti", M, u)
+    grad = jnp.einsum("t,tia,ti->a", 2 * w, C, Mu) + jnp.einsum("t,tja,tij,ti->a", w, B, J, u)
+    CJB = jnp.einsum("tia,tij,tjb->ab", C, J * w[:, None, None], B)
+    hess = 2 * jnp.einsum("tia,tij,tjb->ab", C, M * w[:, None, None], C) + 2 * (CJB + CJB.T)
+    return grad, hess
+
+
+def _blocks(metric, z, free, rule, hessian="exact"):
+    """Gradient `(N+1, m)` and Hessian blocks (diagonal `(N+1, m, m)`, super-diagonal
+    `(N, m, m)`) of the energy, with pinned entries (`free == 0`) turned into identity
+    rows: the Newton step leaves them where they are. `hessian` is one of `HESSIANS`
+    (the gradient is exact either way)."""
+    h = 1.0 / (z.shape[0] - 1)
+    m = z.shape[1]
+    segment = _segment_exact if hessian == "exact" else _segment_first_derivatives
     pairs = jnp.concatenate([z[:-1], z[1:]], axis=1)
-    # One forward-over-reverse pass gives the Hessian and, as its primal, the gradient.
     # Segments go `_SEGMENTS_AT_ONCE` at a time: all at once, the second derivatives of
     # a URDF tree's mass matrix held ~3 MiB of buffers per problem at 17 nodes (6
     # joints), 12 GB for a batch of 4096.
-    h_seg, g_seg = jax.lax.map(  # (N, 2m, 2m), (N, 2m)
-        jax.jacfwd(grad_twice, has_aux=True), pairs, batch_size=min(_SEGMENTS_AT_ONCE, len(pairs))
+    g_seg, h_seg = jax.lax.map(  # (N, 2m), (N, 2m, 2m)
+        lambda p: segment(metric, p, h, rule), pairs, batch_size=min(_SEGMENTS_AT_ONCE, len(pairs))
     )
     zero = jnp.zeros((1, m), z.dtype)
     grad = jnp.concatenate([g_seg[:, :m], zero]) + jnp.concatenate([zero, g_seg[:, m:]])
@@ -203,7 +240,7 @@ def _newton(method, metric, z0, free, active):
 
     def body(carry):
         z, e, lam, it, _ = carry
-        grad, diag, upper = _blocks(metric, z, free, rule)
+        grad, diag, upper = _blocks(metric, z, free, rule, method.hessian)
         scale = jnp.maximum(jnp.max(jnp.abs(jnp.diagonal(diag, axis1=1, axis2=2))), 1e-30)
         damped = diag + (lam * scale) * jax.vmap(jnp.diag)(free)
         step, ok = block_tridiagonal_solve(damped, upper, -grad)
@@ -375,6 +412,14 @@ class EnergyMinimisation(AbstractGeodesicSolver):
     - `error_estimate`: whether to compute the Richardson estimate.
     - `accuracy`: the largest `error_estimate` (joint units: rad, m) that counts as
         success. Default `1e-4` (float64) / `1e-3` (float32).
+    - `hessian`: for the structured Newton solver, `"exact"` (default: quadratic
+        convergence) or `"first-derivatives"`: the Hessian without the metric's second
+        derivatives, whose term is `O(h²)` relative to the rest (`h` the node spacing),
+        so convergence is linear at a rate of that order. It needs one forward-mode
+        Jacobian of the metric instead of forward-over-reverse, which matters for a
+        URDF tree's mass matrix: the default method's warm start on a 6-joint leg
+        compiles several times faster. The gradient, the stopping test and the
+        implicit-function-theorem derivatives stay exact.
 
     `v_guess` is not used: the initial path is always the straight line.
     """
@@ -386,8 +431,18 @@ class EnergyMinimisation(AbstractGeodesicSolver):
     max_steps: int | None = None
     error_estimate: bool = True
     accuracy: float | None = None
+    hessian: str = "exact"
 
     def __check_init__(self):
+        if self.hessian not in HESSIANS:
+            raise ValueError(
+                f"EnergyMinimisation(hessian=...) must be one of {HESSIANS}, got {self.hessian!r}."
+            )
+        if self.hessian != "exact" and self.solver is not None:
+            raise ValueError(
+                "EnergyMinimisation(hessian=...) applies to the structured Newton solver "
+                f"(solver=None); got solver={self.solver!r}."
+            )
         if self.nodes < 3:
             raise ValueError(
                 f"EnergyMinimisation(nodes=...) needs at least 3 nodes, got {self.nodes}."

@@ -40,7 +40,10 @@ class WarmStartShooting(AbstractGeodesicSolver):
     **Arguments:**
 
     - `warm`: the warm-start method; default `EnergyMinimisation(nodes=17)` (structured
-        Newton, midpoint rule) with loose tolerances and no error estimate.
+        Newton, midpoint rule) with a loose tolerance, no error estimate and the Hessian
+        from the metric's first derivatives (`hessian="first-derivatives"`: a warm start
+        needs no quadratic convergence, and it compiles several times faster on a URDF
+        tree).
     - `shooting`: the main method, a fixed-step [`gaitgeo.Shooting`][]; default
         `Shooting()`.
     - `rescue`: the finer method, or `None` for none; default the same shooting with
@@ -77,7 +80,9 @@ class WarmStartShooting(AbstractGeodesicSolver):
     ) -> Geodesic:
 
         warm = (
-            EnergyMinimisation(nodes=17, tol=1e-6, error_estimate=False)
+            EnergyMinimisation(
+                nodes=17, tol=1e-6, error_estimate=False, hessian="first-derivatives"
+            )
             if self.warm is None
             else self.warm
         )
