@@ -2,10 +2,22 @@ import os
 import shutil
 import tempfile
 
-import jax
-import pytest
+# The tests compile at LLVM's lowest optimisation level: they check behaviour, and
+# compilation is most of their time (four test files took 138 s instead of 221 s on
+# two workers). XLA's fast math is off at every level, so results differ from the
+# default level's by rounding only (another order of operations: 4e-13 relative on a
+# swing leg's torques, 1e-15 on its geodesic); the benchmarks, the demo and users
+# compile at the default. Set before anything compiles, inherited by the pytest-xdist
+# workers, the notebook kernel and the command-line subprocesses; a contributor's own
+# setting in XLA_FLAGS is kept.
+_OPT_LEVEL = "--xla_backend_optimization_level"
+if _OPT_LEVEL not in os.environ.get("XLA_FLAGS", ""):
+    os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} {_OPT_LEVEL}=0".strip()
 
-from gaitgeo._resources import GUARD, mapping_count
+import jax  # noqa: E402
+import pytest  # noqa: E402
+
+from gaitgeo._resources import GUARD, mapping_count  # noqa: E402
 
 # The command line (called in-process by the CLI tests) turns on JAX's persistent
 # compilation cache under the user's cache folder; the tests leave that off, so that
