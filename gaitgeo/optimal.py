@@ -263,8 +263,12 @@ class _Problem(eqx.Module):
         x = self.states(self.positions(y))
 
         def local(xk, wk):
-            f = lambda z: self.node_cost(z, wk)
-            return f(xk), jax.grad(f)(xk), jax.hessian(f)(xk)
+            def grad_twice(z):  # the value and gradient ride along as the primal
+                value, grad = jax.value_and_grad(self.node_cost)(z, wk)
+                return grad, (value, grad)
+
+            hess, (value, grad) = jax.jacfwd(grad_twice, has_aux=True)(xk)
+            return value, grad, hess
 
         f, g, h = jax.vmap(local)(x, tr["w"])  # (N,), (N, 3, n), (N, 3, n, 3, n)
         grad = jnp.einsum("pkj,kpa->ja", L, g)
