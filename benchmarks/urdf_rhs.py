@@ -13,7 +13,7 @@ throughput for the paper's 3-link leg, a 6-joint humanoid leg (Unitree G1, left)
   BVP/s (second call), with the count of each result code; `--default-method` adds
   the default method on the same rows, in `solve_batch`'s two passes (shooting on every
   row, then the whole method on the failed rows) and in one pass (the whole method on
-  every row), for the ratio of each to shooting's throughput.
+  every row, with `--one-pass`), for the ratio of each to shooting's throughput.
 
 Results: `benchmarks/results/urdf_rhs.json`.
 """
@@ -169,6 +169,11 @@ def main():
         action="store_true",
         help="also time the default method (energy warm start + shooting) at the same batch",
     )
+    ap.add_argument(
+        "--one-pass",
+        action="store_true",
+        help="with --default-method, also the default method in one pass (every row)",
+    )
     args = ap.parse_args()
     # Rows of earlier runs (of other --only selections) are kept; this run's replace theirs.
     out = json.loads(RESULTS.read_text()) if args.only and RESULTS.exists() else {}
@@ -205,6 +210,7 @@ def main():
                 row["default"]["bvp_per_s"] / row["shooting"]["bvp_per_s"]
             )
             print(name, "default", json.dumps(row["default"]), flush=True)
+        if args.default_method and args.one_pass:
             row["default_one_pass"] = shooting(model, args.batch, OnePassDefault())
             row["default_one_pass_over_shooting"] = (
                 row["default_one_pass"]["bvp_per_s"] / row["shooting"]["bvp_per_s"]

@@ -328,9 +328,18 @@ def _cli_env(**extra):
     return {**os.environ, "GAITGEO_CACHE_DIR": os.environ["GAITGEO_TEST_RUN_CACHE"], **extra}
 
 
+# `python -m gaitgeo`, with Ctrl-C (SIGINT) raising KeyboardInterrupt even where this
+# test run was started with SIGINT ignored (a background job of a non-interactive
+# shell: Python then leaves it ignored, and the sweep would run to its end).
+_INTERRUPTIBLE = (
+    "import signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler); "
+    "from gaitgeo.cli.main import main; sys.exit(main())"
+)
+
+
 def _run_cli(args, env=None, **kw):
     return subprocess.Popen(
-        [sys.executable, "-m", "gaitgeo", *args],
+        [sys.executable, "-c", _INTERRUPTIBLE, *args],
         env=_cli_env(**(env or {})),
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
@@ -346,15 +355,12 @@ def _wait_for_parts(parts_dir, count, proc, timeout=120):
             return
         if proc.poll() is not None:
             raise AssertionError(f"sweep ended before it could be killed: {proc.stderr.read()}")
-        time.sleep(0.005)
+        time.sleep(0.02)
     raise AssertionError("no parts appeared")
 
 
 def test_cli_killed_sweep_resumes_to_identical_output(tmp_path):
-    # 1,500 chunks of 2 rows: the sweep must still be running when the test, perhaps
-    # descheduled on a busy machine, gets to signal it (with 375 chunks of 8 it once
-    # finished first, on a clean-clone CI run beside the notebooks).
-    src, args, ref = reference_sweep(tmp_path, rows=3000, seed=5, chunk=2)
+    src, args, ref = reference_sweep(tmp_path, rows=3000, seed=5, chunk=8)
     out = tmp_path / "out.csv"
     parts = str(out) + ".parts"
     # 1. Ctrl-C: the sweep stops cleanly and says how to continue.
@@ -376,7 +382,7 @@ def test_cli_killed_sweep_resumes_to_identical_output(tmp_path):
     proc.wait(timeout=60)
     assert not out.exists()
     n_after_kill = _sweep.count_parts(parts)
-    assert n_after_kill < 1500  # 3000 rows / 2: the sweep really was interrupted
+    assert n_after_kill < 375  # 3000 rows / 8: the sweep really was interrupted
     # 4. Resume to the end: only the missing chunks are computed.
     proc = _run_cli(["sweep", str(src), "--out", str(out), "--resume", *args])
     stdout, err = proc.communicate(timeout=300)
