@@ -42,8 +42,8 @@ class WarmStartShooting(AbstractGeodesicSolver):
     - `warm`: the warm-start method; default `EnergyMinimisation(nodes=17)` (structured
         Newton, midpoint rule) with a loose tolerance, no error estimate and the Hessian
         from the metric's first derivatives (`hessian="first-derivatives"`: a warm start
-        needs no quadratic convergence, and it compiles several times faster on a URDF
-        tree).
+        needs no quadratic convergence, and it compiles faster on a URDF tree: the
+        default method's first solve on the Talos leg 63 s instead of 111 s).
     - `shooting`: the main method, a fixed-step [`gaitgeo.Shooting`][]; default
         `Shooting()`.
     - `rescue`: the finer method, or `None` for none; default the same shooting with
