@@ -137,9 +137,14 @@ def _segment_first_derivatives(metric, pair, h, rule):
     left out, `h Bᵀ ∂²(uᵀ M u)/∂q² B`, is `O(h)` against the leading `O(1/h)`."""
     m = pair.shape[0] // 2
     q, u, weights = _segment_points(pair[:m], pair[m:], h, rule)
-    B = jax.jacfwd(lambda p: _segment_points(p[:m], p[m:], h, rule)[0])(pair)  # (k, n, 2m)
-    C = jax.jacfwd(lambda p: _segment_points(p[:m], p[m:], h, rule)[1])(pair)
-    dM, M = jax.vmap(jax.jacfwd(lambda x: (metric(x), metric(x)), has_aux=True))(q)
+    # q and u are linear in the end states: B and C, each (k, n, 2m), are their Jacobians.
+    B, C = jax.jacfwd(lambda p: _segment_points(p[:m], p[m:], h, rule)[:2])(pair)
+
+    def metric_twice(x):  # M(x) as the output and, for its primal, as the aux
+        mx = metric(x)
+        return mx, mx
+
+    dM, M = jax.vmap(jax.jacfwd(metric_twice, has_aux=True))(q)
     J = jnp.einsum("tikj,tk->tij", dM, u)  # dM[t, i, k, j] = ∂_j M_ik at q_t
     w = h * jnp.asarray(weights, pair.dtype)
     Mu = jnp.einsum("tik,tk->ti", M, u)
