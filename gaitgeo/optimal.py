@@ -17,11 +17,12 @@ null-space basis, leaving an unconstrained problem in the free nodal values. Its
 conditions are `∇J = 0` in those coordinates.
 
 **Solver.** Newton's method on those KKT conditions (an `optimistix.AbstractRootFinder`,
-run by `optimistix.root_find`), globalised by a trust region, since the problem is not
-convex under gravity. The exact Hessian is assembled from per-point Hessians of the
-integrand with respect to `(q, q̇, q̈)` at each quadrature point (each `3n × 3n`), because
-the collocation couples points only linearly: this is much cheaper than differentiating
-the whole gradient. Optima are local: several starts (`guess=`) can reach different ones.
+run by `optimistix.root_find`), globalised by Levenberg–Marquardt damping (Cholesky,
+raised until positive definite), since the problem is not convex under gravity. The
+exact Hessian is assembled from per-point Hessians of the integrand with respect to
+`(q, q̇, q̈)` at each quadrature point (each `3n × 3n`), because the collocation couples
+points only linearly: this is much cheaper than differentiating the whole gradient.
+Optima are local: several starts (`guess=`) can reach different ones.
 Gradients of the result with respect to the model, the boundary states and the duration
 are implicit (`optimistix.ImplicitAdjoint`), so design studies can differentiate through
 the optimum.
@@ -286,62 +287,71 @@ def _reduced_gradient(y, problem: _Problem):
 
 
 class _NewtonState(eqx.Module):
-    """The accepted point's cost, gradient and Hessian. `evaluated` is false before the
-    first step, which only evaluates the first guess: the costly `value_grad_hess` is
-    then traced once per program (in `step`), not twice (`init` and `step`)."""
+    """The accepted point's cost, gradient and Hessian, and the damping. `evaluated` is
+    false before the first step, which only evaluates the first guess: the costly
+    `value_grad_hess` is then traced once per program (in `step`), not twice (`init`
+    and `step`)."""
 
     initial: Scalar
     value: Scalar
     grad: Array
     hess: Array
-    radius: Scalar
+    damping: Scalar
+    growth: Scalar
     converged: Array
     evaluated: Array
     step: Array
 
 
-def _trust_region_step(hess, grad, radius, bisections: int = 64):
-    """The exact trust-region step (Moré–Sorensen, by eigendecomposition): minimise
-    `gᵀδ + ½ δᵀHδ` over `‖δ‖ ≤ radius`, for any symmetric `H` (indefinite included).
-    Returns `(δ, interior)`, `interior` when the Newton step itself fits.
-
-    (One eigendecomposition per step: cheaper here than the several Cholesky
-    factorisations of the iterative Moré–Sorensen method, 0.08 against 0.17 ms at 16
-    nodes and 3.8 against 10 ms at 64. Either LAPACK call, inside this loop, hung
-    XLA's CPU runtime when the batch was split over two CPU devices: see
-    docs/DESIGN.md, "Known problems".)"""
-    lam, vec = jnp.linalg.eigh(hess)
-    gv = vec.T @ grad
-    tiny = jnp.finfo(grad.dtype).tiny
-
-    def length(mu):
-        return jnp.sqrt(jnp.sum((gv / (lam + mu)) ** 2))
-
-    lo = jnp.maximum(0.0, -lam[0]) * (1 + 1e-12) + tiny
-    newton_fits = (lam[0] > 0) & (length(0.0) <= radius)
-    hi = lo + jnp.sqrt(jnp.sum(gv**2)) / radius + jnp.abs(lam[0]) + 1.0
-
-    def bisect(_, bounds):
-        lo, hi = bounds
-        mid = 0.5 * (lo + hi)
-        long = length(mid) > radius
-        return jnp.where(long, mid, lo), jnp.where(long, hi, mid)
-
-    _, hi = jax.lax.fori_loop(0, bisections, bisect, (lo, hi))
-    mu = jnp.where(newton_fits, 0.0, hi)
-    return -(vec @ (gv / (lam + mu))), newton_fits
+def _cholesky_solve(matrix: Array, rhs: Array) -> tuple[Array, Array]:
+    """`matrix⁻¹ rhs` by Cholesky, and whether `matrix` is positive definite (a failed
+    factorisation is NaN)."""
+    chol = jnp.linalg.cholesky(matrix)
+    ok = jnp.all(jnp.isfinite(chol))
+    tmp = jax.scipy.linalg.solve_triangular(chol, rhs, lower=True)
+    return jax.scipy.linalg.solve_triangular(chol.T, tmp, lower=False), ok
 
 
-class _TrustRegionNewton(optx.AbstractRootFinder):
-    """Newton's method for `∇J(y) = 0` globalised by a trust region, for a nonconvex
-    `J` (minimum effort under gravity has negative curvature: the Hessian at the cubic
-    guess is indefinite). Each step solves the trust-region subproblem exactly, in
+def _damped_step(hess: Array, grad: Array, damping: Scalar, max_tries: int = 40):
+    """The Levenberg–Marquardt step `−(H + μI)⁻¹ g`, the damping `μ` raised fourfold
+    until `H + μI` is positive definite (Cholesky succeeds): at most `max_tries`
+    factorisations, enough for `μ` to grow by 4⁴⁰. Returns `(δ, μ used)`."""
+    eye = jnp.eye(grad.size, dtype=grad.dtype)
+
+    def attempt(mu):
+        step, ok = _cholesky_solve(hess + mu * eye, grad)
+        return -step, ok
+
+    def cond(carry):
+        _, _, ok, tries = carry
+        return ~ok & (tries < max_tries)
+
+    def body(carry):
+        mu, _, _, tries = carry
+        mu = 4 * mu
+        step, ok = attempt(mu)
+        return mu, step, ok, tries + 1
+
+    step, ok = attempt(damping)
+    mu, step, ok, _ = jax.lax.while_loop(cond, body, (damping, step, ok, 0))
+    return jnp.where(ok, step, jnp.nan), mu
+
+
+class _DampedNewton(optx.AbstractRootFinder):
+    """Newton's method for `∇J(y) = 0` with Levenberg–Marquardt damping, for a
+    nonconvex `J` (minimum effort under gravity has negative curvature: the Hessian at
+    the cubic guess is indefinite). Each step solves `(H + μI)δ = −g` by Cholesky, in
     coordinates scaled by the Hessian's diagonal (whose entries span ~9 decades at 32
-    nodes, from smooth to high-frequency modes), and is kept only if `J` falls. It stops
-    when the full Newton step from the current point fits the trust region and predicts
-    a decrease `−∇Jᵀδ − ½δᵀ∇²Jδ` below `rtol (|J| + 1e-6 |J0|) + atol`, `J0` the first
-    guess's cost. Needs `args` to be a `_Problem`, for the exact
-    structured Hessian."""
+    nodes, from smooth to high-frequency modes), raising `μ` until `H + μI` is positive
+    definite; the step is kept only if `J` falls, and `μ` follows the gain ratio
+    (Nielsen's rule). It stops when the Hessian at the current point is positive
+    definite and the Newton decrement `½ gᵀH⁻¹g` is below `rtol (|J| + 1e-6 |J0|) +
+    atol`, `J0` the first guess's cost. Needs `args` to be a `_Problem`, for the exact
+    structured Hessian.
+
+    (Cholesky factorisations, not one eigendecomposition per step as the exact
+    trust-region step it replaces: 0.10 against 0.92 ms at 32 nodes on the paper's
+    leg, the gap growing as n³ with the robot.)"""
 
     rtol: float
     atol: float
@@ -352,9 +362,16 @@ class _TrustRegionNewton(optx.AbstractRootFinder):
         m, dtype = y.size, y.dtype
         nan = jnp.asarray(jnp.nan, dtype)
         false = jnp.array(False)
-        one = jnp.asarray(1.0, dtype)
         return _NewtonState(
-            nan, nan, jnp.zeros_like(y), jnp.eye(m, dtype=dtype), one, false, false, jnp.array(0)
+            initial=nan,
+            value=nan,
+            grad=jnp.zeros_like(y),
+            hess=jnp.eye(m, dtype=dtype),
+            damping=jnp.asarray(1e-3, dtype),
+            growth=jnp.asarray(2.0, dtype),
+            converged=false,
+            evaluated=false,
+            step=jnp.array(0),
         )
 
     def step(self, fn, y, args, options, state, tags):
@@ -363,41 +380,42 @@ class _TrustRegionNewton(optx.AbstractRootFinder):
         d = jnp.sqrt(jnp.maximum(diag, 1e-12 * jnp.max(diag)))
         hs = state.hess / jnp.outer(d, d)
         gs = state.grad.reshape(m) / d
-        s, interior = _trust_region_step(hs, gs, state.radius)
+        first = ~state.evaluated
+        scale = jnp.abs(state.value) + 1e-6 * jnp.abs(state.initial)
+        # The convergence test, at the current point: the Newton decrement.
+        newton, positive = _cholesky_solve(hs, gs)
+        decrement = 0.5 * (gs @ newton)
+        converged = ~first & positive & (decrement <= self.rtol * scale + self.atol)
+        s, mu = _damped_step(hs, gs, state.damping)
         predicted = -(gs @ s + 0.5 * s @ (hs @ s))
         y_new = y + (s / d).reshape(y.shape)
         value, grad, hess = args.value_grad_hess(y_new)
-        first = ~state.evaluated
         initial = jnp.where(first, value, state.initial)
+        scale = jnp.where(first, jnp.abs(value) + 1e-6 * jnp.abs(initial), scale)
         actual = state.value - value
         # Relative to the cost, or to a millionth of the first guess's when the optimum
         # is zero (free end velocities without gravity: the geodesic).
-        scale = jnp.abs(state.value) + 1e-6 * jnp.abs(initial)
         rounding = 1e4 * jnp.finfo(value.dtype).eps * scale  # J's own evaluation noise
         finite = jnp.isfinite(value) & jnp.all(jnp.isfinite(s))
         rho = actual / jnp.where(predicted > 0, predicted, jnp.inf)
         tiny = predicted <= rounding
         accept = first | (finite & ((rho > 1e-4) | (tiny & (actual >= -rounding))))
-        radius = jnp.where(
-            finite & (rho > 0.75) & ~interior,
-            2 * state.radius,
-            jnp.where(finite & (rho > 0.25), state.radius, 0.25 * jnp.sqrt(s @ s)),
-        )
-        radius = jnp.where(tiny & accept, 2 * state.radius, radius)
-        radius = jnp.where(first, state.radius, radius)
-        # The Newton decrement test, at the current point: the full Newton step fits and
-        # predicts a gain below tolerance (the gain of the quadratic model is exact to
-        # rounding; the measured gain `actual` is noisier).
-        converged = ~first & finite & interior & (predicted <= self.rtol * scale + self.atol)
+        # Nielsen's rule: a good step relaxes the damping (at most threefold), a
+        # rejected one raises it ever faster.
+        relax = jnp.maximum(1 / 3, 1 - (2 * jnp.clip(rho, 0, 1) - 1) ** 3)
+        damping = jnp.where(accept, mu * relax, mu * state.growth)
+        growth = jnp.where(accept, 2.0, 2 * state.growth)
+        damping = jnp.where(first, state.damping, damping)
         new = _NewtonState(
-            initial,
-            jnp.where(accept, value, state.value),
-            jnp.where(accept, grad, state.grad),
-            jnp.where(accept, hess, state.hess),
-            jnp.clip(radius, 1e-14, 1e6),
-            converged,
-            jnp.array(True),
-            state.step + 1,
+            initial=initial,
+            value=jnp.where(accept, value, state.value),
+            grad=jnp.where(accept, grad, state.grad),
+            hess=jnp.where(accept, hess, state.hess),
+            damping=jnp.clip(damping, 1e-20, 1e20),
+            growth=jnp.minimum(growth, 2.0**20),
+            converged=converged,
+            evaluated=jnp.array(True),
+            step=state.step + 1,
         )
         return jnp.where(accept, y_new, y), new, None
 
@@ -442,7 +460,7 @@ class Optimum(eqx.Module):
     - `cost`: the minimised integral, by the collocation's quadrature.
     - `result`: a [`gaitgeo.RESULTS`][] code. `successful` means Newton converged
       (decrement test) and the motion stays within the model's limits.
-    - `iterations`: trust-region Newton steps taken (accepted or not).
+    - `iterations`: damped Newton steps taken (accepted or not).
     - `gradient_norm`: `‖∇J‖∞` in the free coordinates at the solution (the KKT
       residual of the reduced problem, in cost units per rad).
     - `trajectory`: the motion as a [`gaitgeo.AbstractTrajectory`][] for
@@ -598,7 +616,7 @@ def _minimum_effort(model, cost, qa, qb, va, vb, duration, nodes, points, q0, rt
     problem = _Problem(model, cost, qa, qb, va, vb, duration, tr)
     t_nodes = (tr["x"] + 1) * (duration / 2)
     y0 = tr["R"].T @ (q0 - problem.positions(jnp.zeros((tr["R"].shape[1], qa.shape[0]), dtype)))
-    solver = _TrustRegionNewton(rtol=rtol, atol=0.0)
+    solver = _DampedNewton(rtol=rtol, atol=0.0)
     # One more step than Newton steps: the first only evaluates the guess (_NewtonState).
     sol = optx.root_find(
         _reduced_gradient, solver, y0, problem, max_steps=max_steps + 1, throw=False

@@ -259,6 +259,21 @@ def passive_motion(
     return _passive_motion(model, qa, qb, duration, method, lo, hi, tol, max_steps)
 
 
+class _Bisection(eqx.Module):
+    """The energy search's loop state: the bracket `[a, b]` in `log(H − V*)`, the point
+    reported (its `energy`, `geo` and duration `t`), the durations at the range's ends
+    and the pass `k` (0 and 1 time the ends, then bisection)."""
+
+    a: Array
+    b: Array
+    energy: Array
+    geo: Geodesic
+    t: Array
+    t_lo: Array
+    t_hi: Array
+    k: Array
+
+
 @eqx.filter_jit
 def _passive_motion(model, qa, qb, duration, method, lo, hi, tol, max_steps):
 
@@ -276,29 +291,49 @@ def _passive_motion(model, qa, qb, duration, method, lo, hi, tol, max_steps):
         return energy, geo, t
 
     x_lo, x_hi = jnp.log(jnp.asarray(lo, duration.dtype)), jnp.log(jnp.asarray(hi, duration.dtype))
-    _, _, t_lo = at(x_lo)
-    _, _, t_hi = at(x_hi)
-    bracketed = (t_lo >= duration) & (t_hi <= duration)
+    # One loop, so that the program holds one copy of the geodesic solve (four copies,
+    # one per call site, took 11.5 s of compilation on the paper's leg): its first two
+    # passes time the ends of the range, the others bisect. The point reported is the
+    # low end until the first bisection, then the last midpoint.
+    at_shape = jax.eval_shape(at, x_lo)
+    blank = jax.tree.map(lambda a: jnp.zeros(a.shape, a.dtype), at_shape)
+
+    def bracketed(state):
+        return (state.t_lo >= duration) & (state.t_hi <= duration)
 
     def cond(state):
-        _, _, _, t_mid, k = state
-        return bracketed & (k < max_steps) & (jnp.abs(t_mid - duration) > tol * duration)
+        ends = state.k < 2
+        far = jnp.abs(state.t - duration) > tol * duration
+        return ends | (bracketed(state) & (state.k - 2 < max_steps) & far)
 
     def body(state):
-        a, b, _, _, k = state
-        mid = 0.5 * (a + b)
-        _, _, t_mid = at(mid)
-        slow = t_mid > duration  # too slow: more energy
-        a = jnp.where(slow, mid, a)
-        b = jnp.where(slow, b, mid)
-        return a, b, mid, t_mid, k + 1
+        k = state.k
+        x_new = jnp.where(k == 0, x_lo, jnp.where(k == 1, x_hi, 0.5 * (state.a + state.b)))
+        energy, geo, t = at(x_new)
+        bisecting = k >= 2
+        slow = t > duration  # too slow: more energy
 
-    init = (x_lo, x_hi, x_lo, jnp.asarray(jnp.inf, duration.dtype), 0)
-    _, _, x, _, iterations = jax.lax.while_loop(cond, body, init)
-    energy, geo, t = at(x)
+        def reported(old, new):  # the high end is timed, not reported
+            return jnp.where(k == 1, old, new)
+
+        return _Bisection(
+            a=jnp.where(bisecting & slow, x_new, state.a),
+            b=jnp.where(bisecting & ~slow, x_new, state.b),
+            energy=reported(state.energy, energy),
+            geo=jax.tree.map(reported, state.geo, geo),
+            t=reported(state.t, t),
+            t_lo=jnp.where(k == 0, t, state.t_lo),
+            t_hi=jnp.where(k == 1, t, state.t_hi),
+            k=k + 1,
+        )
+
+    inf = jnp.asarray(jnp.inf, duration.dtype)
+    init = _Bisection(x_lo, x_hi, *blank, inf, inf, jnp.array(0))
+    state = jax.lax.while_loop(cond, body, init)
+    energy, geo, t, iterations = state.energy, state.geo, state.t, state.k - 2
     result = passive_result(geo, model, energy, qa, qb)
+    result = RESULTS.where(bracketed(state), result, RESULTS.no_passive_motion)
     converged = jnp.abs(t - duration) <= tol * duration
-    result = RESULTS.where(bracketed, result, RESULTS.no_passive_motion)
     result = RESULTS.where(
         (result == RESULTS.successful) & ~converged, RESULTS.no_passive_motion, result
     )

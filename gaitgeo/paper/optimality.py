@@ -16,6 +16,7 @@ the true optimum, and exact when the global optimum was found.
 import csv
 from dataclasses import dataclass, field
 
+import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
@@ -105,10 +106,18 @@ def _measure(trajectory, e, m: str, samples: int) -> float:
     return float(integrate(e.t, jnp.sum(jnp.sqrt(power**2 + eps**2) - eps, axis=-1)))
 
 
-def _ends(trajectory):
-    _, va, _, _ = trajectory.derivatives(0.0)
-    _, vb, _, _ = trajectory.derivatives(trajectory.duration)
-    return va, vb
+def _ends(trajectory, samples: int):
+    """A trajectory's end velocities, from its samples (ends included): the program
+    that `effort` compiled for it, not an uncompiled evaluation."""
+    qd = trajectory.sample(samples).qd
+    return qd[0], qd[-1]
+
+
+@eqx.filter_jit
+def _energy_change(leg, qa, va, qb, vb):
+    """`ΔT + ΔV` between the end states: `|ΔT + ΔV|` bounds the work from below."""
+    kinetic = leg.kinetic_energy(qb, vb) - leg.kinetic_energy(qa, va)
+    return kinetic + leg.potential_energy(qb) - leg.potential_energy(qa)
 
 
 @dataclass
@@ -189,11 +198,9 @@ def _empty_study(durations, nodes) -> OptimalityStudy:
 
 def _record_bounds(study, i, problem, member, e, ends):
     """Planner `member`'s unsmoothed work at duration `i` and its hard lower bound."""
-    leg, qa, qb = problem.leg, problem.qa, problem.qb
     va, vb = ends
     # ∫Σ|τᵢq̇ᵢ|dt ≥ |∫τᵀq̇ dt| = |ΔT + ΔV|: a hard lower bound on work.
-    de = leg.kinetic_energy(qb, vb) - leg.kinetic_energy(qa, va)
-    de = de + leg.potential_energy(qb) - leg.potential_energy(qa)
+    de = _energy_change(problem.leg, problem.qa, va, problem.qb, vb)
     study.energy_bound[member][i] = abs(float(de))
     study.work[member][i] = float(e.work)  # unsmoothed
 
@@ -264,7 +271,7 @@ def optimality_study(
         for k in planners:
             groups.setdefault(_GROUP[k], []).append(k)
         for group, members in groups.items():
-            ends = _ends(planners[members[0]])
+            ends = _ends(planners[members[0]], samples)
             for k in members:
                 _record_bounds(study, i, problem, k, efforts[k], ends)
             for m, cost in costs.items():
