@@ -55,6 +55,7 @@ __all__ = [
     "CopperLoss",
     "MechanicalWork",
     "WeightedTorqueSquared",
+    "EffortIntegrand",
     "COSTS",
     "Optimum",
     "CollocationTrajectory",
@@ -75,19 +76,48 @@ class AbstractCost(eqx.Module):
 
     def compiled_form(self, n_joints: int, dtype) -> "AbstractCost":
         """The same integrand as the solver compiles it. Costs that are one function of
-        different data (`∫τᵀτ dt` and copper loss are both `∫ Σ wᵢ τᵢ² dt`) return one
-        class holding that data as arrays, so that they share one compiled program."""
+        different data (`∫τᵀτ dt`, copper loss and smoothed work are all an
+        [`EffortIntegrand`][]) return one class holding that data as arrays, so that
+        they share one compiled program. A cost of its own keeps its own program."""
         return self
 
 
+class EffortIntegrand(AbstractCost):
+    """`∫ Σ aᵢ τᵢ² + bᵢ (√((τᵢ q̇ᵢ)² + ε²) − ε) dt`: the one form that gaitgeo's costs
+    compile to ([`TorqueSquared`][], [`CopperLoss`][], [`WeightedTorqueSquared`][] and
+    [`MechanicalWork`][] are its weights `a`, `b` (shape `(n,)`) and smoothing `ε`), so
+    that every one of them runs the same compiled program."""
+
+    torque_weights: Array
+    work_weights: Array
+    smoothing: Array
+
+    def __call__(self, torque, velocity):
+        p = torque * velocity
+        eps = self.smoothing
+        work = jnp.sqrt(p**2 + eps**2) - eps
+        return jnp.sum(self.torque_weights * torque**2) + jnp.sum(self.work_weights * work)
+
+
+def _integrand(torque_weights, work_weights, smoothing, n_joints, dtype) -> EffortIntegrand:
+    def weights(w):
+        return jnp.broadcast_to(jnp.asarray(w, dtype), (n_joints,))
+
+    return EffortIntegrand(
+        weights(torque_weights), weights(work_weights), jnp.asarray(smoothing, dtype)
+    )
+
+
 class WeightedTorqueSquared(AbstractCost):
-    """`∫ Σ wᵢ τᵢ² dt` with per-joint weights `w` (shape `(n,)`): the compiled form of
-    [`TorqueSquared`][] (`w = 1`) and [`CopperLoss`][] (`w = R / (k_t N η)²`)."""
+    """`∫ Σ wᵢ τᵢ² dt` with per-joint weights `w` (shape `(n,)`)."""
 
     weights: Array
 
     def __call__(self, torque, velocity):
         return jnp.sum(self.weights * torque**2)
+
+    def compiled_form(self, n_joints, dtype):
+        return _integrand(self.weights, 0.0, 1.0, n_joints, dtype)
 
 
 class TorqueSquared(AbstractCost):
@@ -97,7 +127,7 @@ class TorqueSquared(AbstractCost):
         return jnp.sum(torque**2)
 
     def compiled_form(self, n_joints, dtype):
-        return WeightedTorqueSquared(jnp.ones(n_joints, dtype))
+        return _integrand(1.0, 0.0, 1.0, n_joints, dtype)
 
 
 class CopperLoss(AbstractCost):
@@ -112,7 +142,7 @@ class CopperLoss(AbstractCost):
     def compiled_form(self, n_joints, dtype):
         unit = self.motor.current(jnp.ones(n_joints, dtype))  # A per N m, per joint
         r = jnp.broadcast_to(jnp.asarray(self.motor.resistance, dtype), (n_joints,))
-        return WeightedTorqueSquared(jnp.asarray(r * unit**2, dtype))
+        return _integrand(r * unit**2, 0.0, 1.0, n_joints, dtype)
 
 
 class MechanicalWork(AbstractCost):
@@ -126,6 +156,9 @@ class MechanicalWork(AbstractCost):
         p = torque * velocity
         eps = jnp.asarray(self.smoothing, p.dtype)
         return jnp.sum(jnp.sqrt(p**2 + eps**2) - eps)
+
+    def compiled_form(self, n_joints, dtype):
+        return _integrand(0.0, 1.0, self.smoothing, n_joints, dtype)
 
 
 #: Cost names accepted by `minimum_effort(..., cost=...)`.
@@ -176,15 +209,18 @@ def lgl_nodes(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 @functools.lru_cache(maxsize=64)
 def _transcription(n: int, m: int, fix_a: bool, fix_b: bool):
-    """Constant matrices of the transcription (NumPy, float64).
+    """Constant matrices of the transcription (NumPy, float64), of the same shapes for
+    every end condition, so that one compiled program serves them all.
 
-    Nodal values `Q = E0 ⊗ qa + E1 ⊗ qb + Σ Ev ⊗ (v T/2) + R Y`, where `Y` are the free
-    coordinates and the columns of `R` are an orthonormal basis of the interior values
-    that leave the end positions and the fixed end velocities unchanged.
+    Nodal values `Q = E0 ⊗ qa + E1 ⊗ qb + Ev (va, vb)ᵀ T/2 + R Y`, where `Y` are the
+    free coordinates: the first columns of `R` are an orthonormal basis of the interior
+    values that leave the end positions and the fixed end velocities unchanged, and the
+    rest (one per fixed end velocity) are zero, with `free` zero there. `Ev`'s column
+    for a free end is zero.
     """
     x, w, D = lgl_nodes(n)
-    rows = [r for r, fixed in ((0, fix_a), (n - 1, fix_b)) if fixed]
-    A = D[rows][:, 1:-1]  # (m, n-2): velocity rows on the interior values
+    ends = [r for r, fixed in ((0, fix_a), (n - 1, fix_b)) if fixed]
+    A = D[ends][:, 1:-1]  # (fixed, n-2): velocity rows on the interior values
     if A.shape[0]:
         pinv = np.linalg.pinv(A)
         _, _, vt = np.linalg.svd(A)
@@ -195,12 +231,15 @@ def _transcription(n: int, m: int, fix_a: bool, fix_b: bool):
     E0 = np.zeros(n)
     E1 = np.zeros(n)
     E0[0], E1[-1] = 1.0, 1.0
-    E0[1:-1] = -pinv @ D[rows, 0] if rows else 0.0
-    E1[1:-1] = -pinv @ D[rows, -1] if rows else 0.0
-    Ev = np.zeros((n, len(rows)))
-    Ev[1:-1] = pinv
-    R = np.zeros((n, null.shape[1]))
-    R[1:-1] = null
+    E0[1:-1] = -pinv @ D[ends, 0] if ends else 0.0
+    E1[1:-1] = -pinv @ D[ends, -1] if ends else 0.0
+    Ev = np.zeros((n, 2))
+    columns = [c for c, fixed in ((0, fix_a), (1, fix_b)) if fixed]
+    Ev[1:-1, columns] = pinv
+    R = np.zeros((n, n - 2))
+    R[1:-1, : null.shape[1]] = null
+    free = np.zeros(n - 2)
+    free[: null.shape[1]] = 1.0
     Vinv = np.linalg.inv(np.polynomial.legendre.legvander(x, n - 1))  # values -> Legendre
     # Quadrature: Gauss–Legendre points z (m of them), where the polynomial and its first
     # two derivatives are evaluated from the nodal values: S0 q, S1 q, S2 q.
@@ -213,6 +252,7 @@ def _transcription(n: int, m: int, fix_a: bool, fix_b: bool):
         E1=E1,
         Ev=Ev,
         R=R,
+        free=free,
         Vinv=Vinv,
         D=D,
         S=np.stack([S0, S0 @ D, S0 @ D @ D]),
@@ -226,18 +266,21 @@ class _Problem(eqx.Module):
     cost: AbstractCost
     qa: Array
     qb: Array
-    va: Array | None
-    vb: Array | None
+    va: Array  # zero where that end is free (its column of `Ev` is zero)
+    vb: Array
     duration: Array
     tr: dict
 
     def positions(self, y: Array) -> Array:
         tr, T = self.tr, self.duration
         q = jnp.outer(tr["E0"], self.qa) + jnp.outer(tr["E1"], self.qb) + tr["R"] @ y
-        vs = [v for v in (self.va, self.vb) if v is not None]
-        if vs:
-            q = q + tr["Ev"] @ (jnp.stack(vs) * (T / 2))
-        return q
+        return q + tr["Ev"] @ (jnp.stack([self.va, self.vb]) * (T / 2))
+
+    def _pinned(self, y: Array) -> Array:
+        """`½ Σ y²` over the coordinates that are not free (zero columns of `R`): it
+        holds them at zero with unit curvature, so that the Hessian and the implicit
+        adjoint's Jacobian stay nonsingular."""
+        return 0.5 * jnp.sum((1 - self.tr["free"])[:, None] * y**2)
 
     def _scales(self):
         s = 2 / self.duration
@@ -254,7 +297,7 @@ class _Problem(eqx.Module):
 
     def objective(self, y: Array) -> Scalar:
         x = self.states(self.positions(y))
-        return jnp.sum(jax.vmap(self.node_cost)(x, self.tr["w"]))
+        return jnp.sum(jax.vmap(self.node_cost)(x, self.tr["w"])) + self._pinned(y)
 
     def value_grad_hess(self, y: Array):
         """`J`, `∇J` and the exact `∇²J` in the free coordinates, from per-node
@@ -272,11 +315,13 @@ class _Problem(eqx.Module):
             return value, grad, hess
 
         f, g, h = jax.vmap(local)(x, tr["w"])  # (N,), (N, 3, n), (N, 3, n, 3, n)
-        grad = jnp.einsum("pkj,kpa->ja", L, g)
+        pinned = jnp.broadcast_to((1 - tr["free"])[:, None], y.shape)
+        grad = jnp.einsum("pkj,kpa->ja", L, g) + pinned * y
         tmp = jnp.einsum("kparb,rkl->kpalb", h, L)
         hess = jnp.einsum("pkj,kpalb->jalb", L, tmp)
         m, n = y.shape
-        return jnp.sum(f), grad, hess.reshape(m * n, m * n)
+        hess = hess.reshape(m * n, m * n) + jnp.diag(pinned.reshape(m * n))
+        return jnp.sum(f) + self._pinned(y), grad, hess
 
 
 def _reduced_gradient(y, problem: _Problem):
@@ -602,17 +647,18 @@ def minimum_effort(
             raise TypeError(f"guess must be a gaitgeo trajectory, got {type(guess).__name__}.")
         q0 = jax.vmap(guess.position)(t_nodes.astype(jnp.result_type(guess.duration)))
         q0 = q0.astype(qa.dtype)
-    return _minimum_effort(
-        model, cost, qa, qb, va, vb, duration, nodes, points, q0, rtol, max_steps
-    )
+    # The end conditions enter as data: one compiled program for every one of them.
+    consts = _transcription(nodes, points, va is not None, vb is not None)
+    tr = {k: jnp.asarray(v, qa.dtype) for k, v in consts.items()}
+    va = jnp.zeros_like(qa) if va is None else va
+    vb = jnp.zeros_like(qa) if vb is None else vb
+    return _minimum_effort(model, cost, qa, qb, va, vb, duration, tr, q0, rtol, max_steps)
 
 
 @eqx.filter_jit
-def _minimum_effort(model, cost, qa, qb, va, vb, duration, nodes, points, q0, rtol, max_steps):
+def _minimum_effort(model, cost, qa, qb, va, vb, duration, tr, q0, rtol, max_steps):
     count_trace("minimum_effort")
     dtype = qa.dtype
-    consts = _transcription(nodes, points, va is not None, vb is not None)
-    tr = {k: jnp.asarray(v, dtype) for k, v in consts.items()}
     problem = _Problem(model, cost, qa, qb, va, vb, duration, tr)
     t_nodes = (tr["x"] + 1) * (duration / 2)
     y0 = tr["R"].T @ (q0 - problem.positions(jnp.zeros((tr["R"].shape[1], qa.shape[0]), dtype)))

@@ -172,11 +172,21 @@ def test_vmap_solves_each_problem_and_compiles_once(leg):
     optimal.minimum_effort(leg, qa[3], QB, 0.7, va=ZERO, vb=ZERO, nodes=NODES)
     optimal.minimum_effort(swing_leg("rod"), qa[1], QB, 0.9, va=ZERO, vb=ZERO, nodes=NODES)
     assert TRACES["minimum_effort"] == before  # new states, durations and parameters
-    # ∫τᵀτ dt and copper loss (any motor) are one weighted sum of squares: one program.
+    # ∫τᵀτ dt, copper loss (any motor) and smoothed work are one integrand, and the end
+    # conditions (fixed or free) are data: one program.
     for motor in (gaitgeo.MotorModel(), gaitgeo.MotorModel(resistance=0.5, gear_ratio=80.0)):
         cost = optimal.CopperLoss(motor)
         optimal.minimum_effort(leg, qa[0], QB, 0.6, va=ZERO, vb=ZERO, nodes=NODES, cost=cost)
+    work = optimal.minimum_effort(leg, qa[0], QB, 0.6, va=ZERO, vb=ZERO, nodes=NODES, cost="work")
+    rest = optimal.minimum_effort(leg, qa[0], QB, 0.6, va=ZERO, vb=ZERO, nodes=NODES)
+    # Freeing an end, started from the optimum with it fixed (feasible there), lowers
+    # the cost; the free end's velocity is the optimum's own, not the zero in its place.
+    half = optimal.minimum_effort(leg, qa[0], QB, 0.6, va=ZERO, nodes=NODES, guess=rest.trajectory)
+    free = optimal.minimum_effort(leg, qa[0], QB, 0.6, nodes=NODES, guess=half.trajectory)
     assert TRACES["minimum_effort"] == before
+    assert work.success and free.success and half.success
+    assert float(free.cost) < float(half.cost) < float(rest.cost)
+    assert np.max(np.abs(np.asarray(half.qd[0]))) < 1e-9 < np.max(np.abs(np.asarray(half.qd[-1])))
 
 
 class _LimitedLeg(gaitgeo.AbstractRobotModel):
