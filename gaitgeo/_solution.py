@@ -160,8 +160,7 @@ class Geodesic(eqx.Module):
                 "Geodesic.evaluate works on one geodesic; for a batch use "
                 "jax.vmap(lambda g: g.evaluate(s))(geodesics)."
             )
-        flat = s.reshape(-1)
-        out = jax.vmap(self._evaluate_one)(flat)
+        out = _evaluate(self, s.reshape(-1))
         return out.reshape(s.shape + (self.q.shape[-1],))
 
     def _evaluate_one(self, s: Scalar) -> Config:
@@ -179,3 +178,11 @@ class Geodesic(eqx.Module):
             + basis[4] * h * self.v[k + 1]
             + basis[5] * h**2 * self.a[k + 1]
         )
+
+
+@eqx.filter_jit
+def _evaluate(geodesic: Geodesic, s: Array) -> Array:
+    """[`Geodesic.evaluate`][gaitgeo.Geodesic.evaluate] at a flat array of `s`, compiled
+    (one small program per number of nodes and of points; uncompiled, a plot's 201
+    points took ~0.35 s op by op)."""
+    return jax.vmap(geodesic._evaluate_one)(s)
