@@ -8,6 +8,7 @@ import pytest
 from helpers import QA_LEG, finite_difference
 
 import gaitgeo
+from gaitgeo._geometry.lagrangian import lagrangian_inverse_dynamics
 from gaitgeo.models import PlanarChain, paper_swing_leg_metric, swing_foot_state, swing_leg
 
 pin = pytest.importorskip("pinocchio")
@@ -90,12 +91,15 @@ def test_inverse_dynamics_is_manipulator_equation():
         np.testing.assert_allclose(leg.inverse_dynamics(q, v, a), expected, atol=1e-12)
         cor = gaitgeo.coriolis_torques(leg, q, v)
         np.testing.assert_allclose(cor, m @ jnp.einsum("ijk,j,k->i", gamma, v, v), atol=1e-12)
-        # A bare metric has no potential energy: no gravity.
+        # A bare metric has no potential energy: no gravity. (The chain's closed form
+        # against the Lagrangian's autodiff, the base class's way, with and without.)
         np.testing.assert_allclose(
             gaitgeo.inverse_dynamics(leg.metric, q, v, a),
             leg.inverse_dynamics(q, v, a, gravity=False),
             atol=1e-12,
         )
+        lagrangian = lagrangian_inverse_dynamics(leg.metric, leg.potential_energy, q, v, a, True)
+        np.testing.assert_allclose(leg.inverse_dynamics(q, v, a), lagrangian, atol=1e-12)
 
 
 def test_inverse_dynamics_grad_wrt_parameters_and_vmap():

@@ -131,13 +131,19 @@ class PlanarChain(AbstractRobotModel):
             return jnp.einsum("i,iak,ial->kl", self.masses, jac, jac) + rot
         return _closed_form_mass_matrix(q, self._mass_matrix_coefficients(n))
 
-    def _mass_matrix_coefficients(self, n: int):
+    def _arm_weights(self, n: int) -> Array:
+        """`w[i, k, a]`: the weight of link direction `u_a` in the arm from joint `k` to
+        link `i`'s centre of mass (`l_a` for the links in between, `g_i` for link `i`),
+        so that `∂c_i/∂θ_k = Σ_a w[i, k, a] ∂u_a/∂φ_a`."""
         idx = np.arange(n)
         i, k, a = np.meshgrid(idx, idx, idx, indexing="ij")
-        # w[i, k, a]: weight of link direction u_a in the arm p_i − p_{k−1}.
-        w = jnp.where((k <= a) & (a < i), self.lengths[a], 0.0) + jnp.where(
+        return jnp.where((k <= a) & (a < i), self.lengths[a], 0.0) + jnp.where(
             (a == i) & (k <= i), self.com_offsets[i], 0.0
         )
+
+    def _mass_matrix_coefficients(self, n: int):
+        idx = np.arange(n)
+        w = self._arm_weights(n)
         coef = jnp.einsum("i,ika,ilb->klab", self.masses, w, w)
         mask = (idx[None, :] <= idx[:, None]).astype(coef.dtype)  # mask[i, k] = [k <= i]
         rot = jnp.einsum("i,ik,il->kl", self.inertias, mask, mask)
@@ -147,6 +153,31 @@ class PlanarChain(AbstractRobotModel):
             return constant, None
         per_pair = jnp.stack([coef[:, :, a, b] + coef[:, :, b, a] for a, b in pairs])
         return constant, per_pair
+
+    def inverse_dynamics(self, q: Config, qd, qdd, *, gravity: bool = True) -> Array:
+        """`τ = M(q)q̈ + C(q, q̇)q̇ + G(q)` in closed form, by d'Alembert's principle on
+        the links: `τ_k = Σ_i (∂c_i/∂θ_k) · m_i (c̈_i + g ẑ) + Σ_{i ≥ k} I_i φ̈_i`, with
+        each centre of mass's acceleration `c̈_i = Σ_a w_{i0a} (φ̈_a u_a′ − φ̇_a² u_a)`
+        from the link directions `u_a = (−sin φ_a, −cos φ_a)`.
+
+        Equal to the Lagrangian's autodiff (the base class's way; the tests compare
+        them) to rounding, and far cheaper to differentiate: `minimum_effort`'s
+        per-point Hessians of `τᵀτ` are then second derivatives of sines and cosines,
+        not fourth derivatives of the kinetic energy.
+        """
+        n = q.shape[0]
+        upper = jnp.triu(jnp.ones((n, n), dtype=q.dtype))  # upper[k, i] = [k <= i]
+        phi, omega, alpha = q @ upper, qd @ upper, qdd @ upper
+        u = jnp.stack([-jnp.sin(phi), -jnp.cos(phi)], axis=-1)  # link directions
+        du = jnp.stack([-jnp.cos(phi), jnp.sin(phi)], axis=-1)  # ∂u_a/∂φ_a
+        ddu = alpha[:, None] * du - (omega**2)[:, None] * u  # ü_a
+        w = self._arm_weights(n)
+        acc = jnp.einsum("ia,ad->id", w[:, 0, :], ddu)  # c̈_i
+        g = jnp.asarray(self.gravity if gravity else 0.0, acc.dtype)
+        up = jnp.stack([jnp.zeros_like(g), g])
+        force = self.masses[:, None] * (acc + up)  # m_i (c̈_i + g ẑ)
+        tau = jnp.einsum("ika,ad,id->k", w, du, force)
+        return tau + upper @ (self.inertias * alpha)
 
     def potential_energy(self, q: Config) -> Scalar:
         """`V(q) = Σ_i m_i g z_i` (J), with `z` measured up from the base."""
