@@ -350,22 +350,30 @@ class _NewtonState(eqx.Module):
 
 def _cholesky_solve(matrix: Array, rhs: Array) -> tuple[Array, Array]:
     """`matrix⁻¹ rhs` by Cholesky, and whether `matrix` is positive definite (a failed
-    factorisation is NaN)."""
+    factorisation is NaN); both batched over leading axes (`matrix` `(..., m, m)`,
+    `rhs` `(..., m)`), one LAPACK call each for the factorisation and the two
+    triangular solves."""
     chol = jnp.linalg.cholesky(matrix)
-    ok = jnp.all(jnp.isfinite(chol))
-    tmp = jax.scipy.linalg.solve_triangular(chol, rhs, lower=True)
-    return jax.scipy.linalg.solve_triangular(chol.T, tmp, lower=False), ok
+    ok = jnp.all(jnp.isfinite(chol), axis=(-2, -1))
+    tmp = jax.scipy.linalg.solve_triangular(chol, rhs[..., None], lower=True)
+    out = jax.scipy.linalg.solve_triangular(chol, tmp, lower=True, trans="T")
+    return out[..., 0], ok
 
 
-def _damped_step(hess: Array, grad: Array, damping: Scalar, max_tries: int = 40):
-    """The Levenberg–Marquardt step `−(H + μI)⁻¹ g`, the damping `μ` raised fourfold
-    until `H + μI` is positive definite (Cholesky succeeds): at most `max_tries`
-    factorisations, enough for `μ` to grow by 4⁴⁰. Returns `(δ, μ used)`."""
+def _newton_and_damped(hess: Array, grad: Array, damping: Scalar, max_tries: int = 40):
+    """The Newton step `H⁻¹ g` (for the decrement) with whether `H` is positive
+    definite, and the Levenberg–Marquardt step `−(H + μI)⁻¹ g`, the damping `μ` raised
+    fourfold until `H + μI` is positive definite (at most `max_tries` more
+    factorisations, enough for `μ` to grow by 4⁴⁰). Returns `(H⁻¹g, positive, δ, μ)`.
+
+    The first two factorisations are one batched LAPACK call, not two independent ones:
+    with the batch split over CPU devices, XLA would run two independent LAPACK kernels
+    of one device at once, and each blocks an intra-op pool worker while its chunks wait
+    for another (docs/DESIGN.md, "The two-device hang"); `use_cpu_devices` sizes the
+    pool for one such kernel in flight per device."""
     eye = jnp.eye(grad.size, dtype=grad.dtype)
-
-    def attempt(mu):
-        step, ok = _cholesky_solve(hess + mu * eye, grad)
-        return -step, ok
+    pair = jnp.stack([hess, hess + damping * eye])
+    solutions, ok = _cholesky_solve(pair, jnp.stack([grad, grad]))
 
     def cond(carry):
         _, _, ok, tries = carry
@@ -374,12 +382,12 @@ def _damped_step(hess: Array, grad: Array, damping: Scalar, max_tries: int = 40)
     def body(carry):
         mu, _, _, tries = carry
         mu = 4 * mu
-        step, ok = attempt(mu)
-        return mu, step, ok, tries + 1
+        step, ok = _cholesky_solve(hess + mu * eye, grad)
+        return mu, -step, ok, tries + 1
 
-    step, ok = attempt(damping)
-    mu, step, ok, _ = jax.lax.while_loop(cond, body, (damping, step, ok, 0))
-    return jnp.where(ok, step, jnp.nan), mu
+    init = (damping, -solutions[1], ok[1], 0)
+    mu, step, ok_damped, _ = jax.lax.while_loop(cond, body, init)
+    return solutions[0], ok[0], jnp.where(ok_damped, step, jnp.nan), mu
 
 
 class _DampedNewton(optx.AbstractRootFinder):
@@ -427,11 +435,10 @@ class _DampedNewton(optx.AbstractRootFinder):
         gs = state.grad.reshape(m) / d
         first = ~state.evaluated
         scale = jnp.abs(state.value) + 1e-6 * jnp.abs(state.initial)
+        newton, positive, s, mu = _newton_and_damped(hs, gs, state.damping)
         # The convergence test, at the current point: the Newton decrement.
-        newton, positive = _cholesky_solve(hs, gs)
         decrement = 0.5 * (gs @ newton)
         converged = ~first & positive & (decrement <= self.rtol * scale + self.atol)
-        s, mu = _damped_step(hs, gs, state.damping)
         predicted = -(gs @ s + 0.5 * s @ (hs @ s))
         y_new = y + (s / d).reshape(y.shape)
         value, grad, hess = args.value_grad_hess(y_new)

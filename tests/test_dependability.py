@@ -17,11 +17,12 @@ HERE = Path(__file__).parent
 
 
 def test_lapack_in_a_loop_on_two_cpu_devices_does_not_hang():
-    # Before the fix this stopped with every thread idle (jaxlib 0.10: both intra-op pool
-    # workers blocked in ParallelBatchMap); the timeout turns a hang into a failure.
+    # Before each fix this stopped with every thread idle (jaxlib 0.10: every intra-op
+    # pool worker blocked in ParallelBatchMap, see the script); the timeout turns a hang
+    # into a failure. 64 rows: large enough for LAPACK to split its batch into chunks.
     try:
         out = subprocess.run(
-            [sys.executable, str(HERE / "two_device_lapack.py"), "16", "16"],
+            [sys.executable, str(HERE / "two_device_lapack.py"), "64", "16"],
             capture_output=True,
             text=True,
             timeout=420,
@@ -29,7 +30,7 @@ def test_lapack_in_a_loop_on_two_cpu_devices_does_not_hang():
     except subprocess.TimeoutExpired as e:
         pytest.fail(f"the sharded minimum-effort solve hung (no result in {e.timeout} s)")
     assert out.returncode == 0, out.stderr[-3000:]
-    assert "devices 2: solved 16 of 16" in out.stdout, out.stdout + out.stderr[-3000:]
+    assert "devices 2: solved 64 of 64" in out.stdout, out.stdout + out.stderr[-3000:]
 
 
 def test_use_cpu_devices_after_the_client_exists():

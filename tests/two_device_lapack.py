@@ -1,11 +1,15 @@
-"""The former two-device hang, as a script (run by tests/test_dependability.py in a subprocess
+"""The two-device hang, as a script (run by tests/test_dependability.py in a subprocess
 with a timeout, so that a hang fails the test instead of stalling the suite).
 
-`minimum_effort` vmapped over 16 rows split over two CPU devices: its trust-region step
-calls LAPACK's `eigh` on a batch of 8 matrices of 96 x 96 per device inside the Newton
-loop. With jaxlib 0.10 and an intra-op pool of one thread per core, this stopped with
-every thread idle, both pool workers blocked in `jax::ParallelBatchMap` (see
-`gaitgeo._sharding`). `gaitgeo.use_cpu_devices(2)` sizes the pool so that it cannot.
+`minimum_effort` vmapped over rows split over two CPU devices calls LAPACK inside its
+Newton loop. jaxlib 0.10's LAPACK kernels split a batch whose cost passes ~2e5 flops
+into chunks queued on XLA's intra-op pool and block a pool worker until they are done.
+- With a pool of one thread per core, one such kernel per device blocked every worker
+  (the trust-region step's `eigh`, 16 rows at 16 nodes): `gaitgeo.use_cpu_devices(2)`
+  sizes the pool at two workers per device.
+- With two independent Cholesky factorisations per step (the sixth session's damped
+  Newton, before they were one batched call), 64 rows at 16 nodes (32 matrices of
+  42 x 42 per device) blocked all four workers.
 
     python tests/two_device_lapack.py [rows] [nodes]   # prints "solved K of N"
 """
@@ -28,7 +32,7 @@ from gaitgeo import RESULTS, optimal  # noqa: E402
 from gaitgeo.models import SWING_LEG_STATE_0, SWING_LEG_STATE_1, swing_leg  # noqa: E402
 
 
-def main(rows: int = 16, nodes: int = 16) -> None:
+def main(rows: int = 64, nodes: int = 16) -> None:
     leg = swing_leg()
     rng = np.random.default_rng(0)
     qa = SWING_LEG_STATE_0 + 0.1 * rng.normal(size=(rows, 3))
