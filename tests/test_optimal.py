@@ -159,6 +159,17 @@ def test_gradients_are_implicit_and_match_finite_differences(leg):
     assert float(g_q[0]) == pytest.approx(float(fd_q), rel=1e-6)
 
 
+def test_gradient_with_a_free_end_matches_finite_differences(leg):
+    # A free end pins the padded coordinates at zero (`_Problem._pinned`); the implicit
+    # adjoint's Jacobian must stay nonsingular for them.
+    def cost(duration):
+        return optimal.minimum_effort(leg, QA, QB, duration, va=ZERO, nodes=NODES).cost
+
+    h = 1e-5
+    fd = (cost(0.5 + h) - cost(0.5 - h)) / (2 * h)
+    assert float(jax.grad(cost)(0.5)) == pytest.approx(float(fd), rel=1e-6)
+
+
 def test_vmap_solves_each_problem_and_compiles_once(leg):
     qa = QA + 0.05 * jax.random.normal(jax.random.PRNGKey(0), (4, 3))
     solve = jax.jit(
