@@ -434,6 +434,9 @@ class _DampedNewton(optx.AbstractRootFinder):
         hs = state.hess / jnp.outer(d, d)
         gs = state.grad.reshape(m) / d
         first = ~state.evaluated
+        # Relative to the cost, or to a millionth of the first guess's when the optimum
+        # is zero (free end velocities without gravity: the geodesic). NaN at the first
+        # step, which is accepted whatever it measures.
         scale = jnp.abs(state.value) + 1e-6 * jnp.abs(state.initial)
         newton, positive, s, mu = _newton_and_damped(hs, gs, state.damping)
         # The convergence test, at the current point: the Newton decrement.
@@ -443,10 +446,7 @@ class _DampedNewton(optx.AbstractRootFinder):
         y_new = y + (s / d).reshape(y.shape)
         value, grad, hess = args.value_grad_hess(y_new)
         initial = jnp.where(first, value, state.initial)
-        scale = jnp.where(first, jnp.abs(value) + 1e-6 * jnp.abs(initial), scale)
         actual = state.value - value
-        # Relative to the cost, or to a millionth of the first guess's when the optimum
-        # is zero (free end velocities without gravity: the geodesic).
         rounding = 1e4 * jnp.finfo(value.dtype).eps * scale  # J's own evaluation noise
         finite = jnp.isfinite(value) & jnp.all(jnp.isfinite(s))
         rho = actual / jnp.where(predicted > 0, predicted, jnp.inf)
