@@ -14,6 +14,8 @@ from . import models as models
 # `gaitgeo.paper.write_reproduction` work after a bare `import gaitgeo`, as the docs write.
 from . import optimal as optimal
 from . import paper as paper
+from ._ahead import CompileAhead as CompileAhead
+from ._ahead import Program as Program
 from ._flow import exp_map as exp_map
 from ._geometry import Metric as Metric
 from ._geometry import christoffel as christoffel
@@ -32,6 +34,7 @@ from ._motion import chain_mjcf as chain_mjcf
 from ._motion import effort as effort
 from ._motion import jacobi_metric as jacobi_metric
 from ._motion import passive_motion as passive_motion
+from ._motion import passive_motion_program as passive_motion_program
 from ._motion import simulate_mujoco as simulate_mujoco
 from ._motion import solve_passive as solve_passive
 from ._sharding import use_cpu_devices as use_cpu_devices
@@ -39,6 +42,7 @@ from ._solution import RESULTS as RESULTS
 from ._solution import Geodesic as Geodesic
 from ._solve import solve_batch as solve_batch
 from ._solve import solve_geodesic as solve_geodesic
+from ._solve import solve_program as solve_program
 from ._solver import AbstractGeodesicSolver as AbstractGeodesicSolver
 from ._solver import EnergyMinimisation as EnergyMinimisation
 from ._solver import Shooting as Shooting

@@ -5,6 +5,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ._ahead import Program
 from ._checks import check_config, check_pair, raise_if_failed, screen_inputs, screened_result
 from ._custom_types import Config, Velocity
 from ._geometry.metric import Metric
@@ -65,8 +66,22 @@ def solve_geodesic(
         geo.v0, geo.length, geo.success
         ```
     """
-    geo = compiled_solve(as_metric(metric), qa, qb, method, v_guess)
+    geo = solve_program(metric, qa, qb, method, v_guess=v_guess)()
     return raise_if_failed(geo, "solve_geodesic") if throw else geo
+
+
+def solve_program(
+    metric: Metric,
+    qa: Config,
+    qb: Config,
+    method: AbstractGeodesicSolver | None = None,
+    *,
+    v_guess: Velocity | None = None,
+) -> Program:
+    """The program that [`gaitgeo.solve_geodesic`][] runs for these arguments, not run:
+    `.compile()` compiles it ahead (a [`gaitgeo.CompileAhead`][] thread), `()` runs it
+    (and returns the `Geodesic` whatever its `result`, as with `throw=False`)."""
+    return Program(compiled_solve, (as_metric(metric), qa, qb, method, v_guess))
 
 
 @eqx.filter_jit

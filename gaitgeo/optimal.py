@@ -41,6 +41,7 @@ import jax.numpy as jnp
 import numpy as np
 import optimistix as optx
 
+from ._ahead import Program
 from ._checks import check_config, check_duration
 from ._custom_types import Array, Config, Scalar
 from ._motion.trajectory import AbstractTrajectory
@@ -61,6 +62,7 @@ __all__ = [
     "CollocationTrajectory",
     "lgl_nodes",
     "minimum_effort",
+    "minimum_effort_program",
 ]
 
 
@@ -612,6 +614,31 @@ def minimum_effort(
     Differentiable with respect to the model's parameters, the boundary states and the
     duration (implicit function theorem at the optimum).
     """
+    return minimum_effort_program(
+        model, qa, qb, duration, va=va, vb=vb, cost=cost, nodes=nodes, points=points,
+        guess=guess, rtol=rtol, max_steps=max_steps,
+    )()  # fmt: skip
+
+
+def minimum_effort_program(
+    model: AbstractRobotModel,
+    qa: Config,
+    qb: Config,
+    duration,
+    *,
+    va: Config | None = None,
+    vb: Config | None = None,
+    cost: str | AbstractCost = "torque_sq",
+    nodes: int = 32,
+    points: int | None = None,
+    guess: AbstractTrajectory | None = None,
+    rtol: float = 1e-12,
+    max_steps: int = 256,
+) -> Program:
+    """The program that [`gaitgeo.optimal.minimum_effort`][] runs for these arguments
+    (the same ones, with the same defaults), not run: `.compile()` compiles it ahead,
+    for instance on a [`gaitgeo.CompileAhead`][] thread; `()` runs it. Every end
+    condition and built-in cost of one model, node count and dtype shares one program."""
     if not isinstance(model, AbstractRobotModel):
         raise TypeError(
             "minimum_effort needs a robot model (gaitgeo.AbstractRobotModel) for its "
@@ -639,27 +666,33 @@ def minimum_effort(
         raise ValueError(f"points={points} must be at least nodes={nodes}.")
     # The guess enters as its values at the nodes (one compiled program for every kind
     # of guess trajectory).
-    x = jnp.asarray(lgl_nodes(nodes)[0], qa.dtype)
-    t_nodes = (x + 1) * (duration / 2)
-    if guess is None:
-        s = (x + 1) / 2
-        v0 = (qb - qa) / duration if va is None else va
-        v1 = (qb - qa) / duration if vb is None else vb
-        h00, h10 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s
-        h01, h11 = -2 * s**3 + 3 * s**2, s**3 - s**2
-        q0 = jnp.outer(h00, qa) + jnp.outer(h10, duration * v0)
-        q0 = q0 + jnp.outer(h01, qb) + jnp.outer(h11, duration * v1)
-    else:
-        if not isinstance(guess, AbstractTrajectory):
-            raise TypeError(f"guess must be a gaitgeo trajectory, got {type(guess).__name__}.")
-        q0 = jax.vmap(guess.position)(t_nodes.astype(jnp.result_type(guess.duration)))
-        q0 = q0.astype(qa.dtype)
+    q0 = _values_at_nodes(guess, nodes, qa, qb, va, vb, duration)
     # The end conditions enter as data: one compiled program for every one of them.
     consts = _transcription(nodes, points, va is not None, vb is not None)
     tr = {k: jnp.asarray(v, qa.dtype) for k, v in consts.items()}
     va = jnp.zeros_like(qa) if va is None else va
     vb = jnp.zeros_like(qa) if vb is None else vb
-    return _minimum_effort(model, cost, qa, qb, va, vb, duration, tr, q0, rtol, max_steps)
+    args = (model, cost, qa, qb, va, vb, duration, tr, q0, rtol, max_steps)
+    return Program(_minimum_effort, args)
+
+
+def _values_at_nodes(guess, nodes: int, qa, qb, va, vb, duration) -> Array:
+    """The guess's positions at the LGL nodes, `(nodes, n)`: by default the Hermite
+    cubic through the end states (constant speed `(qb − qa)/T` at a free end)."""
+    x = jnp.asarray(lgl_nodes(nodes)[0], qa.dtype)
+    if guess is not None:
+        if not isinstance(guess, AbstractTrajectory):
+            raise TypeError(f"guess must be a gaitgeo trajectory, got {type(guess).__name__}.")
+        t_nodes = (x + 1) * (duration / 2)
+        q0 = jax.vmap(guess.position)(t_nodes.astype(jnp.result_type(guess.duration)))
+        return q0.astype(qa.dtype)
+    s = (x + 1) / 2
+    v0 = (qb - qa) / duration if va is None else va
+    v1 = (qb - qa) / duration if vb is None else vb
+    h00, h10 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s
+    h01, h11 = -2 * s**3 + 3 * s**2, s**3 - s**2
+    q0 = jnp.outer(h00, qa) + jnp.outer(h10, duration * v0)
+    return q0 + jnp.outer(h01, qb) + jnp.outer(h11, duration * v1)
 
 
 @eqx.filter_jit

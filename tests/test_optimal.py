@@ -1,6 +1,9 @@
 """The minimum-effort reference (`gaitgeo.optimal`): closed forms, an independent
 optimal-control solver (CasADi + IPOPT), implicit gradients, batching and bad inputs."""
 
+import functools
+import inspect
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -198,6 +201,53 @@ def test_vmap_solves_each_problem_and_compiles_once(leg):
     assert work.success and free.success and half.success
     assert float(free.cost) < float(half.cost) < float(rest.cost)
     assert np.max(np.abs(np.asarray(half.qd[0]))) < 1e-9 < np.max(np.abs(np.asarray(half.qd[-1])))
+
+
+def test_compile_ahead_compiles_on_a_thread_what_the_call_then_runs():
+    # A model that no other test compiles for: its program is new to this process.
+    arm = PlanarChain([0.4, 0.3], [0.2, 0.15], [1.5, 1.0], [0.02, 0.01])
+    qa, qb, z = jnp.array([0.1, 0.4]), jnp.array([0.7, -0.2]), jnp.zeros(2)
+    make = functools.partial(optimal.minimum_effort_program, arm, qa, qb, 0.6, va=z, vb=z, nodes=8)
+    bad = functools.partial(optimal.minimum_effort_program, arm, qa[:1], qb, 0.6)
+    compiles = []
+
+    def record(event, seconds, **_):
+        if event == "/jax/core/compile/backend_compile_duration":
+            compiles.append(seconds)
+
+    jax.monitoring.register_event_duration_secs_listener(record)
+    try:
+        traces = TRACES["minimum_effort"]
+        ahead = gaitgeo.CompileAhead([bad, make]).wait()
+        assert ahead.compiled == 1 and TRACES["minimum_effort"] == traces + 1
+        assert len(ahead.errors) == 1 and "qa" in str(ahead.errors[0])  # recorded, skipped
+        compiled_ahead = len(compiles)
+        assert compiled_ahead >= 1
+        opt = optimal.minimum_effort(arm, qa, qb, 0.6, va=z, vb=z, nodes=8)
+        assert len(compiles) == compiled_ahead  # the call compiled nothing
+        assert TRACES["minimum_effort"] == traces + 1
+    finally:
+        jax.monitoring.unregister_event_duration_listener(record)
+    assert bool(opt.success)
+    # The program, run, is the call.
+    again = make()()
+    assert float(again.cost) == float(opt.cost)
+    with pytest.raises(ValueError, match="qa"):
+        optimal.minimum_effort(arm, qa[:1], qb, 0.6)
+
+
+@pytest.mark.parametrize(
+    "call, program",
+    [
+        (optimal.minimum_effort, optimal.minimum_effort_program),
+        (gaitgeo.passive_motion, gaitgeo.passive_motion_program),
+        (gaitgeo.solve_geodesic, gaitgeo.solve_program),
+    ],
+)
+def test_each_program_takes_its_entry_points_arguments(call, program):
+    params = dict(inspect.signature(call).parameters)
+    params.pop("throw", None)  # solve_geodesic's raising is after its program
+    assert list(params.values()) == list(inspect.signature(program).parameters.values())
 
 
 class _LimitedLeg(gaitgeo.AbstractRobotModel):

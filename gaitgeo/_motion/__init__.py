@@ -11,6 +11,7 @@ from .passive import JacobiTrajectory as JacobiTrajectory
 from .passive import PassiveMotion as PassiveMotion
 from .passive import jacobi_metric as jacobi_metric
 from .passive import passive_motion as passive_motion
+from .passive import passive_motion_program as passive_motion_program
 from .passive import solve_passive as solve_passive
 from .trajectory import AbstractTrajectory as AbstractTrajectory
 from .trajectory import CubicSpline as CubicSpline

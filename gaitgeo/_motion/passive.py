@@ -15,6 +15,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._ahead import Program
 from .._checks import check_duration
 from .._custom_types import Array, Config, Scalar
 from .._geometry.metric import Metric
@@ -250,13 +251,33 @@ def passive_motion(
     geodesic's own failure. `H` is not differentiated (it is found by bisection).
     """
 
+    return passive_motion_program(
+        model, qa, qb, duration, method=method, energy_range=energy_range, tol=tol,
+        max_steps=max_steps,
+    )()  # fmt: skip
+
+
+def passive_motion_program(
+    model: AbstractRobotModel,
+    qa,
+    qb,
+    duration,
+    *,
+    method=None,
+    energy_range=(1e-4, 1e4),
+    tol: float = 1e-9,
+    max_steps: int = 80,
+) -> Program:
+    """The program that [`gaitgeo.passive_motion`][] runs for these arguments (the
+    same ones, with the same defaults), not run: `.compile()` compiles it ahead (a
+    [`gaitgeo.CompileAhead`][] thread), `()` runs it."""
     duration = check_duration(duration)
     lo, hi = (float(x) for x in energy_range)
     if not 0 < lo < hi:
         raise ValueError(f"energy_range must satisfy 0 < low < high, got {energy_range}.")
     method = Shooting() if method is None else method
     qa, qb = jnp.asarray(qa, duration.dtype), jnp.asarray(qb, duration.dtype)
-    return _passive_motion(model, qa, qb, duration, method, lo, hi, tol, max_steps)
+    return Program(_passive_motion, (model, qa, qb, duration, method, lo, hi, tol, max_steps))
 
 
 class _Bisection(eqx.Module):

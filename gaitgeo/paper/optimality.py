@@ -14,6 +14,7 @@ the true optimum, and exact when the global optimum was found.
 """
 
 import csv
+import functools
 from dataclasses import dataclass, field
 
 import equinox as eqx
@@ -21,11 +22,12 @@ import jax.numpy as jnp
 import numpy as np
 
 from .. import optimal
+from .._ahead import CompileAhead
 from .._motion.measures import effort, integrate
-from .._motion.passive import passive_motion
+from .._motion.passive import passive_motion, passive_motion_program
 from .._progress import advance, bar, close, note_on
 from .._solution import RESULTS
-from .._solve import solve_geodesic
+from .._solve import solve_geodesic, solve_program
 from ..models._motor import MotorModel
 from ..models.chain import SWING_LEG_STATE_0, SWING_LEG_STATE_1, swing_leg
 from .planners import (
@@ -214,6 +216,21 @@ def _record(study, i, problem, member, trajectory, e, m, best):
         study.starts[member][m][i] = best.start
 
 
+def study_programs(leg, qa, qb, nodes: int) -> list:
+    """What [`optimality_study`][] compiles first, as makers for a
+    [`gaitgeo.CompileAhead`][]: the geodesic, the passive motion's search and the
+    minimum-effort solve (one program for every duration, cost and end condition)."""
+    duration = jnp.asarray(1.0, qa.dtype)
+    return [
+        functools.partial(solve_program, leg, qa, qb),
+        functools.partial(passive_motion_program, leg, qa, qb, duration),
+        functools.partial(
+            optimal.minimum_effort_program, leg, qa, qb, duration, va=0 * qa, vb=0 * qb,
+            nodes=nodes,
+        ),
+    ]  # fmt: skip
+
+
 def optimality_study(
     durations=OPTIMALITY_DURATIONS,
     *,
@@ -241,6 +258,9 @@ def optimality_study(
     durations = np.asarray(durations, dtype=float)
     if durations.ndim != 1 or not np.all(durations > 0):
         raise ValueError(f"durations must be a 1-D list of positive times, got {durations}.")
+    # The minimum-effort program compiles on a thread while this one solves the geodesic
+    # and the first passive motion (a no-op when `gaitgeo paper` compiled it ahead).
+    ahead = CompileAhead(study_programs(leg, qa, qb, nodes)[2:])
     geo = solve_geodesic(leg, qa, qb)
     costs = {
         "torque_sq": optimal.TorqueSquared(),
@@ -259,6 +279,7 @@ def optimality_study(
         passive = passive if passive.result == RESULTS.successful else None
         planners = _planners(leg, qa, qb, T, geo, passive)
         efforts = {k: effort(leg, tr, samples=samples, motor=motor) for k, tr in planners.items()}
+        ahead.wait()
         for m in _FREE_END_MEASURES:
             cost = costs[m]
             note_on(tick, f"{note}: {m}, free ends")

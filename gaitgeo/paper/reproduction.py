@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import jax.numpy as jnp
 
+from .._ahead import CompileAhead
 from .._io import atomic_savez
 from .._motion.columns import trajectory_columns, write_columns_csv
 from .._motion.measures import MEASURES, Effort, effort
@@ -25,6 +26,7 @@ from . import plots
 from .optimality import (
     OptimalityStudy,
     optimality_study,
+    study_programs,
     write_optimality,
 )
 from .planners import (
@@ -194,6 +196,9 @@ def write_reproduction(
     is running (and, in the optimality study, which solve)."""
     os.makedirs(out, exist_ok=True)
     phases = Phases(5 if optimality else 4, progress=progress, desc="gaitgeo paper")
+    # The comparison's and the study's largest programs compile on a thread while this
+    # one runs the LIPM cycle, the comparison and the figures (on two cores, ~10 s).
+    ahead = CompileAhead(_programs(optimality, optimality_nodes))
     files: list[str] = []
 
     def path(name):
@@ -202,6 +207,7 @@ def write_reproduction(
 
     with phases.phase("LIPM walking cycle"):
         cycle = lipm_walking_cycle(step_duration=step_duration)
+    ahead.wait(1)  # the comparison's geodesic
     with phases.phase("swing-leg comparison"):
         cmp = swing_leg_comparison(duration)
     with phases.phase("figures"):
@@ -211,11 +217,22 @@ def write_reproduction(
     study = None
     if optimality:
         with phases.phase("optimality study"):
+            ahead.wait()
             study = optimality_study(nodes=optimality_nodes, progress=progress)
             write_optimality(study, path("optimality.md"), path("optimality.csv"))
             plots.optimality(study, path("fig_optimality.png"))
     phases.close()
     return Reproduction(cycle, cmp, study, files, dict(phases.seconds), phases.summary())
+
+
+def _programs(optimality: bool, nodes: int) -> list:
+    """The reproduction's largest programs, for a `CompileAhead`: the comparison's
+    geodesic first (it is the study's too), then the study's."""
+    leg = swing_leg()
+    qa = jnp.asarray(SWING_LEG_STATE_0, dtype=float)
+    qb = jnp.asarray(SWING_LEG_STATE_1, dtype=float)
+    programs = study_programs(leg, qa, qb, nodes)
+    return programs if optimality else programs[:1]
 
 
 def _write_figures(cycle: WalkingCycle, cmp: Comparison, path) -> None:

@@ -1,0 +1,109 @@
+"""Compilation ahead of time, on a background thread, while the caller does other work.
+
+A long job (`gaitgeo paper`, a notebook's study) knows which programs it will need
+before it needs them. Each of gaitgeo's entry points is normalisation followed by one
+compiled driver; a [`gaitgeo.Program`][] is that driver with its normalised arguments.
+[`gaitgeo.CompileAhead`][] compiles a list of them on one background thread, into the
+same caches that a call uses, so that the call later finds its program compiled.
+
+Only compilation runs on the thread (`lower(...).compile()`), never a program: no two
+programs execute on a device at once (docs/DESIGN.md, "at most one LAPACK kernel in
+flight per device"). XLA's compiler releases the GIL, so on two cores a compile ahead
+overlaps the caller's own compiling, running and plotting.
+"""
+
+import contextlib
+import threading
+from collections.abc import Callable, Iterable
+
+import equinox as eqx
+import jax
+
+#: JAX's settings that a caller may set for its own thread only (`with
+#: jax.numpy_dtype_promotion("strict"):`) and that key JAX's caches: the thread compiles
+#: under the caller's values, or the call would find nothing compiled for it.
+_THREAD_LOCAL_SETTINGS = (
+    jax.numpy_dtype_promotion,
+    jax.numpy_rank_promotion,
+    jax.default_matmul_precision,
+    jax.default_device,
+    jax.enable_x64,
+)
+
+
+class Program(eqx.Module):
+    """One compiled driver (an `equinox.filter_jit` function) and its arguments.
+
+    `program()` runs it (what the entry point that made it returns);
+    `program.compile()` compiles it without running it."""
+
+    fn: Callable = eqx.field(static=True)
+    args: tuple
+
+    def __call__(self):
+        return self.fn(*self.args)
+
+    def compile(self) -> None:
+        self.fn.lower(*self.args).compile()
+
+
+class CompileAhead:
+    """Compile programs on a background thread, in order.
+
+    **Arguments:**
+
+    - `makers`: callables that each return a [`gaitgeo.Program`][] (building one
+      normalises its inputs, which is work too, so it is done on the thread), e.g.
+      `functools.partial(gaitgeo.optimal.minimum_effort_program, model, qa, qb, 1.0)`.
+
+    `wait()` returns when every program is compiled, `wait(k)` when the first `k`
+    are. Call it before the first call that needs them: a call that comes first
+    compiles its program a second time, beside the thread. A maker or compile that
+    raises is recorded in `errors` and skipped: the call that needs that program
+    raises the same error where it is made, with its context. The thread is a
+    daemon: an interrupted caller does not wait for it. The thread compiles under the
+    caller's thread-local JAX settings at creation (dtype and rank promotion, matmul
+    precision, default device, x64), which key JAX's caches.
+
+    !!! example
+
+        ```python
+        ahead = gaitgeo.CompileAhead([
+            functools.partial(gaitgeo.passive_motion_program, leg, qa, qb, 1.0),
+        ])
+        ...  # other work, on the main thread
+        ahead.wait()
+        gaitgeo.passive_motion(leg, qa, qb, 1.0)  # compiled already
+        ```
+    """
+
+    def __init__(self, makers: Iterable[Callable[[], Program]]):
+        self.errors: list[BaseException] = []
+        self.compiled = 0
+        self._makers = list(makers)
+        self._done = [threading.Event() for _ in self._makers]
+        self._settings = [(setting, setting.value) for setting in _THREAD_LOCAL_SETTINGS]
+        self._thread = threading.Thread(target=self._run, name="gaitgeo-compile", daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        with contextlib.ExitStack() as stack:
+            for setting, value in self._settings:
+                stack.enter_context(setting(value))
+            self._compile_all()
+
+    def _compile_all(self) -> None:
+        for make, done in zip(self._makers, self._done):
+            try:
+                make().compile()
+                self.compiled += 1
+            except Exception as e:  # raised again by the call that needs the program
+                self.errors.append(e)
+            finally:
+                done.set()
+
+    def wait(self, count: int | None = None) -> "CompileAhead":
+        """Block until the first `count` programs (default: all) are compiled."""
+        for done in self._done[:count]:
+            done.wait()
+        return self
