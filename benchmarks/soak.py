@@ -19,6 +19,8 @@ Results: `benchmarks/results/soak.json`.
 """
 
 import argparse
+import ctypes
+import gc
 import itertools
 import json
 import os
@@ -66,6 +68,17 @@ def rss_mib() -> float:
             if line.startswith("VmRSS"):
                 return int(line.split()[1]) / 1024
     return float("nan")
+
+
+def _rss_after_trim() -> float:
+    """The RSS once Python's garbage and the C allocator's free pages are returned
+    (`malloc_trim(0)`, glibc): the memory the process still uses, not what it held."""
+    gc.collect()
+    try:
+        ctypes.CDLL("libc.so.6").malloc_trim(0)
+    except (OSError, AttributeError):  # not glibc
+        return float("nan")
+    return rss_mib()
 
 
 def _rows(model, batch, seed):
@@ -240,6 +253,8 @@ def main(argv=None):
             flush=True,
         )
     total = time.perf_counter() - t_start
+    rss_held = rss_mib()
+    rss_trimmed = _rss_after_trim()
     n = compiled.count
     first = next((r for r in rows if r["programs"] > 0), rows[0])
     growth = (rows[-1]["rss_mib"] - first["rss_mib"]) / max(1, n - first["programs"])
@@ -251,6 +266,9 @@ def main(argv=None):
         "rss_start_mib": rss0,
         "rss_end_mib": rows[-1]["rss_mib"],
         "peak_rss_mib": peak_rss_mib(),
+        # What the allocator keeps after the compiler freed it, against what is live:
+        # the RSS after `gc.collect()` and glibc's `malloc_trim(0)`.
+        "rss_after_trim_mib": rss_trimmed,
         "rss_growth_mib_per_program": growth,
         "jax": jax.__version__,
         "devices": args.devices,
@@ -259,7 +277,8 @@ def main(argv=None):
     print(
         f"{n} programs compiled in {len(rows)} calls, {total:.0f} s ({compiled.seconds:.0f} s "
         f"in XLA's compiler); RSS {rss0:.0f} -> {rows[-1]['rss_mib']:.0f} MiB, {growth:.2f} MiB "
-        f"per program after the first call; peak {summary['peak_rss_mib']:.0f} MiB"
+        f"per program after the first call; peak {summary['peak_rss_mib']:.0f} MiB; "
+        f"{rss_held:.0f} -> {rss_trimmed:.0f} MiB after gc and malloc_trim"
     )
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(summary, indent=1))

@@ -66,7 +66,9 @@ def atomic_savez(path: str, arrays: dict) -> None:
     atomic_write(path, lambda tmp: np.savez(tmp, **arrays), suffix=".npz")
 
 
-def _cell(x) -> str:
+def csv_cell(x) -> str:
+    """One CSV cell: a float as its shortest exact decimal (`repr(float)`: numpy 2's
+    `repr` of a `np.float64` is `np.float64(…)`), a bool as `true`/`false`."""
     if isinstance(x, (float, np.floating)):
         return repr(float(x))
     if isinstance(x, (bool, np.bool_)):
@@ -84,6 +86,6 @@ def write_csv(path: str, columns: dict[str, np.ndarray]) -> None:
             w = csv.writer(f)
             w.writerow(names)
             for row in zip(*(np.asarray(columns[k]).tolist() for k in names)):
-                w.writerow([_cell(x) for x in row])
+                w.writerow([csv_cell(x) for x in row])
 
     atomic_write(path, write)

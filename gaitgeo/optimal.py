@@ -684,8 +684,7 @@ def _values_at_nodes(guess, nodes: int, qa, qb, va, vb, duration) -> Array:
         if not isinstance(guess, AbstractTrajectory):
             raise TypeError(f"guess must be a gaitgeo trajectory, got {type(guess).__name__}.")
         t_nodes = (x + 1) * (duration / 2)
-        q0 = jax.vmap(guess.position)(t_nodes.astype(jnp.result_type(guess.duration)))
-        return q0.astype(qa.dtype)
+        return _positions(guess, t_nodes.astype(jnp.result_type(guess.duration))).astype(qa.dtype)
     s = (x + 1) / 2
     v0 = (qb - qa) / duration if va is None else va
     v1 = (qb - qa) / duration if vb is None else vb
@@ -693,6 +692,13 @@ def _values_at_nodes(guess, nodes: int, qa, qb, va, vb, duration) -> Array:
     h01, h11 = -2 * s**3 + 3 * s**2, s**3 - s**2
     q0 = jnp.outer(h00, qa) + jnp.outer(h10, duration * v0)
     return q0 + jnp.outer(h01, qb) + jnp.outer(h11, duration * v1)
+
+
+@eqx.filter_jit
+def _positions(trajectory: AbstractTrajectory, t: Array) -> Array:
+    """A trajectory's positions at the times `t`: one small program per kind of
+    trajectory (evaluated op by op, a guess took ~60 ms of the study's ~120 ms solves)."""
+    return jax.vmap(trajectory.position)(t)
 
 
 @eqx.filter_jit

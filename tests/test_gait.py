@@ -159,6 +159,7 @@ def test_paper_command_writes_every_artefact(tmp_path, capsys):
         rows = list(csv.reader(f))
     assert rows[0][:3] == ["measure", "unit", paper.GEODESIC]
     assert [r[0] for r in rows[1:]] == list(gaitgeo.MEASURES)
+    assert all(float(x) >= 0 for r in rows[1:] for x in r[2:])  # plain numbers
     with open(out / "swing_leg_geodesic_uniform.csv") as f:
         header = next(csv.reader(f))
     assert header[:4] == ["t [s]", "hip [rad]", "knee [rad]", "ankle [rad]"]

@@ -1,6 +1,7 @@
 """The minimum-effort reference (`gaitgeo.optimal`): closed forms, an independent
 optimal-control solver (CasADi + IPOPT), implicit gradients, batching and bad inputs."""
 
+import csv
 import functools
 import inspect
 
@@ -330,5 +331,10 @@ def test_optimality_study_measures_each_planner_against_its_own_optimum(tmp_path
     plots.optimality(study, str(png))
     text = md.read_text()
     assert "Verdict" in text and "n/a" in text and "x |" in text
-    assert len(csv_path.read_text().splitlines()) == 1 + len(PLANNERS) * 3
+    rows = list(csv.DictReader(csv_path.open()))
+    assert len(rows) == len(PLANNERS) * 3
+    row = next(r for r in rows if r["planner"] == paper.CUBIC_R2R and r["measure"] == "torque_sq")
+    # Plain numbers (numpy 2 writes `np.float64(…)` for a bare repr), to the last digit.
+    assert float(row["optimum"]) == study.optimum[paper.CUBIC_R2R]["torque_sq"][0]
+    assert float(row["value"]) / float(row["optimum"]) == pytest.approx(float(row["ratio"]))
     assert png.stat().st_size > 1000

@@ -8,7 +8,7 @@ import os
 
 import numpy as np
 
-from .._io import atomic_write, write_csv
+from .._io import atomic_write, csv_cell, write_csv
 from .._motion.measures import MEASURES
 from ..paper.plots import design_convergence
 from ._optimise import DesignResult, _layout, _names
@@ -123,7 +123,7 @@ def write_report(out, spec, result: DesignResult, table, names):
             w = csv.writer(f)
             w.writerow(cols)
             for r in table:
-                w.writerow([r[c] if isinstance(r[c], str) else repr(r[c]) for c in cols])
+                w.writerow([csv_cell(r[c]) for c in cols])
 
     atomic_write(os.path.join(out, "before_after.csv"), write_table_csv)
     atomic_write(

@@ -23,6 +23,7 @@ import numpy as np
 
 from .. import optimal
 from .._ahead import CompileAhead
+from .._io import csv_cell
 from .._motion.measures import effort, integrate
 from .._motion.passive import passive_motion, passive_motion_program
 from .._progress import advance, bar, close, note_on
@@ -411,7 +412,8 @@ def write_optimality(study: OptimalityStudy, out_md: str, out_csv: str) -> None:
             for m in OPTIMALITY_COSTS:
                 for i, T in enumerate(study.durations):
                     v, o = study.values[p][m][i], study.optimum[p][m][i]
-                    w.writerow([p, m, T, repr(v), repr(o), repr(v / o), study.starts[p][m][i]])
+                    cells = (T, v, o, v / o)
+                    w.writerow([p, m, *map(csv_cell, cells), study.starts[p][m][i]])
 
 
 __all__ = ["OptimalityStudy", "optimality_study", "optimality_markdown", "write_optimality"]

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import jax.numpy as jnp
 
 from .._ahead import CompileAhead
-from .._io import atomic_savez
+from .._io import atomic_savez, csv_cell
 from .._motion.columns import trajectory_columns, write_columns_csv
 from .._motion.measures import MEASURES, Effort, effort
 from .._motion.trajectory import AbstractTrajectory
@@ -159,7 +159,7 @@ def write_comparison_csv(cmp: Comparison, path: str) -> None:
         w = csv.writer(f)
         w.writerow(["measure", "unit", *cmp.efforts])
         for m, (unit, _) in MEASURES.items():
-            w.writerow([m, unit, *(repr(float(getattr(e, m))) for e in cmp.efforts.values())])
+            w.writerow([m, unit, *(csv_cell(float(getattr(e, m))) for e in cmp.efforts.values())])
 
 
 def _slug(name: str) -> str:
