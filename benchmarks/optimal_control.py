@@ -4,10 +4,12 @@
 Problems: the paper's swing leg, rest to rest, `qa = state 0 + 0.1 N(0, 1)`, `qb = state
 1 + 0.1 N(0, 1)` rad, durations uniform in [0.4, 1.0] s (seeded), minimising ∫τᵀτ dt.
 
-- JAX: `jax.jit(jax.vmap(minimum_effort))` at each batch size and node count (points =
-  2 x nodes), over every CPU device (below): first call (compile + run), the best of
-  `--repeats` runs, BVP/s, Newton steps (mean, max: under vmap every row runs as long as
-  the slowest), and the count of successful rows.
+- JAX: `optimal.minimum_effort_batch` (`--layouts planner`, the default: each device
+  solves its rows one after another, each stopping on its own) and/or
+  `jax.jit(jax.vmap(minimum_effort))` (`vmap`: every row runs as long as the slowest),
+  at each batch size and node count (points = 2 x nodes), over every CPU device
+  (below): first call (compile + run), the best of `--repeats` runs, BVP/s, Newton
+  steps (mean, max), and the count of successful rows.
 - IPOPT: `tests/casadi_reference.py` (the same transcription, its own dynamics in
   CasADi symbols, lifted so that IPOPT sees a sparse Hessian; IPOPT at its defaults),
   built once per node count and solved in a Python loop over the first `--ipopt-rows`
@@ -24,6 +26,7 @@ Results: `benchmarks/results/optimal_control.json`.
 """
 
 import argparse
+import itertools
 import json
 import sys
 import time
@@ -68,14 +71,27 @@ def _on_devices(arrays, devices):
     return jax.device_put(arrays, NamedSharding(Mesh(np.array(devices), ("rows",)), P("rows")))
 
 
-def jax_batch(leg, nodes, qa, qb, T, repeats, devices):
+def _solver(leg, nodes, layout, devices):
+    """`(f, args_of)`: the batch solve of one layout and how its inputs are placed."""
     zero = jnp.zeros(3)
+    if layout == "planner":  # gaitgeo's batch planner: each device maps over its rows
+
+        def planner(a, b, t):
+            return optimal.minimum_effort_batch(
+                leg, a, b, t, va=zero, vb=zero, nodes=nodes, devices=devices
+            )
+
+        return planner, lambda arrays: arrays
 
     def one(a, b, t):
         return optimal.minimum_effort(leg, a, b, t, va=zero, vb=zero, nodes=nodes)
 
-    f = jax.jit(jax.vmap(one))
-    args = _on_devices((qa, qb, T), devices)
+    return jax.jit(jax.vmap(one)), lambda arrays: _on_devices(arrays, devices)
+
+
+def jax_batch(leg, nodes, qa, qb, T, repeats, devices, layout="planner"):
+    f, place = _solver(leg, nodes, layout, devices)
+    args = place((qa, qb, T))
     t0 = time.perf_counter()
     out = jax.block_until_ready(f(*args))
     first = time.perf_counter() - t0
@@ -88,6 +104,7 @@ def jax_batch(leg, nodes, qa, qb, T, repeats, devices):
     ok = np.asarray(out.result == RESULTS.successful)[:rows]
     it = np.asarray(out.iterations)[:rows]
     return {
+        "layout": layout,
         "batch": int(rows),
         "devices": len(devices),
         "first_call_s": first,
@@ -141,6 +158,14 @@ def main(argv=None):
         default=64,
         help="largest batch run at 64 nodes (1024 rows there take ~10 min on 2 cores)",
     )
+    ap.add_argument(
+        "--layouts",
+        nargs="+",
+        choices=["planner", "vmap"],
+        default=["planner"],
+        help="planner: optimal.minimum_effort_batch (a lax.map per device); vmap: "
+        "jax.jit(jax.vmap(minimum_effort)), every row as long as the slowest",
+    )
     ap.add_argument("--ipopt-rows", type=int, default=16)
     ap.add_argument("--repeats", type=int, default=2)
     ap.add_argument("--out", default=str(RESULTS_PATH))
@@ -154,15 +179,16 @@ def main(argv=None):
     report["rows"] = []
     for nodes in args.nodes:
         runs = []
-        for b in args.batches:
+        for layout, b in itertools.product(args.layouts, args.batches):
             if nodes >= 64 and b > args.max_rows_64:
                 print(f"nodes {nodes}, batch {b}: skipped (--max-rows-64)", flush=True)
                 continue
             one = None
+            rows = (qa[:b], qb[:b], T[:b])
             if len(devices) > 1 and b > 1:
-                one = jax_batch(leg, nodes, qa[:b], qb[:b], T[:b], args.repeats, devices[:1])
+                one = jax_batch(leg, nodes, *rows, args.repeats, devices[:1], layout)
                 one.pop("cost")
-            r = jax_batch(leg, nodes, qa[:b], qb[:b], T[:b], args.repeats, devices)
+            r = jax_batch(leg, nodes, *rows, args.repeats, devices, layout)
             r["one_device"] = one
             runs.append(r)
             scaling = (
@@ -174,13 +200,14 @@ def main(argv=None):
                 )
             )
             print(
-                f"nodes {nodes:3d} batch {b:5d}: {r['bvp_per_s']:8.1f} BVP/s, first call "
+                f"nodes {nodes:3d} {layout:7s} batch {b:5d}: {r['bvp_per_s']:8.1f} BVP/s, "
+                f"first call "
                 f"{r['first_call_s']:.1f} s, steps {r['iterations_mean']:.1f} (max "
                 f"{r['iterations_max']}), {r['successful']}/{b} solved{scaling}",
                 flush=True,
             )
         k = min(args.ipopt_rows, max(r["batch"] for r in runs))
-        biggest = max(runs, key=lambda r: r["batch"])
+        biggest = max(runs, key=lambda r: (r["batch"], r["bvp_per_s"]))
         ip = ipopt_loop(leg, nodes, qa[:k], qb[:k], T[:k], biggest["cost"])
         print(
             f"nodes {nodes:3d} IPOPT: {ip['bvp_per_s']:.2f} BVP/s ({ip['per_problem_s'] * 1e3:.1f} "
@@ -201,7 +228,8 @@ def main(argv=None):
             }
         )
         print(
-            f"nodes {nodes:3d}: JAX at batch {biggest['batch']} / IPOPT loop = "
+            f"nodes {nodes:3d}: JAX ({biggest['layout']}) at batch {biggest['batch']} / "
+            f"IPOPT loop = "
             f"{biggest['bvp_per_s'] / ip['bvp_per_s']:.2f}x per problem",
             flush=True,
         )

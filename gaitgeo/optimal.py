@@ -45,6 +45,7 @@ from ._ahead import Program
 from ._checks import check_config, check_duration
 from ._custom_types import Array, Config, Scalar
 from ._motion.trajectory import AbstractTrajectory
+from ._sharding import padded_rows, row_sharding
 from ._solution import RESULTS
 from ._trace import count_trace, strong_types
 from .models._base import AbstractRobotModel
@@ -63,6 +64,7 @@ __all__ = [
     "lgl_nodes",
     "minimum_effort",
     "minimum_effort_program",
+    "minimum_effort_batch",
 ]
 
 
@@ -738,3 +740,177 @@ def _minimum_effort(model, cost, qa, qb, va, vb, duration, tr, q0, rtol, max_ste
         gradient_norm=jnp.max(jnp.abs(jax.lax.stop_gradient(state.grad))),
         trajectory=traj,
     )
+
+
+# -- batches -------------------------------------------------------------------------------
+
+
+def _rows_of(name: str, x, rows: int, n: int | None, dtype) -> Array | None:
+    """`x` broadcast to `rows` problems: `(rows,)` for a duration (`n is None`), `(rows,
+    n)` for a state; a shared value (a scalar duration, an `(n,)` velocity) is repeated."""
+    if x is None:
+        return None
+    x = jnp.asarray(x, dtype)
+    one = () if n is None else (n,)
+    if x.shape == one:
+        return jnp.broadcast_to(x, (rows, *one))
+    if x.shape != (rows, *one):
+        raise ValueError(
+            f"`{name}` has shape {x.shape}: give one value {one} for every problem or one "
+            f"per problem {(rows, *one)}."
+        )
+    return x
+
+
+def _check_rows(name: str, x, positive: bool = False) -> None:
+    """Concrete per-problem checks, naming the first bad problem (nothing under tracing)."""
+    value = None if x is None else _concrete(x)
+    if value is None:
+        return
+    axes = tuple(range(1, value.ndim))
+    bad = ~np.isfinite(value).all(axis=axes)
+    if positive:
+        bad |= ~(value > 0).all(axis=axes)
+    if bad.any():
+        i = int(np.argmax(bad))
+        what = "positive and finite" if positive else "finite"
+        raise ValueError(f"`{name}` must be {what}; problem {i} has {value[i]}.")
+
+
+def _check_speeds(name: str, v, model: AbstractRobotModel) -> None:
+    """Fixed end velocities within the model's limits, naming the first problem and
+    joint that is not (nothing under tracing)."""
+    value, limit = _concrete(v), _concrete(model.velocity_limits)
+    if v is None or value is None or limit is None:
+        return
+    over = np.abs(value) > limit
+    if over.any():
+        i, j = (int(k) for k in np.argwhere(over)[0])
+        raise ValueError(
+            f"Infeasible boundary condition: `{name}` of problem {i} asks joint "
+            f"{model.joint_names[j]!r} for {value[i, j]:.4g} /s, beyond its velocity limit "
+            f"{limit[j]:.4g} /s."
+        )
+
+
+def _first(x):
+    return None if x is None else x[0]
+
+
+def minimum_effort_batch(
+    model: AbstractRobotModel,
+    qa,
+    qb,
+    duration,
+    *,
+    va=None,
+    vb=None,
+    cost: str | AbstractCost = "torque_sq",
+    nodes: int = 32,
+    points: int | None = None,
+    rtol: float = 1e-12,
+    max_steps: int = 256,
+    devices=None,
+) -> Optimum:
+    """Many minimum-effort problems of one model: each solved on its own, one after
+    another on each device, the problems split over `devices` (default: every local
+    device; on CPU, `gaitgeo.use_cpu_devices()` makes one per core).
+
+    `qa`, `qb` are `(rows, n)`; `duration` a scalar or `(rows,)`; `va`, `vb` `None`
+    (free), one `(n,)` for every problem or `(rows, n)`. The other arguments are
+    [`minimum_effort`][]'s, and every problem starts from its default cubic. Returns
+    an [`Optimum`][] whose fields have a leading axis of `rows`, each problem with its
+    own `result`; nothing raises for a problem that does not converge.
+
+    Why not `jax.vmap(minimum_effort)`: under `vmap` every problem runs as many Newton
+    steps as the slowest (at 32 nodes a mean of 78 against a maximum of 209 on 64 of
+    the benchmark's problems), and on CPU a vmapped step costs ~4.6x a single one per
+    problem (batched small Cholesky factorisations and Hessian assemblies); here a
+    `lax.map` over each device's problems lets each stop on its own (`jax.shard_map`:
+    the devices do not wait for each other either). On a GPU, `vmap` is the better
+    layout. Compiled once per (model structure, cost kind, end conditions, shapes,
+    options, devices). Differentiable as `minimum_effort` is (implicitly); under a
+    transformation (`jax.grad`, `jax.jit`) the problems run on one device.
+    """
+    qa = jnp.asarray(qa)
+    if qa.ndim != 2:
+        raise ValueError(
+            f"minimum_effort_batch needs qa of shape (rows, n), got {qa.shape}. For one "
+            "problem use minimum_effort."
+        )
+    rows, n = qa.shape
+    if rows == 0:
+        raise ValueError("minimum_effort_batch needs at least one problem (qa has 0 rows).")
+    dtype = jnp.result_type(qa, float)
+    qa = qa.astype(dtype)
+    qb = _rows_of("qb", qb, rows, n, dtype)
+    duration = _rows_of("duration", duration, rows, None, dtype)
+    va, vb = _rows_of("va", va, rows, n, dtype), _rows_of("vb", vb, rows, n, dtype)
+    for name, x in (("qa", qa), ("qb", qb), ("va", va), ("vb", vb)):
+        _check_rows(name, x)
+    _check_rows("duration", duration, positive=True)
+    # The first problem prepared as every one will be: the model's and the options'
+    # errors (nodes, points, cost) before anything compiles.
+    minimum_effort_program(
+        model, qa[0], qb[0], duration[0], va=_first(va), vb=_first(vb), cost=cost,
+        nodes=nodes, points=points, rtol=rtol, max_steps=max_steps,
+    )  # fmt: skip
+    for name, v in (("va", va), ("vb", vb)):
+        _check_speeds(name, v, model)
+    devices = list(jax.local_devices() if devices is None else devices)
+    leaves = jax.tree.leaves((model, cost, qa, qb, duration, va, vb))
+    if any(isinstance(x, jax.core.Tracer) for x in leaves):
+        # Under a transformation, one device: the implicit adjoint's closure conversion
+        # (equinox) rejects the per-device arguments of a `shard_map` when differentiated.
+        devices = devices[:1]
+    per_device = -(-rows // len(devices))
+    pad = padded_rows(0, per_device * len(devices), rows)
+    batch = jax.tree.map(lambda x: x[pad], (qa, qb, duration, va, vb))
+    if len(devices) > 1:
+        batch = jax.device_put(batch, row_sharding(devices))
+    options = _BatchOptions(cost, int(nodes), points, float(rtol), int(max_steps))
+    out = _minimum_effort_rows(model, options, batch, tuple(devices))
+    return jax.tree.map(lambda x: x[:rows], out)
+
+
+class _BatchOptions(eqx.Module):
+    """What every problem of a batch shares, besides the model."""
+
+    cost: str | AbstractCost
+    nodes: int = eqx.field(static=True)
+    points: int | None = eqx.field(static=True)
+    rtol: float = eqx.field(static=True)
+    max_steps: int = eqx.field(static=True)
+
+
+def _solve_each(model, options: _BatchOptions, batch) -> Optimum:
+    """The problems of `batch`, one after another (`lax.map`: each stops on its own)."""
+
+    def one(row):
+        qa, qb, duration, va, vb = row
+        return minimum_effort(
+            model, qa, qb, duration, va=va, vb=vb, cost=options.cost, nodes=options.nodes,
+            points=options.points, rtol=options.rtol, max_steps=options.max_steps,
+        )  # fmt: skip
+
+    return jax.lax.map(one, batch)
+
+
+@eqx.filter_jit
+def _minimum_effort_rows(model, options: _BatchOptions, batch, devices: tuple) -> Optimum:
+    count_trace("minimum_effort_batch")
+    if len(devices) == 1:
+        return _solve_each(model, options, batch)
+    # Each device maps over its own rows, without waiting for the other's (a vmapped
+    # or SPMD-partitioned loop would run every device to the slowest row).
+    shared, static = eqx.partition((model, options), eqx.is_array)
+    mesh = jax.sharding.Mesh(np.asarray(devices), ("rows",))
+    rows, replicated = jax.sharding.PartitionSpec("rows"), jax.sharding.PartitionSpec()
+
+    def local(shared, batch):
+        model, options = eqx.combine(shared, static)
+        return _solve_each(model, options, batch)
+
+    specs = (jax.tree.map(lambda _: replicated, shared), jax.tree.map(lambda _: rows, batch))
+    mapped = jax.shard_map(local, mesh=mesh, in_specs=specs, out_specs=rows, check_vma=False)
+    return mapped(shared, batch)

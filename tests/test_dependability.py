@@ -31,6 +31,7 @@ def test_lapack_in_a_loop_on_two_cpu_devices_does_not_hang():
         pytest.fail(f"the sharded minimum-effort solve hung (no result in {e.timeout} s)")
     assert out.returncode == 0, out.stderr[-3000:]
     assert "devices 2: solved 64 of 64" in out.stdout, out.stdout + out.stderr[-3000:]
+    assert "batch planner: solved 64 of 64, the vmapped costs: True" in out.stdout, out.stdout
 
 
 def test_use_cpu_devices_after_the_client_exists():

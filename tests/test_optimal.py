@@ -251,6 +251,39 @@ def test_each_program_takes_its_entry_points_arguments(call, program):
     assert list(params.values()) == list(inspect.signature(program).parameters.values())
 
 
+def test_batch_solves_each_problem_on_its_own_and_compiles_once(leg):
+    qa = QA + 0.05 * jax.random.normal(jax.random.PRNGKey(1), (3, 3))
+    durations = jnp.array([0.5, 0.7, 0.9])
+    batch = optimal.minimum_effort_batch(leg, qa, QB, durations, nodes=NODES)  # free ends
+    assert batch.q.shape == (3, NODES, 3) and np.all(np.asarray(batch.success))
+    for i in range(3):
+        one = optimal.minimum_effort(leg, qa[i], QB, durations[i], nodes=NODES)
+        assert float(batch.cost[i]) == pytest.approx(float(one.cost), rel=1e-9)
+        assert int(batch.iterations[i]) == int(one.iterations)  # its own steps, no more
+    # Implicit gradients through the batch, against central differences of its costs.
+    grad = jax.grad(lambda T: optimal.minimum_effort_batch(leg, qa, QB, T, nodes=NODES).cost.sum())(
+        durations
+    )
+    h = 1e-6
+    up, down = (
+        optimal.minimum_effort_batch(leg, qa, QB, durations + s, nodes=NODES).cost for s in (h, -h)
+    )
+    np.testing.assert_allclose(grad, (up - down) / (2 * h), rtol=1e-5)
+    before = TRACES["minimum_effort_batch"]
+    again = optimal.minimum_effort_batch(leg, qa[::-1], QB + 0.01, 0.6, nodes=NODES)
+    assert TRACES["minimum_effort_batch"] == before  # new states and durations
+    assert np.all(np.asarray(again.success))
+    with pytest.raises(ValueError, match=r"shape \(rows, n\)"):
+        optimal.minimum_effort_batch(leg, QA, QB, 0.5)
+    with pytest.raises(ValueError, match="one value"):
+        optimal.minimum_effort_batch(leg, qa, qa[:2], 0.5)
+    with pytest.raises(ValueError, match="problem 1 has"):
+        optimal.minimum_effort_batch(leg, qa, QB, jnp.array([0.5, -1.0, 0.5]))
+    fast = jnp.zeros((3, 3)).at[2, 1].set(3.0)
+    with pytest.raises(ValueError, match=r"`va` of problem 2 asks joint 'knee'"):
+        optimal.minimum_effort_batch(_LimitedLeg(leg, 2.0, 10.0), qa, QB, 0.5, va=fast)
+
+
 class _LimitedLeg(gaitgeo.AbstractRobotModel):
     chain: PlanarChain
     speed: float

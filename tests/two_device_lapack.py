@@ -11,7 +11,10 @@ into chunks queued on XLA's intra-op pool and block a pool worker until they are
   Newton, before they were one batched call), 64 rows at 16 nodes (32 matrices of
   42 x 42 per device) blocked all four workers.
 
-    python tests/two_device_lapack.py [rows] [nodes]   # prints "solved K of N"
+It then solves the same problems with `optimal.minimum_effort_batch` (a `lax.map` per
+device under `jax.shard_map`), which must give the same costs.
+
+    python tests/two_device_lapack.py [rows] [nodes]   # prints "solved K of N" twice
 """
 
 import sys
@@ -48,6 +51,11 @@ def main(rows: int = 64, nodes: int = 16) -> None:
     out = jax.block_until_ready(jax.jit(jax.vmap(one))(*args))
     solved = int(np.sum(np.asarray(out.result == RESULTS.successful)))
     print(f"devices {len(jax.devices())}: solved {solved} of {rows}")
+    # The batch planner on the same problems: each device maps over its own rows.
+    batch = optimal.minimum_effort_batch(leg, qa, qb, duration, va=zero, vb=zero, nodes=nodes)
+    same = np.allclose(np.asarray(batch.cost), np.asarray(out.cost), rtol=1e-9, atol=0)
+    solved = int(np.sum(np.asarray(batch.result == RESULTS.successful)))
+    print(f"batch planner: solved {solved} of {rows}, the vmapped costs: {same}")
 
 
 if __name__ == "__main__":
