@@ -72,6 +72,25 @@ def test_objective_gradient_matches_finite_differences_for_every_class_of_variab
     assert TRACES["design_value"] == traces["design_value"]
 
 
+def test_least_effort_planner_is_below_the_spline_and_differentiates():
+    # The design objective through each scenario's minimum-copper-loss motion: below
+    # the rest-to-rest spline's copper loss, its gradient (implicit, through Newton's
+    # optimum) against finite differences.
+    least = design.gait_effort(_LEG_STUDY, planner="least-effort", nodes=12)
+    cubic = design.gait_effort(_LEG_STUDY, planner="cubic")
+    d = _LEG_STUDY.defaults
+    params = {k: d[k] for k in ("m3", "N2", "hip_height")}
+    params["durations"] = d["durations"]
+    value, grad = least.value_and_grad(params)
+    assert bool(jnp.all(least.evaluate(params).success))
+    assert 0 < float(value) < float(cubic(params))  # 0.922 against 0.993 J
+    for key in params:
+        fd = _fd(least, params, key, 0)
+        assert abs(float(np.ravel(grad[key])[0]) - fd) <= 1e-5 * abs(fd), (key, grad[key], fd)
+    with pytest.raises(ValueError, match="least-effort.*own measure"):
+        design.gait_effort(_LEG_STUDY, planner="least-effort", measure="peak_torque")
+
+
 def test_motors_add_reflected_inertia_to_the_metric():
     leg = gaitgeo.models.swing_leg()
     motor = gaitgeo.MotorModel(gear_ratio=jnp.array([50.0, 80.0, 120.0]), rotor_inertia=2e-5)

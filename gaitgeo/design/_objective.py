@@ -7,6 +7,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
+from .. import optimal
 from .._custom_types import Array
 from .._motion.measures import MEASURES, compiled_effort
 from .._motion.trajectory import TIMINGS, CubicSpline, GeodesicTrajectory, MinimumJerk
@@ -15,7 +16,7 @@ from .._solver.base import AbstractGeodesicSolver
 from .._trace import count_trace, strong_types
 from ..models._motor import ActuatedModel, MotorModel
 
-PLANNERS = ("geodesic", "cubic", "minimum-jerk")
+PLANNERS = ("geodesic", "cubic", "minimum-jerk", "least-effort")
 
 
 class Scenarios(eqx.Module):
@@ -82,6 +83,18 @@ class Evaluation(eqx.Module):
     success: Array
 
 
+def _least_effort_cost(weights, model, motor) -> optimal.AbstractCost | None:
+    """What the least-effort planner minimises: the objective's own measure, when it is
+    one that `optimal.minimum_effort` can minimise (else `None`: checked by
+    `gait_effort`)."""
+    if len(weights) != 1 or weights[0][0] not in optimal.COSTS:
+        return None
+    name = weights[0][0]
+    if name == "copper_loss":
+        return optimal.CopperLoss(model.motor if isinstance(model, ActuatedModel) else motor)
+    return optimal.COSTS[name]()
+
+
 def _weights(measure) -> tuple[tuple[str, float], ...]:
     if isinstance(measure, str):
         measure = {measure: 1.0}
@@ -113,6 +126,7 @@ class GaitEffort(eqx.Module):
     weights: tuple[tuple[str, float], ...] = eqx.field(static=True)
     samples: int = eqx.field(static=True)
     motor: MotorModel | None
+    nodes: int = eqx.field(static=True, default=32)
 
     def __call__(self, params) -> Array:
         """The objective's value at `params`."""
@@ -142,6 +156,7 @@ class GaitEffort(eqx.Module):
         if motor is None:
             motor = model.motor if isinstance(model, ActuatedModel) else MotorModel()
         names = tuple(MEASURES)
+        least = _least_effort_cost(self.weights, model, motor)
 
         def one(qa, qb, duration, per):
             feasible = jnp.all(jnp.isfinite(qa)) & jnp.all(jnp.isfinite(qb)) & (duration > 0)
@@ -154,6 +169,12 @@ class GaitEffort(eqx.Module):
                 geo = compiled_solve(model.metric, qa_, qb_, self.method, None)
                 traj = GeodesicTrajectory(geo, t_, self.timing)
                 ok = geo.success
+            elif self.planner == "least-effort":  # rest to rest, by the measure itself
+                rest = jnp.zeros_like(qa_)
+                opt = optimal.minimum_effort(
+                    model, qa_, qb_, t_, va=rest, vb=rest, cost=least, nodes=self.nodes
+                )
+                traj, ok = opt.trajectory, opt.success
             elif self.planner == "cubic":
                 traj = CubicSpline.between(qa_, qb_, t_)
                 ok = jnp.asarray(True)
@@ -164,7 +185,11 @@ class GaitEffort(eqx.Module):
             vals = {k: getattr(eff, k) / per for k in names}
             return vals, feasible, ok & feasible
 
-        vals, feasible, success = jax.vmap(one)(scen.qa, scen.qb, scen.duration, scen.per)
+        rows = (scen.qa, scen.qb, scen.duration, scen.per)
+        if self.planner == "least-effort":  # each scenario's Newton loop stops on its own
+            vals, feasible, success = jax.lax.map(lambda row: one(*row), rows)
+        else:
+            vals, feasible, success = jax.vmap(one)(*rows)
         cost = sum(w * vals[k] for k, w in self.weights)
         value = jnp.where(jnp.all(success), jnp.mean(jnp.where(success, cost, 0.0)), jnp.nan)
         return value, vals, feasible, success
@@ -204,6 +229,7 @@ def gait_effort(
     timing: str = "uniform",
     samples: int = 101,
     motor: MotorModel | None = None,
+    nodes: int = 32,
 ) -> GaitEffort:
     """A design objective: the mean over scenarios of an effort measure of planned gaits.
 
@@ -219,7 +245,11 @@ def gait_effort(
         `{name: weight}`.
     - `planner`: `"geodesic"` (solved with `method`, default that of
         [`gaitgeo.solve_geodesic`][], then timed by `timing`), `"cubic"` (the
-        rest-to-rest cubic spline, the paper's baseline) or `"minimum-jerk"`.
+        rest-to-rest cubic spline, the paper's baseline), `"minimum-jerk"`, or
+        `"least-effort"`: each scenario's rest-to-rest motion of least `measure` under
+        the full dynamics ([`gaitgeo.optimal.minimum_effort`][] on `nodes` LGL nodes),
+        so that the design minimises the least effort possible. Its `measure` must be
+        one that `minimum_effort` minimises (`torque_sq`, `copper_loss` or `work`).
     - `timing`: the geodesic's time law, `"uniform"` or `"rest-to-rest"`.
     - `samples`: samples per motion for the effort integrals (odd: Simpson's rule).
     - `motor`: motors for the currents of a model without attached motors
@@ -237,4 +267,10 @@ def gait_effort(
         raise ValueError(f"samples must be at least 3, got {samples}.")
     if not callable(build):
         raise TypeError(f"build must be a callable params -> (model, Scenarios), got {build!r}.")
-    return GaitEffort(build, planner, method, timing, _weights(measure), int(samples), motor)
+    weights = _weights(measure)
+    if planner == "least-effort" and (len(weights) != 1 or weights[0][0] not in optimal.COSTS):
+        raise ValueError(
+            "planner='least-effort' minimises the objective's own measure: give one of "
+            f"{', '.join(optimal.COSTS)}, got {measure!r}."
+        )
+    return GaitEffort(build, planner, method, timing, weights, int(samples), motor, int(nodes))
