@@ -284,6 +284,27 @@ def test_batch_solves_each_problem_on_its_own_and_compiles_once(leg):
         optimal.minimum_effort_batch(_LimitedLeg(leg, 2.0, 10.0), qa, QB, 0.5, va=fast)
 
 
+def test_command_line_plans_the_least_effort_motion(leg, tmp_path, capsys):
+    from gaitgeo import cli
+
+    out = tmp_path / "least.npz"
+    argv = ["plan", "swing-leg", "--start", ",".join(str(float(x)) for x in QA_LEG)]
+    argv += ["--end", ",".join(str(float(x)) for x in QB_LEG), "--planner", "least-effort"]
+    argv += ["--duration", "0.5", "--nodes", str(NODES), "--samples", "21", "--out", str(out)]
+    assert cli.main(argv) == 0
+    assert "least torque_sq" in capsys.readouterr().out
+    saved = np.load(out)
+    opt = optimal.minimum_effort(leg, QA, QB, 0.5, va=ZERO, vb=ZERO, nodes=NODES)
+    assert float(saved["cost"]) == float(opt.cost) and bool(saved["success"])
+    assert saved["hip"][0] == pytest.approx(QA_LEG[0]) and saved["knee"][-1] == pytest.approx(
+        QB_LEG[1]
+    )
+    assert abs(saved["hip_vel"][0]) < 1e-9 and abs(saved["ankle_vel"][-1]) < 1e-9  # at rest
+    with pytest.raises(SystemExit) as exit_:  # not a cost: argparse's usage error
+        cli.main([*argv[:-2], "--cost", "jerk"])
+    assert exit_.value.code == 2 and "invalid choice: 'jerk'" in capsys.readouterr().err
+
+
 class _LimitedLeg(gaitgeo.AbstractRobotModel):
     chain: PlanarChain
     speed: float

@@ -10,6 +10,7 @@ import numpy as np
 
 import gaitgeo
 
+from .. import optimal
 from .._io import atomic_savez
 from .._motion.columns import trajectory_columns, write_columns_csv
 from ..models import MODELS
@@ -51,6 +52,19 @@ def add_parser(sub) -> None:
         "--foot", help="the link placed by --start-pose/--end-pose (default: the preset's foot)"
     )
     plan.add_argument("--out", help="write the timed trajectory to a .csv or .npz file")
+    plan.add_argument(
+        "--planner",
+        choices=("geodesic", "least-effort"),
+        default="geodesic",
+        help="geodesic (default), or least-effort: the rest-to-rest motion of least --cost "
+        "under the full dynamics (gaitgeo.optimal.minimum_effort, --nodes LGL nodes)",
+    )
+    plan.add_argument(
+        "--cost",
+        choices=tuple(optimal.COSTS),
+        default="torque_sq",
+        help="with --planner least-effort: the effort minimised (default torque_sq)",
+    )
     plan.add_argument("--method", choices=METHODS, default="default", help="solver")
     plan.add_argument("--nodes", type=int, default=33, help="nodes of the solution (default 33)")
     plan.add_argument("--duration", type=float, default=1.0, help="duration T in s (default 1)")
@@ -146,7 +160,7 @@ def _plan_states(args, model):
 
 def run(args) -> int:
     model = build_model(args.model, parse_params(args.param), args.joints, args.lock)
-    names, units = model.joint_names, model.joint_units
+    names = model.joint_names
     qa, qb = _plan_states(args, model)
     if args.nodes < 3:
         raise UsageError(f"--nodes must be at least 3, got {args.nodes}.")
@@ -155,8 +169,10 @@ def run(args) -> int:
     ext = os.path.splitext(args.out)[1].lower() if args.out else ""
     if args.out and ext not in (".csv", ".npz"):
         raise UsageError(f"--out must end in .csv or .npz, got {args.out!r}.")
-    method = make_method(args.method, args.nodes)
     qa, qb = jnp.asarray(qa), jnp.asarray(qb)
+    if args.planner == "least-effort":
+        return _run_least_effort(args, model, qa, qb, ext)
+    method = make_method(args.method, args.nodes)
     passive = args.timing == "passive"
     if args.energy is not None and not passive:
         raise UsageError("--energy is the total energy of a passive motion: add --timing passive.")
@@ -185,29 +201,65 @@ def run(args) -> int:
     elif args.out:
         if traj is None:
             traj = gaitgeo.GeodesicTrajectory(geo, args.duration, timing=args.timing)
-        samples = traj.sample(args.samples)
-        eff = gaitgeo.effort(model, samples)
-        for line in eff.limit_violations(names):
-            print(f"  limit exceeded: {line}")
-        cols = trajectory_columns(names, units, samples, eff)
-        cols.insert(1, ("s", "", np.asarray(jax.vmap(traj.path_parameter)(samples.t))))
-        if ext == ".csv":
-            write_columns_csv(args.out, cols)
-        else:
-            atomic_savez(
-                args.out,
-                {
-                    **{n: v for n, _, v in cols},
-                    "units": np.array([f"{n}:{u}" for n, u, _ in cols]),
-                    "length": float(geo.length),
-                    "energy": float(geo.energy),
-                    "success": bool(geo.success),
-                    "result": str(gaitgeo.RESULTS[geo.result]),
-                    **({} if total is None else {"total_energy": float(total)}),
-                },
-            )
+        extra = {
+            "length": float(geo.length),
+            "energy": float(geo.energy),
+            "success": bool(geo.success),
+            "result": str(gaitgeo.RESULTS[geo.result]),
+            **({} if total is None else {"total_energy": float(total)}),
+        }
+        _write(args, ext, model, traj, extra, path_parameter=True)
         print(
             f"wrote {args.out} ({args.samples} samples, {args.timing} timing over "
             f"{float(traj.duration):.6g} s)"
         )
     return 0 if bool(geo.success) else 1
+
+
+def _run_least_effort(args, model, qa, qb, ext) -> int:
+    """`--planner least-effort`: the rest-to-rest motion of least `--cost`."""
+    if not isinstance(model, gaitgeo.AbstractRobotModel):
+        raise UsageError(
+            f"--planner least-effort needs a robot model with dynamics; {args.model!r} is "
+            "a metric only."
+        )
+    rest = jnp.zeros_like(qa)
+    opt = optimal.minimum_effort(
+        model, qa, qb, args.duration, va=rest, vb=rest, cost=args.cost, nodes=args.nodes
+    )
+    names = model.joint_names
+    print(f"{args.model}: {', '.join(names)}")
+    print(f"  start         {', '.join(f'{x:.6g}' for x in qa)}")
+    print(f"  end           {', '.join(f'{x:.6g}' for x in qb)}")
+    print(f"  least {args.cost}  {float(opt.cost):.10g} (rest to rest in {args.duration:g} s)")
+    print(f"  Newton steps  {int(opt.iterations)}, |grad| {float(opt.gradient_norm):.3g}")
+    status = "success" if bool(opt.success) else gaitgeo.RESULTS[opt.result]
+    print(f"  result        {status}")
+    if args.out:
+        extra = {
+            "cost": float(opt.cost),
+            "cost_name": args.cost,
+            "success": bool(opt.success),
+            "result": status,
+        }
+        _write(args, ext, model, opt.trajectory, extra, path_parameter=False)
+        print(f"wrote {args.out} ({args.samples} samples of the least-effort motion)")
+    return 0 if bool(opt.success) else 1
+
+
+def _write(args, ext, model, traj, extra: dict, *, path_parameter: bool) -> None:
+    """The sampled motion, its torques and effort to `--out` (CSV, or NPZ with `extra`)."""
+    names, units = model.joint_names, model.joint_units
+    samples = traj.sample(args.samples)
+    eff = gaitgeo.effort(model, samples)
+    for line in eff.limit_violations(names):
+        print(f"  limit exceeded: {line}")
+    cols = trajectory_columns(names, units, samples, eff)
+    if path_parameter:
+        cols.insert(1, ("s", "", np.asarray(jax.vmap(traj.path_parameter)(samples.t))))
+    if ext == ".csv":
+        write_columns_csv(args.out, cols)
+    else:
+        arrays = {n: v for n, _, v in cols}
+        units_col = np.array([f"{n}:{u}" for n, u, _ in cols])
+        atomic_savez(args.out, {**arrays, "units": units_col, **extra})
