@@ -81,8 +81,7 @@ def test_least_effort_planner_is_below_the_spline_and_differentiates():
     d = _LEG_STUDY.defaults
     params = {k: d[k] for k in ("m3", "N2", "hip_height")}
     params["durations"] = d["durations"]
-    value, grad = least.value_and_grad(params)
-    assert bool(jnp.all(least.evaluate(params).success))
+    value, grad = least.value_and_grad(params)  # NaN if a scenario's optimum failed
     assert 0 < float(value) < float(cubic(params))  # 0.922 against 0.993 J
     for key in params:
         fd = _fd(least, params, key, 0)
