@@ -60,8 +60,9 @@ class CompileAhead:
     are. Call it before the first call that needs them: a call that comes first
     compiles its program a second time, beside the thread. A maker or compile that
     raises is recorded in `errors` and skipped: the call that needs that program
-    raises the same error where it is made, with its context. The thread is a
-    daemon: an interrupted caller does not wait for it. The thread compiles under the
+    raises the same error where it is made, with its context. When the main thread
+    ends (an interrupted caller's process exiting), the thread finishes the program
+    it is compiling and starts no other. The thread compiles under the
     caller's thread-local JAX settings at creation (dtype and rank promotion, matmul
     precision, default device, x64), which key JAX's caches.
 
@@ -83,7 +84,9 @@ class CompileAhead:
         self._makers = list(makers)
         self._done = [threading.Event() for _ in self._makers]
         self._settings = [(setting, setting.value) for setting in _THREAD_LOCAL_SETTINGS]
-        self._thread = threading.Thread(target=self._run, name="gaitgeo-compile", daemon=True)
+        # Not a daemon: at the interpreter's exit a daemon thread is torn down wherever
+        # it is, inside XLA's compiler too; this one finishes the program it compiles.
+        self._thread = threading.Thread(target=self._run, name="gaitgeo-compile", daemon=False)
         self._thread.start()
 
     def _run(self) -> None:
@@ -94,6 +97,9 @@ class CompileAhead:
 
     def _compile_all(self) -> None:
         for make, done in zip(self._makers, self._done):
+            if not threading.main_thread().is_alive():  # the process is exiting
+                done.set()
+                continue
             try:
                 make().compile()
                 self.compiled += 1

@@ -1,6 +1,7 @@
 """Dependability in a long process: the two-device LAPACK hang stays fixed,
-`use_cpu_devices` says when it is called too late, and the memory-mapping guard keeps a
-process that compiles program after program below the kernel's limit."""
+`use_cpu_devices` says when it is called too late, a process interrupted while it
+compiles ahead exits cleanly, and the memory-mapping guard keeps a process that
+compiles program after program below the kernel's limit."""
 
 import os
 import subprocess
@@ -32,6 +33,20 @@ def test_lapack_in_a_loop_on_two_cpu_devices_does_not_hang():
     assert out.returncode == 0, out.stderr[-3000:]
     assert "devices 2: solved 64 of 64" in out.stdout, out.stdout + out.stderr[-3000:]
     assert "batch planner: solved 64 of 64, the vmapped costs: True" in out.stdout, out.stdout
+
+
+def test_an_interrupted_process_exits_cleanly_while_compiling_ahead():
+    # The thread finishes the program it compiles (a daemon thread would be torn down
+    # inside XLA's compiler: none finished) and starts none of the others.
+    out = subprocess.run(
+        [sys.executable, str(HERE / "compile_ahead_exit.py")],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert out.returncode == 1 and out.stderr.rstrip().endswith("KeyboardInterrupt"), out.stderr
+    compiled = int(out.stdout.split("compiled ")[1].split(" of")[0])
+    assert 1 <= compiled < 4, out.stdout
 
 
 def test_use_cpu_devices_after_the_client_exists():
