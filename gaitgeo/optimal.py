@@ -700,6 +700,7 @@ def _values_at_nodes(guess, nodes: int, qa, qb, va, vb, duration) -> Array:
 def _positions(trajectory: AbstractTrajectory, t: Array) -> Array:
     """A trajectory's positions at the times `t`: one small program per kind of
     trajectory (evaluated op by op, a guess took ~60 ms of the study's ~120 ms solves)."""
+    count_trace("guess_positions")
     return jax.vmap(trajectory.position)(t)
 
 

@@ -196,9 +196,11 @@ def test_vmap_solves_each_problem_and_compiles_once(leg):
     rest = optimal.minimum_effort(leg, qa[0], QB, 0.6, va=ZERO, vb=ZERO, nodes=NODES)
     # Freeing an end, started from the optimum with it fixed (feasible there), lowers
     # the cost; the free end's velocity is the optimum's own, not the zero in its place.
+    guesses = TRACES["guess_positions"]
     half = optimal.minimum_effort(leg, qa[0], QB, 0.6, va=ZERO, nodes=NODES, guess=rest.trajectory)
     free = optimal.minimum_effort(leg, qa[0], QB, 0.6, nodes=NODES, guess=half.trajectory)
     assert TRACES["minimum_effort"] == before
+    assert TRACES["guess_positions"] <= guesses + 1  # one program per kind of guess
     assert work.success and free.success and half.success
     assert float(free.cost) < float(half.cost) < float(rest.cost)
     assert np.max(np.abs(np.asarray(half.qd[0]))) < 1e-9 < np.max(np.abs(np.asarray(half.qd[-1])))
