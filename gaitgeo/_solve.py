@@ -84,6 +84,19 @@ def solve_program(
     return Program(compiled_solve, (as_metric(metric), qa, qb, method, v_guess))
 
 
+def _method_or_default(method) -> AbstractGeodesicSolver:
+    """`method`, `WarmStartShooting()` when it is `None`; a clear error if it is not a
+    gaitgeo solver."""
+    if method is None:
+        return WarmStartShooting()
+    if not isinstance(method, AbstractGeodesicSolver):
+        raise TypeError(
+            f"`method` must be a gaitgeo solver (Shooting, EnergyMinimisation, "
+            f"WarmStartShooting), got {type(method).__name__}."
+        )
+    return method
+
+
 @eqx.filter_jit
 def compiled_solve(metric, qa, qb, method, v_guess) -> Geodesic:
     """The compiled solve: one trace per (metric function, shapes, dtypes, method).
@@ -92,13 +105,7 @@ def compiled_solve(metric, qa, qb, method, v_guess) -> Geodesic:
     design objectives): a metric, not a model, and no `throw`."""
     count_trace("solve_geodesic")
 
-    if method is None:
-        method = WarmStartShooting()
-    if not isinstance(method, AbstractGeodesicSolver):
-        raise TypeError(
-            f"`method` must be a gaitgeo solver (Shooting, EnergyMinimisation, "
-            f"WarmStartShooting), got {type(method).__name__}."
-        )
+    method = _method_or_default(method)
     qa, qb = check_pair(metric, ("qa", "qb"), qa, qb)
     if v_guess is not None:
         v_guess = check_config("v_guess", v_guess, qa.shape[0])
@@ -165,12 +172,7 @@ def solve_batch(
     if not (isinstance(chunk_size, int) and chunk_size >= 1):
         raise ValueError(f"solve_batch(chunk_size=...) must be a positive int; got {chunk_size!r}.")
     devices = list(jax.local_devices() if devices is None else devices)
-    method = WarmStartShooting() if method is None else method
-    if not isinstance(method, AbstractGeodesicSolver):
-        raise TypeError(
-            f"`method` must be a gaitgeo solver (Shooting, EnergyMinimisation, "
-            f"WarmStartShooting), got {type(method).__name__}."
-        )
+    method = _method_or_default(method)
     first, retry = method.batch_passes
     traced = any(isinstance(x, jax.core.Tracer) for x in jax.tree.leaves((metric, qa, qb)))
     if traced or retry is None:  # under a transformation: one pass of the whole method

@@ -25,8 +25,10 @@ def test_shape_errors_name_the_shapes():
         gaitgeo.solve_geodesic(LEG, jnp.zeros(2), jnp.zeros(2))
     with pytest.raises(ValueError, match="at least 2"):
         gaitgeo.Shooting(nodes=1)
-    with pytest.raises(TypeError, match="method"):
+    with pytest.raises(TypeError, match="must be a gaitgeo solver.*got str"):
         gaitgeo.solve_geodesic(LEG, jnp.zeros(3), jnp.zeros(3), method="shooting")
+    with pytest.raises(TypeError, match="must be a gaitgeo solver.*got str"):
+        gaitgeo.solve_batch(LEG, jnp.zeros((2, 3)), jnp.zeros((2, 3)), method="shooting")
 
 
 def test_failure_isolation_under_vmap_is_bit_for_bit():
