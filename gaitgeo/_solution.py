@@ -7,6 +7,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._custom_types import Array, BoolScalar, Config, IntScalar, Scalar
+from ._trace import count_trace
 
 
 class RESULTS(dfx.RESULTS):  # pyright: ignore[reportGeneralTypeIssues]
@@ -185,4 +186,5 @@ def _evaluate(geodesic: Geodesic, s: Array) -> Array:
     """[`Geodesic.evaluate`][gaitgeo.Geodesic.evaluate] at a flat array of `s`, compiled
     (one small program per number of nodes and of points; uncompiled, a plot's 201
     points took ~0.35 s op by op)."""
+    count_trace("geodesic_evaluate")
     return jax.vmap(geodesic._evaluate_one)(s)

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 import gaitgeo
+from gaitgeo._trace import TRACES
 from gaitgeo.models import SWING_LEG_STATE_0, swing_leg
 
 LEG = swing_leg()
@@ -94,7 +95,9 @@ def test_the_fixed_duration_search_recovers_the_energy(passive):
     # Faster swings need more energy. (Slower ones than ~1.05 T have none on this
     # branch: below ~2.5 J the shortest Jacobi path runs into V = H.)
     faster = gaitgeo.passive_motion(LEG, QA, QB, 0.8 * T)
+    traces = TRACES["passive_motion"]
     fastest = gaitgeo.passive_motion(LEG, QA, QB, 0.6 * T)
+    assert TRACES["passive_motion"] == traces  # a new duration: the same program
     assert faster.success and fastest.success
     assert H < float(faster.energy) < float(fastest.energy)
     assert float(faster.duration) == pytest.approx(0.8 * T, rel=1e-8)

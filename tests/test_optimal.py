@@ -367,7 +367,9 @@ def test_optimality_study_measures_each_planner_against_its_own_optimum(tmp_path
     from gaitgeo.paper import plots
     from gaitgeo.paper.optimality import PLANNERS, write_optimality
 
+    changes = TRACES["energy_change"]
     study = paper.optimality_study((0.5,), nodes=NODES)
+    assert TRACES["energy_change"] <= changes + 1  # one program for its five planners
     ratio = study.ratio
     for p in PLANNERS:
         if p == paper.JACOBI:  # no passive motion takes 0.5 s on the branch searched

@@ -22,6 +22,7 @@ from helpers import (
 )
 
 import gaitgeo
+from gaitgeo._trace import TRACES
 
 LEG = gaitgeo.models.swing_leg()
 LIPM = gaitgeo.models.lipm2d()
@@ -52,6 +53,10 @@ def test_swing_leg_matches_reference_default_method():
     assert bool(geo.success)
     np.testing.assert_allclose(geo.v0, REF_V0, atol=1e-8)
     np.testing.assert_allclose(geo.evaluate(0.5), REF_MID, atol=1e-8)
+    traces = TRACES["geodesic_evaluate"]
+    moved = jax.tree.map(jnp.copy, geo)  # new arrays, the same shapes
+    np.testing.assert_allclose(moved.evaluate(0.25), geo.evaluate(jnp.asarray(0.25)))
+    assert TRACES["geodesic_evaluate"] == traces  # compiled once per shape
     np.testing.assert_allclose(geo.v[-1], REF_V1, atol=1e-8)
     assert abs(float(geo.length) - REF_LENGTH) < 1e-8
     assert abs(float(geo.energy) - REF_ENERGY) < 1e-8

@@ -29,6 +29,7 @@ from .._motion.passive import passive_motion, passive_motion_program
 from .._progress import advance, bar, close, note_on
 from .._solution import RESULTS
 from .._solve import solve_geodesic, solve_program
+from .._trace import count_trace
 from ..models._motor import MotorModel
 from ..models.chain import SWING_LEG_STATE_0, SWING_LEG_STATE_1, swing_leg
 from .planners import (
@@ -119,6 +120,7 @@ def _ends(trajectory, samples: int):
 @eqx.filter_jit
 def _energy_change(leg, qa, va, qb, vb):
     """`ΔT + ΔV` between the end states: `|ΔT + ΔV|` bounds the work from below."""
+    count_trace("energy_change")
     kinetic = leg.kinetic_energy(qb, vb) - leg.kinetic_energy(qa, va)
     return kinetic + leg.potential_energy(qb) - leg.potential_energy(qa)
 
