@@ -44,8 +44,8 @@ def add_parsers(sub) -> None:
     paper.add_argument(
         "--no-optimality",
         action="store_true",
-        help="skip the comparison with the minimum-effort optimum over 0.3-2 s (about a "
-        "minute on 2 cores)",
+        help="skip the comparison with the minimum-effort optimum over 0.3-2 s (about "
+        "10 s on 2 cores)",
     )
     paper.set_defaults(func=run_paper)
 
