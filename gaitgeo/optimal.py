@@ -559,18 +559,10 @@ def _check_velocity(name, v, n, model):
     if v is None:
         return None
     v = check_config(name, v, n)
-    value, limit = _concrete(v), _concrete(model.velocity_limits)
+    value = _concrete(v)
     if value is not None and not np.all(np.isfinite(value)):
         raise ValueError(f"`{name}` must be finite, got {value}.")
-    if value is not None and limit is not None:
-        over = np.abs(value) > limit
-        if over.any():
-            i = int(np.argmax(over))
-            raise ValueError(
-                f"Infeasible boundary condition: `{name}` asks joint {model.joint_names[i]!r} "
-                f"for {value[i]:.4g} /s, beyond its velocity limit {limit[i]:.4g} /s. "
-                "No motion within the robot's limits starts or ends this fast."
-            )
+    _check_speeds(name, v[None], model, batched=False)
     return v
 
 
@@ -778,20 +770,45 @@ def _check_rows(name: str, x, positive: bool = False) -> None:
         raise ValueError(f"`{name}` must be {what}; problem {i} has {value[i]}.")
 
 
-def _check_speeds(name: str, v, model: AbstractRobotModel) -> None:
-    """Fixed end velocities within the model's limits, naming the first problem and
-    joint that is not (nothing under tracing)."""
-    value, limit = _concrete(v), _concrete(model.velocity_limits)
-    if v is None or value is None or limit is None:
+def _check_speeds(name: str, v, model: AbstractRobotModel, batched: bool = True) -> None:
+    """Fixed end velocities `(rows, n)` within the model's limits, naming the first
+    joint (and, for a batch, the problem) that is not; nothing under tracing."""
+    value = None if v is None else _concrete(v)
+    limit = _concrete(model.velocity_limits)
+    if value is None or limit is None:
         return
     over = np.abs(value) > limit
     if over.any():
         i, j = (int(k) for k in np.argwhere(over)[0])
+        which = f" of problem {i}" if batched else ""
         raise ValueError(
-            f"Infeasible boundary condition: `{name}` of problem {i} asks joint "
+            f"Infeasible boundary condition: `{name}`{which} asks joint "
             f"{model.joint_names[j]!r} for {value[i, j]:.4g} /s, beyond its velocity limit "
-            f"{limit[j]:.4g} /s."
+            f"{limit[j]:.4g} /s. No motion within the robot's limits starts or ends this fast."
         )
+
+
+def _batch_rows(qa, qb, duration, va, vb):
+    """The batch's inputs, each with a leading axis of problems, in one floating dtype,
+    checked problem by problem."""
+    qa = jnp.asarray(qa)
+    if qa.ndim != 2:
+        raise ValueError(
+            f"minimum_effort_batch needs qa of shape (rows, n), got {qa.shape}. For one "
+            "problem use minimum_effort."
+        )
+    rows, n = qa.shape
+    if rows == 0:
+        raise ValueError("minimum_effort_batch needs at least one problem (qa has 0 rows).")
+    dtype = jnp.result_type(qa, float)
+    qa = qa.astype(dtype)
+    qb = _rows_of("qb", qb, rows, n, dtype)
+    duration = _rows_of("duration", duration, rows, None, dtype)
+    va, vb = _rows_of("va", va, rows, n, dtype), _rows_of("vb", vb, rows, n, dtype)
+    for name, x in (("qa", qa), ("qb", qb), ("va", va), ("vb", vb)):
+        _check_rows(name, x)
+    _check_rows("duration", duration, positive=True)
+    return qa, qb, duration, va, vb
 
 
 def _first(x):
@@ -839,23 +856,8 @@ def minimum_effort_batch(
     devices). Differentiable as `minimum_effort` is (implicitly); under a
     transformation (`jax.grad`, `jax.jit`) the problems run on one device.
     """
-    qa = jnp.asarray(qa)
-    if qa.ndim != 2:
-        raise ValueError(
-            f"minimum_effort_batch needs qa of shape (rows, n), got {qa.shape}. For one "
-            "problem use minimum_effort."
-        )
-    rows, n = qa.shape
-    if rows == 0:
-        raise ValueError("minimum_effort_batch needs at least one problem (qa has 0 rows).")
-    dtype = jnp.result_type(qa, float)
-    qa = qa.astype(dtype)
-    qb = _rows_of("qb", qb, rows, n, dtype)
-    duration = _rows_of("duration", duration, rows, None, dtype)
-    va, vb = _rows_of("va", va, rows, n, dtype), _rows_of("vb", vb, rows, n, dtype)
-    for name, x in (("qa", qa), ("qb", qb), ("va", va), ("vb", vb)):
-        _check_rows(name, x)
-    _check_rows("duration", duration, positive=True)
+    qa, qb, duration, va, vb = _batch_rows(qa, qb, duration, va, vb)
+    rows = qa.shape[0]
     # The first problem prepared as every one will be: the model's and the options'
     # errors (nodes, points, cost) before anything compiles.
     minimum_effort_program(

@@ -160,7 +160,6 @@ def _plan_states(args, model):
 
 def run(args) -> int:
     model = build_model(args.model, parse_params(args.param), args.joints, args.lock)
-    names = model.joint_names
     qa, qb = _plan_states(args, model)
     if args.nodes < 3:
         raise UsageError(f"--nodes must be at least 3, got {args.nodes}.")
@@ -186,9 +185,7 @@ def run(args) -> int:
         total = float(motion.energy)
     else:
         geo = gaitgeo.solve_geodesic(model, qa, qb, method, throw=False)
-    print(f"{args.model}: {', '.join(names)}")
-    print(f"  start         {', '.join(f'{x:.6g}' for x in qa)}")
-    print(f"  end           {', '.join(f'{x:.6g}' for x in qb)}")
+    _print_states(args, model, qa, qb)
     print_geodesic(geo)
     traj = None
     if passive:
@@ -227,10 +224,7 @@ def _run_least_effort(args, model, qa, qb, ext) -> int:
     opt = optimal.minimum_effort(
         model, qa, qb, args.duration, va=rest, vb=rest, cost=args.cost, nodes=args.nodes
     )
-    names = model.joint_names
-    print(f"{args.model}: {', '.join(names)}")
-    print(f"  start         {', '.join(f'{x:.6g}' for x in qa)}")
-    print(f"  end           {', '.join(f'{x:.6g}' for x in qb)}")
+    _print_states(args, model, qa, qb)
     print(f"  least {args.cost}  {float(opt.cost):.10g} (rest to rest in {args.duration:g} s)")
     print(f"  Newton steps  {int(opt.iterations)}, |grad| {float(opt.gradient_norm):.3g}")
     status = "success" if bool(opt.success) else gaitgeo.RESULTS[opt.result]
@@ -245,6 +239,12 @@ def _run_least_effort(args, model, qa, qb, ext) -> int:
         _write(args, ext, model, opt.trajectory, extra, path_parameter=False)
         print(f"wrote {args.out} ({args.samples} samples of the least-effort motion)")
     return 0 if bool(opt.success) else 1
+
+
+def _print_states(args, model, qa, qb) -> None:
+    print(f"{args.model}: {', '.join(model.joint_names)}")
+    print(f"  start         {', '.join(f'{x:.6g}' for x in qa)}")
+    print(f"  end           {', '.join(f'{x:.6g}' for x in qb)}")
 
 
 def _write(args, ext, model, traj, extra: dict, *, path_parameter: bool) -> None:

@@ -83,13 +83,20 @@ class Evaluation(eqx.Module):
     success: Array
 
 
-def _least_effort_cost(weights, model, motor) -> optimal.AbstractCost | None:
-    """What the least-effort planner minimises: the objective's own measure, when it is
-    one that `optimal.minimum_effort` can minimise (else `None`: checked by
-    `gait_effort`)."""
+def _least_effort_measure(weights) -> str | None:
+    """The objective's own measure when it is one that `optimal.minimum_effort` can
+    minimise (what the least-effort planner minimises), else `None`."""
     if len(weights) != 1 or weights[0][0] not in optimal.COSTS:
         return None
-    name = weights[0][0]
+    return weights[0][0]
+
+
+def _least_effort_cost(weights, model, motor) -> optimal.AbstractCost | None:
+    """The cost of `_least_effort_measure` (`None` where it has none: `gait_effort`
+    refuses the least-effort planner there)."""
+    name = _least_effort_measure(weights)
+    if name is None:
+        return None
     if name == "copper_loss":
         return optimal.CopperLoss(model.motor if isinstance(model, ActuatedModel) else motor)
     return optimal.COSTS[name]()
@@ -268,7 +275,7 @@ def gait_effort(
     if not callable(build):
         raise TypeError(f"build must be a callable params -> (model, Scenarios), got {build!r}.")
     weights = _weights(measure)
-    if planner == "least-effort" and (len(weights) != 1 or weights[0][0] not in optimal.COSTS):
+    if planner == "least-effort" and _least_effort_measure(weights) is None:
         raise ValueError(
             "planner='least-effort' minimises the objective's own measure: give one of "
             f"{', '.join(optimal.COSTS)}, got {measure!r}."
