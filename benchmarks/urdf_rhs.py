@@ -22,6 +22,7 @@ Results: `benchmarks/results/urdf_rhs.json`.
 import argparse
 import json
 import os
+import pickle
 import time
 from pathlib import Path
 
@@ -47,12 +48,33 @@ from _rss import peak_rss_mib, reset_peak_rss  # noqa: E402
 RESULTS = Path(__file__).parent / "results" / "urdf_rhs.json"
 
 
-def models():
+def models(saved: str | None = None):
+    """`{name: (model, preset)}`; from a file of `save_models` where Pinocchio is absent
+    (a GPU machine: `benchmarks/gpu.sh`)."""
+    if saved is not None:
+        with open(saved, "rb") as f:
+            return {k: (jax.tree.map(jnp.asarray, m), p) for k, (m, p) in pickle.load(f).items()}
     return {
         "paper 3-link leg (PlanarChain)": (gaitgeo.models.swing_leg(), None),
         "G1 left leg (6 joints)": (gaitgeo.models.robot_preset("g1-left-leg"), "g1-left-leg"),
         "G1 legs (12 joints)": (gaitgeo.models.robot_preset("g1-legs"), "g1-legs"),
     }
+
+
+def save_models(path: str) -> None:
+    """The models, parsed here (by Pinocchio), as a pickle of NumPy arrays."""
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "wb") as f:
+        pickle.dump({k: (jax.tree.map(np.asarray, m), p) for k, (m, p) in models().items()}, f)
+    print(f"wrote {path}")
+
+
+def have_pinocchio() -> bool:
+    try:
+        import pinocchio  # noqa: F401
+    except ImportError:
+        return False
+    return True
 
 
 def states(model, k, seed=0):
@@ -180,18 +202,25 @@ def main():
         action="store_true",
         help="with --default-method, also the default method in one pass (every row)",
     )
+    ap.add_argument("--models", help="load the models from a file of --save-models")
+    ap.add_argument("--save-models", help="write the models to this file and stop")
+    ap.add_argument("--results", default=str(RESULTS), help="the JSON file to write")
     args = ap.parse_args()
+    if args.save_models:
+        return save_models(args.save_models)
+    results = Path(args.results)
     # Rows of earlier runs (of other --only selections) are kept; this run's replace theirs.
-    out = json.loads(RESULTS.read_text()) if args.only and RESULTS.exists() else {}
+    out = json.loads(results.read_text()) if args.only and results.exists() else {}
+    pinocchio = have_pinocchio()
     out.update(
-        machine=f"{os.cpu_count()} CPU cores, {jax.devices()[0].platform}",
+        machine=f"{os.cpu_count()} CPU cores, {jax.devices()[0].device_kind}",
         devices=len(jax.devices()),
         floor_per_s=three_link_floor(),
     )
     print(f"3-link floor (one batched 8-step integration, batch 4096): {out['floor_per_s']:.0f}/s")
     out["spd_solve_ns"] = {n: spd_solve_ns(n) for n in (3, 6, 12)}
     print("SPD solves, ns each at batch 4096:", json.dumps(out["spd_solve_ns"]), flush=True)
-    for name, (model, preset) in models().items():
+    for name, (model, preset) in models(args.models).items():
         if args.only and not any(o in name for o in args.only):
             continue
         q, v = states(model, args.states)
@@ -205,9 +234,10 @@ def main():
             row["jax_crba_rnea_rhs_ns_per_state"] = jax_rhs(crba, jnp.asarray(q), jnp.asarray(v))
             plain = gaitgeo.Metric(gaitgeo.models.urdf._urdf_metric, model)
             row["jax_autodiff_rhs_ns_per_state"] = jax_rhs(plain, jnp.asarray(q), jnp.asarray(v))
-            crba, aba = pinocchio_rhs(preset, q, v)
-            row["pinocchio_rhs_ns_per_state"] = crba
-            row["pinocchio_aba_ns_per_state"] = aba
+            if pinocchio:
+                crba, aba = pinocchio_rhs(preset, q, v)
+                row["pinocchio_rhs_ns_per_state"] = crba
+                row["pinocchio_aba_ns_per_state"] = aba
         row["shooting"] = shooting(model, args.batch, gaitgeo.Shooting())
         print(name, "shooting", json.dumps(row["shooting"]), flush=True)
         if args.default_method:
@@ -224,8 +254,8 @@ def main():
             print(name, "default, one pass", json.dumps(row["default_one_pass"]), flush=True)
         out[name] = row
         print(name, json.dumps(row), flush=True)
-        RESULTS.write_text(json.dumps(out, indent=2) + "\n")  # after every row
-    print(f"wrote {RESULTS}")
+        results.write_text(json.dumps(out, indent=2) + "\n")  # after every row
+    print(f"wrote {results}")
 
 
 if __name__ == "__main__":

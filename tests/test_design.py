@@ -104,6 +104,85 @@ def test_motors_add_reflected_inertia_to_the_metric():
         gaitgeo.models.with_motors(leg, gaitgeo.MotorModel(gear_ratio=jnp.ones(2)))
 
 
+# -- a real robot: the Unitree G1's leg ---------------------------------------------------
+
+
+def test_g1_motors_reflect_the_robots_own_armature():
+    # N² J_m at the G1's own ratios: the two-stage planetary reflected inertias of its
+    # 7520-14, 7520-22 and 5020 motors (the armatures of MuJoCo Menagerie's G1).
+    want = {"7520-14": (14.318, 0.010177), "7520-22": (22.5, 0.025102), "5020": (16.0, 0.003610)}
+    for name, (ratio, armature) in want.items():
+        jm, n = design.G1_MOTORS[name]
+        assert n == pytest.approx(ratio, abs=1e-3)
+        assert n**2 * jm == pytest.approx(armature, abs=1e-6)
+    # The shipped study: 64 swings from the G1's own ratios.
+    spec = load_spec("g1_gears")
+    _, scenarios = spec.study(spec.params0)
+    assert scenarios.size == 64 and bool(jnp.all(jnp.isfinite(scenarios.qb)))
+    np.testing.assert_allclose(
+        [float(spec.params0[f"N{i}"]) for i in range(1, 7)],
+        [14.318, 22.5, 14.318, 22.5, 16, 16],
+        atol=1e-3,
+    )
+    assert spec.units["N1"] == "-"
+
+
+def test_g1_leg_study_gradients_and_optimum_are_a_constrained_stationary_point():
+    # The G1 left leg with its own motors over two swings (key states by foot-pose
+    # inverse kinematics), timed as rest-to-rest cubic splines: the shipped geodesic
+    # study (`g1_gears`) compiles for minutes and runs in benchmarks/design_study.py.
+    study = design.URDFLegDesign(step_lengths=(0.2,), step_heights=(0.0, 0.04), durations=(0.4,))
+    for q in (study.qa, study.qb):  # the foot where the scenario puts it, level
+        rot, pos = jax.vmap(lambda x: study.leg.frame_pose(x, "left_ankle_roll_link"))(q)
+        np.testing.assert_allclose(rot[0], rot[1], atol=1e-9)
+    _, pos_a = study.leg.frame_pose(study.qa[1], "left_ankle_roll_link")
+    _, pos_b = study.leg.frame_pose(study.qb[1], "left_ankle_roll_link")
+    np.testing.assert_allclose(pos_b - pos_a, [0.2, 0.02, 0.04], atol=1e-9)
+
+    objective = design.gait_effort(study, planner="cubic", samples=21)
+
+    def value(p):  # one compiled program for the gradient and the differences
+        return objective.value_and_grad(p)[0]
+
+    d = study.defaults
+    params = {k: d[k] for k in ("N1", "Jm4", "kt5", "s2")}
+    _, grad = objective.value_and_grad(params)
+    for key in params:
+        fd = _fd(value, params, key, 0)
+        assert abs(float(grad[key]) - fd) <= 1e-6 * abs(fd), (key, grad[key], fd)
+
+    gears = {f"N{i}": d[f"N{i}"] for i in range(1, 7)}
+    lower, upper = 5.0, 45.0
+    res = design.optimise(
+        objective,
+        gears,
+        lower={k: lower for k in gears},
+        upper={k: upper for k in gears},
+        tol=1e-10,
+        progress=False,
+    )
+    assert res.converged
+    best, grad = objective.value_and_grad(res.params)
+    assert float(best) < 0.5 * float(value(gears))  # the G1's ratios are far from it
+    at_bound = 0
+    for key, x in res.params.items():
+        x, g = float(x), float(grad[key])
+        if x == upper:
+            assert g <= 0, key
+            at_bound += 1
+        elif x == lower:
+            assert g >= 0, key
+            at_bound += 1
+        else:  # interior: stationary in its own (relative) scale
+            assert abs(g) * x <= 1e-5 * float(best), (key, x, g)
+        for sign in (1, -1):  # no feasible probe descends
+            probe = x * (1 + sign * 1e-3)
+            if lower <= probe <= upper:
+                fp = float(value({**res.params, key: jnp.asarray(probe)}))
+                assert fp >= float(best), (key, x, g, fp - float(best))
+    assert 0 < at_bound < 6  # bounds active and inactive both exercised
+
+
 # -- the optimiser ---------------------------------------------------------------------
 
 
@@ -317,6 +396,7 @@ measure = "copper_loss"
         (("m1 = { lower = 1.0 }", "m1 = { lower = 5.0 }"), "variables.m1: the start"),
         (("durations = [0.5]", "durations = [0.5]\nhip_height = 0.7"), "out of reach"),
         (('name = "swing-leg"', 'name = "hexapod"'), "study.name"),
+        (('name = "swing-leg"', 'name = "urdf-leg"\nrobot = "g1-legs"'), "one foot"),
         (('fixed_sum = [["m1", "m2"]]', 'fixed_sum = [["m1", "l2"]]'), "'l2' is not one of"),
     ],
 )

@@ -7,7 +7,8 @@
   (L-BFGS with a line search by default), one compiled program per step, with
   checkpoints that a killed run resumes from.
 - [`SwingLegDesign`][], [`LIPMStepDesign`][]: the paper's two models as design
-  parametrisations.
+  parametrisations; [`URDFLegDesign`][]: a URDF robot's leg (the Unitree G1's by
+  default) with its motors.
 """
 
 from ._objective import PLANNERS as PLANNERS
@@ -23,5 +24,8 @@ from ._run import run_spec as run_spec
 from ._spec import SpecError as SpecError
 from ._spec import example_specs as example_specs
 from ._spec import load_spec as load_spec
+from ._studies import G1_LEG_MOTORS as G1_LEG_MOTORS
+from ._studies import G1_MOTORS as G1_MOTORS
 from ._studies import LIPMStepDesign as LIPMStepDesign
 from ._studies import SwingLegDesign as SwingLegDesign
+from ._studies import URDFLegDesign as URDFLegDesign

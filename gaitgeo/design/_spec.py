@@ -24,7 +24,7 @@ from .._motion.measures import MEASURES
 from .._motion.trajectory import TIMINGS
 from .._solver import EnergyMinimisation, Shooting
 from ._objective import PLANNERS, gait_effort
-from ._studies import SWING_LEG_UNITS, LIPMStepDesign, SwingLegDesign
+from ._studies import SWING_LEG_UNITS, URDF_LEG_UNITS, LIPMStepDesign, SwingLegDesign, URDFLegDesign
 
 
 class SpecError(ValueError):
@@ -56,6 +56,21 @@ _STUDIES = {
             "max_leg_length": float,
         },
         {"com_height": "m", "step_length": "m", "mass": "kg", "gravity": "m/s^2", "speed": "m/s"},
+    ),
+    "urdf-leg": (
+        URDFLegDesign,
+        {
+            "robot": str,
+            "step_lengths": list,
+            "step_heights": list,
+            "durations": list,
+            "crouch": float,
+            "clearance": list,
+            "forward_offset": float,
+            "lateral": list,
+            "turn": list,
+        },
+        URDF_LEG_UNITS,
     ),
 }
 _SECTIONS = ("study", "variables", "constraints", "objective", "optimiser")
@@ -197,15 +212,23 @@ def _parse_study(raw: dict):
             if not isinstance(value, list) or not value:
                 raise SpecError(f"study.{key}: expected a non-empty list of numbers.")
             kwargs[key] = [_number(f"study.{key}", v) for v in value]
+        elif kwargs_types[key] is str:
+            if not isinstance(value, str):
+                raise SpecError(f"study.{key}: expected a string, got {value!r}.")
+            kwargs[key] = value
         else:
             kwargs[key] = _number(f"study.{key}", value)
     try:
         study = ctor(**kwargs)
     except (ValueError, TypeError) as e:
         raise SpecError(f"[study]: {e}") from None
-    # The LIPM study's per-scenario variable is `speed`.
-    units = {**units, **{k: units.get(k, "") for k in study.defaults}}
+    units = {k: _unit(units, k) for k in study.defaults}
     return name, study, units
+
+
+def _unit(units: dict[str, str], variable: str) -> str:
+    """A variable's unit: its own entry, or its family's (`N3` -> `N`)."""
+    return units.get(variable, units.get(variable.rstrip("0123456789"), ""))
 
 
 def _parse_variables(raw: dict, name: str, study):
@@ -377,16 +400,9 @@ def _check_reachable(spec: DesignSpec) -> None:
         raise SpecError(
             f"[variables]/[study]: the starting design has {int((~ok).sum())} infeasible "
             f"scenario(s); the first is scenario {i}, whose key states are out of reach of "
-            f"the leg (or whose duration is not positive): {_describe_scenario(spec, i)}."
+            f"the leg (or whose duration is not positive): "
+            f"{spec.study.describe_scenario(i, spec.params0)}."
         )
-
-
-def _describe_scenario(spec: DesignSpec, i: int) -> str:
-    d = {**spec.study.defaults, **spec.params0}
-    if spec.study_name == "swing-leg":
-        s, t = np.meshgrid(np.asarray(d["step_lengths"]), np.asarray(d["durations"]), indexing="ij")
-        return f"step length {s.ravel()[i]:g} m, duration {t.ravel()[i]:g} s"
-    return f"speed {np.asarray(d['speed'])[i]:g} m/s"
 
 
 # -- running and reporting -------------------------------------------------------------

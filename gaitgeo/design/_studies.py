@@ -1,4 +1,7 @@
-"""Ready-made design parametrisations: the paper's swing leg and the LIPM step."""
+"""Ready-made design parametrisations: the paper's swing leg, the LIPM step and a URDF
+robot's leg."""
+
+from typing import Any, NamedTuple
 
 import equinox as eqx
 import jax
@@ -15,6 +18,7 @@ from ..models.chain import (
     swing_foot_state,
 )
 from ..models.lipm import LIPM2D
+from ..models.urdf import ROBOT_PRESETS, robot_preset, rpy_matrix
 from ._objective import Scenarios
 
 
@@ -64,6 +68,10 @@ SWING_LEG_UNITS = {
     "step_lengths": "m",
     "durations": "s",
 }
+
+
+#: Units of the URDF leg's design variables, by family (`N3` is a gear ratio).
+URDF_LEG_UNITS = {"N": "-", "Jm": "kg m^2", "kt": "N m/A", "R": "ohm", "s": "-"}
 
 
 class SwingLegDesign(eqx.Module):
@@ -168,6 +176,12 @@ class SwingLegDesign(eqx.Module):
         )
         return with_motors(chain, motor)
 
+    def describe_scenario(self, i: int, params=None) -> str:
+        """Scenario `i` in words (for error messages)."""
+        p = _merge("SwingLegDesign", self.defaults, params)
+        s, t = jnp.meshgrid(p["step_lengths"], p["durations"], indexing="ij")
+        return f"step length {float(s.ravel()[i]):g} m, duration {float(t.ravel()[i]):g} s"
+
     def __call__(self, params=None):
         p = _merge("SwingLegDesign", self.defaults, params)
         model = self.model(params)
@@ -234,6 +248,11 @@ class LIPMStepDesign(eqx.Module):
     def variables(self) -> tuple[str, ...]:
         return tuple(self.defaults)
 
+    def describe_scenario(self, i: int, params=None) -> str:
+        """Scenario `i` in words (for error messages)."""
+        p = _merge("LIPMStepDesign", self.defaults, params)
+        return f"speed {float(p['speed'][i]):g} m/s"
+
     def model(self, params=None) -> LIPM2D:
         p = _merge("LIPMStepDesign", self.defaults, params)
         return LIPM2D(mass=p["mass"], gravity=p["gravity"])
@@ -251,3 +270,235 @@ class LIPMStepDesign(eqx.Module):
         qa, qb = jnp.broadcast_to(qa, (n, 2)), jnp.broadcast_to(qb, (n, 2))
         duration = p["step_length"] / p["speed"]
         return model, Scenarios(qa, qb, duration, per=p["step_length"])
+
+
+# -- a URDF leg: gear ratios, rotor inertias and link masses of a real robot ------------
+
+
+def _two_stage(rotor_inertias, stage_ratios) -> tuple[float, float]:
+    """`(J_m, N)` of a two-stage planetary gearbox referred to one motor-side rotor inertia.
+
+    The reflected inertia `J₀ (N₁N₂)² + J₁ N₂² + J₂` (rotor, first and second stage
+    carriers: mjlab's `reflected_inertia_from_two_stage_planetary`) divided by `N²`,
+    `N = N₁ N₂`, so that `N² J_m` is the same at the robot's own ratio.
+    """
+    j0, j1, j2 = rotor_inertias
+    n1, n2 = stage_ratios
+    n = n1 * n2
+    return (j0 * n**2 + j1 * n2**2 + j2) / n**2, n
+
+
+#: Unitree's G1 joint motors (rotor inertias in kg m² and stage ratios, as mjlab's G1
+#: constants give them) as `(J_m, N)`: the motor-side rotor inertia and the gear ratio.
+#: The reflected inertias `N² J_m` are 0.0102, 0.0251 and 0.0036 kg m², the
+#: armatures of MuJoCo Menagerie's G1 model.
+G1_MOTORS = {
+    "7520-14": _two_stage((0.489e-4, 0.098e-4, 0.533e-4), (4.5, 1 + 48 / 22)),
+    "7520-22": _two_stage((0.489e-4, 0.109e-4, 0.738e-4), (4.5, 5.0)),
+    "5020": _two_stage((0.139e-4, 0.017e-4, 0.169e-4), (1 + 46 / 18, 1 + 56 / 16)),
+}
+
+#: The G1 leg's motor per joint (hip pitch, roll, yaw, knee, ankle pitch, roll). Each
+#: ankle joint is modelled as driven by one 5020 (the robot drives its ankle through
+#: a parallel linkage from two).
+G1_LEG_MOTORS = ("7520-14", "7520-22", "7520-14", "7520-22", "5020", "5020")
+
+#: Inverse-kinematics starts per preset: knee bent forward, hip and ankle pitch
+#: sharing the bend (the branch of a walking leg).
+_IK_STARTS = {
+    "g1-left-leg": (-0.3, 0.0, 0.0, 0.6, -0.3, 0.0),
+    "talos-left-leg": (0.0, 0.0, -0.3, 0.6, -0.3, 0.0),
+}
+
+
+def _leg_motor(robot: str, n: int) -> dict[str, Array]:
+    """Per-joint motor defaults: the G1's own motors, or `MotorModel()` on every joint."""
+    f = jnp.result_type(float)
+    base = MotorModel()
+    if robot.startswith("g1-") and n == len(G1_LEG_MOTORS):
+        jm, ratio = zip(*(G1_MOTORS[m] for m in G1_LEG_MOTORS))
+    else:
+        jm, ratio = (base.rotor_inertia,) * n, (base.gear_ratio,) * n
+    return {
+        "N": jnp.asarray(ratio, f),
+        "Jm": jnp.asarray(jm, f),
+        "kt": jnp.full((n,), base.torque_constant, f),
+        "R": jnp.full((n,), base.resistance, f),
+    }
+
+
+class URDFLegDesign(eqx.Module):
+    """A URDF robot's leg (default: the Unitree G1's left leg) with a motor behind every
+    joint, over a grid of swings: its gear ratios, rotor inertias and link masses.
+
+    Call it on a dict of design variables for `(model, scenarios)`, as
+    [`gait_effort`][] wants.
+
+    **Variables** (`i = 1 … n` in the model's joint order; for the G1 leg: hip pitch,
+    hip roll, hip yaw, knee, ankle pitch, ankle roll):
+
+    - `N{i}` gear ratio, `Jm{i}` rotor inertia (kg m², motor side), `kt{i}` torque
+        constant (N m/A), `R{i}` winding resistance (Ω). Defaults for the G1: its own
+        motors (`G1_MOTORS`, `G1_LEG_MOTORS`: 14.3:1 and 22.5:1 at the hip and knee,
+        16:1 at the ankle); elsewhere `MotorModel()`. The torque constant and the
+        resistance default to `MotorModel()`'s (Unitree does not publish them): they
+        scale the copper loss of every design alike and do not move the optimum of
+        the other variables.
+    - `s{i}` link-mass scaling: body `i`'s mass and rotational inertia times `s{i}`
+        (its centre of mass stays), default 1.
+
+    **Scenarios**: the grid `step_lengths × step_heights × durations`. In scenario
+    `(s, h, T)` the foot frame moves, level, from `forward_offset − s/2` to
+    `forward_offset + s/2` (m, along the base's x axis from its straight-leg
+    position) in `T` seconds, starting `crouch + clearance[0]` above its straight-leg
+    height and ending `crouch + clearance[1] + h` above it (a step up by `h`),
+    `lateral[0]` and `lateral[1]` (m) outwards along y, turned by `turn[0]` and
+    `turn[1]` (rad) about the vertical (a turning step moves the hip yaw). The key
+    states come from the leg's foot-pose inverse kinematics, once, when the study is
+    built (they do not depend on the design variables); a key state out of reach
+    raises a `ValueError` naming the scenario.
+    """
+
+    leg: Any
+    defaults: dict[str, Array]
+    qa: Array
+    qb: Array
+    duration: Array
+    grid: tuple[tuple[float, float, float], ...] = eqx.field(static=True)
+
+    def __init__(
+        self,
+        robot: str = "g1-left-leg",
+        step_lengths=(0.1, 0.2, 0.3, 0.4),
+        step_heights=(0.0, 0.02, 0.04, 0.06),
+        durations=(0.3, 0.4, 0.5, 0.6),
+        *,
+        crouch: float = 0.04,
+        clearance=(0.02, 0.02),
+        forward_offset: float = 0.0,
+        lateral=(0.0, 0.02),
+        turn=(0.0, 0.1),
+        ik_start=None,
+    ):
+        if robot not in ROBOT_PRESETS or ROBOT_PRESETS[robot].foot is None:
+            legs = [k for k, v in ROBOT_PRESETS.items() if v.foot is not None]
+            raise ValueError(
+                f"URDFLegDesign: robot must be a preset with one foot ({', '.join(legs)}); "
+                f"got {robot!r}."
+            )
+        f = jnp.result_type(float)
+        leg = robot_preset(robot)
+        n = leg.n_joints
+        motor = _leg_motor(robot, n)
+        self.leg = leg
+        self.defaults = {
+            **{f"{k}{i + 1}": motor[k][i] for k in ("N", "Jm", "kt", "R") for i in range(n)},
+            **{f"s{i + 1}": jnp.ones((), f) for i in range(n)},
+        }
+        grid = [
+            (float(s), float(h), float(t))
+            for s in step_lengths
+            for h in step_heights
+            for t in durations
+        ]
+        if not grid:
+            raise ValueError("URDFLegDesign: the scenario grid is empty.")
+        if any(t <= 0 for _, _, t in grid):
+            raise ValueError("URDFLegDesign: every duration must be positive.")
+        start = _IK_STARTS.get(robot) if ik_start is None else ik_start
+        gait = _SwingGait(crouch, clearance, forward_offset, lateral, turn)
+        qa, qb = _leg_key_states(leg, ROBOT_PRESETS[robot].foot, grid, gait, start)
+        self.grid = tuple(grid)
+        self.qa, self.qb = qa, qb
+        self.duration = jnp.asarray([t for _, _, t in grid], f)
+
+    @property
+    def variables(self) -> tuple[str, ...]:
+        return tuple(self.defaults)
+
+    def describe_scenario(self, i: int, params=None) -> str:
+        """Scenario `i` in words (for error messages)."""
+        del params  # the grid does not depend on the design
+        s, h, t = self.grid[i]
+        return f"step length {s:g} m, step height {h:g} m, duration {t:g} s"
+
+    def model(self, params=None):
+        """The leg with its link masses scaled and its motors attached."""
+        p = _merge("URDFLegDesign", self.defaults, params)
+        n = self.leg.n_joints
+
+        def vec(prefix):
+            return jnp.stack([p[f"{prefix}{i + 1}"] for i in range(n)])
+
+        s = vec("s")
+        leg = eqx.tree_at(
+            lambda m: (m.masses, m.inertias),
+            self.leg,
+            (self.leg.masses * s, self.leg.inertias * s[:, None, None]),
+        )
+        motor = MotorModel(
+            torque_constant=vec("kt"),
+            gear_ratio=vec("N"),
+            resistance=vec("R"),
+            rotor_inertia=vec("Jm"),
+        )
+        return with_motors(leg, motor)
+
+    def __call__(self, params=None):
+        return self.model(params), Scenarios(self.qa, self.qb, self.duration)
+
+
+class _SwingGait(NamedTuple):
+    """Where the foot starts and ends, relative to its straight-leg pose (see
+    [`URDFLegDesign`][]): each pair is (start, end)."""
+
+    crouch: float
+    clearance: tuple[float, float]
+    forward_offset: float
+    lateral: tuple[float, float]
+    turn: tuple[float, float]
+
+
+def _pair(name, x) -> tuple[float, float]:
+    x = tuple(float(v) for v in x)
+    if len(x) != 2:
+        raise ValueError(f"URDFLegDesign: {name} must be (start, end), got {x!r}.")
+    return x
+
+
+def _foot_ik(leg, foot, targets, rotation, start):
+    """Joint values putting `foot` at each of `targets` `(B, 3)` with `rotation` (NaN
+    where out of reach)."""
+    return jax.vmap(lambda x: leg.inverse_kinematics(foot, x, rotation, q0=start, check=False))(
+        targets
+    )
+
+
+def _leg_key_states(leg, foot, grid, gait: _SwingGait, start):
+    """Start and end configurations of every scenario by foot-pose inverse kinematics,
+    with a `ValueError` naming the first scenario out of reach."""
+    f = jnp.result_type(float)
+    rot0, p0 = leg.frame_pose(jnp.zeros(leg.n_joints, f), foot)
+    side = 1.0 if float(p0[1]) >= 0 else -1.0  # outwards: away from the base's x-z plane
+    g = jnp.asarray(grid, f)
+    clearance = _pair("clearance", gait.clearance)
+    lateral = _pair("lateral", gait.lateral)
+    turn = _pair("turn", gait.turn)
+    ends = []
+    for k, sign in ((0, -1.0), (1, 1.0)):
+        dx = gait.forward_offset + sign * g[:, 0] / 2
+        dz = gait.crouch + clearance[k] + (g[:, 1] if k == 1 else jnp.zeros_like(dx))
+        dy = jnp.full_like(dx, side * lateral[k])
+        target = p0 + jnp.stack([dx, dy, dz], axis=1)
+        rot = rpy_matrix(jnp.asarray([0.0, 0.0, side * turn[k]], f)) @ rot0
+        ends.append(_foot_ik(leg, foot, target, rot, start))
+    bad = ~(jnp.all(jnp.isfinite(ends[0]), 1) & jnp.all(jnp.isfinite(ends[1]), 1))
+    if bool(jnp.any(bad)):
+        i = int(jnp.argmax(bad))
+        s, h, t = grid[i]
+        raise ValueError(
+            f"URDFLegDesign: {int(bad.sum())} scenario(s) have a key state out of the leg's "
+            f"reach or joint limits; the first is step length {s:g} m, step height {h:g} m "
+            f"(duration {t:g} s). Use shorter steps, lower steps, or less crouch."
+        )
+    return ends[0], ends[1]
