@@ -16,6 +16,18 @@ from . import optimal as optimal
 from . import paper as paper
 from ._ahead import CompileAhead as CompileAhead
 from ._ahead import Program as Program
+from ._constraints import AbstractConstraint as AbstractConstraint
+from ._constraints import AbstractObstacle as AbstractObstacle
+from ._constraints import Avoid as Avoid
+from ._constraints import Box as Box
+from ._constraints import Capsule as Capsule
+from ._constraints import Clearance as Clearance
+from ._constraints import Constraint as Constraint
+from ._constraints import HeightField as HeightField
+from ._constraints import JointLimits as JointLimits
+from ._constraints import Sphere as Sphere
+from ._constraints import capsule_points as capsule_points
+from ._constraints import sole_corners as sole_corners
 from ._flow import exp_map as exp_map
 from ._geometry import Metric as Metric
 from ._geometry import christoffel as christoffel
@@ -44,6 +56,7 @@ from ._solve import solve_batch as solve_batch
 from ._solve import solve_geodesic as solve_geodesic
 from ._solve import solve_program as solve_program
 from ._solver import AbstractGeodesicSolver as AbstractGeodesicSolver
+from ._solver import ConstrainedEnergy as ConstrainedEnergy
 from ._solver import EnergyMinimisation as EnergyMinimisation
 from ._solver import Shooting as Shooting
 from ._solver import WarmStartShooting as WarmStartShooting

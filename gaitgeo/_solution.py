@@ -58,6 +58,13 @@ class RESULTS(dfx.RESULTS):  # pyright: ignore[reportGeneralTypeIssues]
         "than the tolerance (see `Geodesic.endpoint_error`). Try a better initial "
         "guess, a tighter ODE tolerance, or more iterations."
     )
+    # New codes go last: sweep files store the integer codes.
+    constraint_infeasible = (
+        "The path's constraints cannot be met: a boundary state already violates one "
+        "(a foot below the ground or inside an obstacle, a joint past its limit), or no "
+        "path between the states keeps them (an obstacle the leg cannot pass). See "
+        "`Geodesic.clearance` for the least margin and where it is."
+    )
 
 
 _HERMITE = np.array(  # NumPy: importing gaitgeo must not start a JAX backend
@@ -131,6 +138,11 @@ class Geodesic(eqx.Module):
     - `result`: a [`gaitgeo.RESULTS`][] code.
     - `success`: `result == RESULTS.successful`: the path joins `qa` to `qb` to the
         method's stated tolerance and stays where the metric is positive definite.
+    - `clearance`, `clearance_s`, `active`: for a path planned with constraints
+        ([`gaitgeo.ConstrainedEnergy`][]), the least margin over a dense resampling
+        (in the constraints' units, m for a clearance), the `s` where it occurs, and
+        which nodes the constraints hold (`(nodes,)`, true where the path touches the
+        boundary); `None` for the unconstrained methods.
     """
 
     s: Array
@@ -146,6 +158,9 @@ class Geodesic(eqx.Module):
     evaluations: IntScalar
     result: RESULTS
     success: BoolScalar
+    clearance: Scalar | None = None
+    clearance_s: Scalar | None = None
+    active: Array | None = None
 
     def __getitem__(self, index) -> "Geodesic":
         """Index a batch of geodesics (from `vmap`): `geodesics[i]` is the i-th one."""

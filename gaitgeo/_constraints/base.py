@@ -1,0 +1,42 @@
+"""The constraint interface: margins `g(q, s)` that a path must keep non-negative."""
+
+import abc
+from collections.abc import Callable, Sequence
+
+import equinox as eqx
+import jax.numpy as jnp
+
+from .._custom_types import Array, Config, Scalar
+
+
+class AbstractConstraint(eqx.Module):
+    """Inequalities `g(q, s) >= 0` at every point `q = q(s)` of a path, `s ∈ [0, 1]`.
+
+    Subclasses implement `__call__(q, s)`, returning the margins as a 1-D array (in
+    the constraint's own unit: m for clearances and obstacles, rad or m for joint
+    limits). A margin is how far the point is inside the allowed set; negative means
+    violated. It must be differentiable in `q` (and in every array the constraint
+    holds, for gradients with respect to obstacles or profiles).
+    """
+
+    @abc.abstractmethod
+    def __call__(self, q: Config, s: Scalar) -> Array:
+        """The margins at configuration `q` and path parameter `s`, shape `(k,)`."""
+
+
+class Constraint(AbstractConstraint):
+    """A constraint from a function: `Constraint(fn, params)` has margins
+    `fn(q, s, params)` (a scalar or 1-D array). Define `fn` once, at module level:
+    it is static, and a new function means a new compilation; `params` (any pytree
+    of arrays) is differentiable."""
+
+    fn: Callable[..., Array] = eqx.field(static=True)
+    params: object = None
+
+    def __call__(self, q: Config, s: Scalar) -> Array:
+        return jnp.atleast_1d(self.fn(q, s, self.params))
+
+
+def constraint_values(constraints: Sequence[AbstractConstraint], q: Config, s: Scalar) -> Array:
+    """Every constraint's margins at `(q, s)`, concatenated: shape `(k,)`."""
+    return jnp.concatenate([jnp.atleast_1d(c(q, s)).astype(q.dtype) for c in constraints])

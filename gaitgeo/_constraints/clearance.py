@@ -1,0 +1,204 @@
+"""Task-space constraints of a robot's links: a swing foot's clearance above the
+ground (`Clearance`), and points of its links kept out of obstacles (`Avoid`)."""
+
+from collections.abc import Sequence
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+
+from .._custom_types import Array, Config, Scalar
+from .base import AbstractConstraint
+from .obstacles import AbstractObstacle, HeightField
+
+PROFILES = ("bump", "flat")
+
+
+def _kinematic_model(model, where: str):
+    """The model whose `frame_pose` places the points (a URDF model, possibly inside
+    the motors attached to it)."""
+    inner = getattr(model, "model", model)
+    if not hasattr(inner, "frame_pose"):
+        raise TypeError(
+            f"{where} needs a model with named frames (a URDF model: gaitgeo.models.from_urdf "
+            f"or robot_preset); got {type(model).__name__}."
+        )
+    return inner
+
+
+def _points(points, where: str, dtype) -> Array:
+    pts = jnp.zeros((1, 3), dtype) if points is None else jnp.asarray(points, dtype)
+    pts = pts[None] if pts.ndim == 1 else pts
+    if pts.ndim != 2 or pts.shape[1] != 3 or pts.shape[0] < 1:
+        raise ValueError(f"{where}: points must be (k, 3) in the frame (m); got {pts.shape}.")
+    return pts
+
+
+def _world_points(model, frame: str, points: Array, q: Config) -> Array:
+    """`points` (k, 3) of `frame` in the base frame at `q`."""
+    rot, pos = model.frame_pose(q, frame)
+    return pos + points @ rot.T
+
+
+def sole_corners(length: float, width: float, x: float = 0.0, y: float = 0.0, z: float = 0.0):
+    """The four corners (m) of a `length × width` sole centred at `(x, y)` in its frame,
+    at height `z`: the `points` of a [`Clearance`][] for a flat foot."""
+    a, b = 0.5 * length, 0.5 * width
+    return jnp.asarray([[x + a, y + b, z], [x + a, y - b, z], [x - a, y + b, z], [x - a, y - b, z]])
+
+
+class Clearance(AbstractConstraint):
+    """The swing foot's clearance: its points stay at least `margin` above the ground
+    everywhere, and `height` above it at mid-swing.
+
+    **Arguments:**
+
+    - `model`: a URDF model (or one with motors attached), `frame`: the foot's frame
+        (a sole link), `points`: points fixed in that frame (m, `(k, 3)`; default its
+        origin; [`sole_corners`][] for a flat foot's four corners).
+    - `ground`: the ground, as a height (m, in the model's base frame: a flat floor
+        `z = ground`) or any obstacle whose signed distance is the clearance (a
+        [`HeightField`][] for uneven ground: TOWR's `z ≥ terrain`).
+    - `margin` (m): the clearance kept along the whole swing, the key states
+        included (they must satisfy it).
+    - `height` (m) and `profile`: the least clearance at `s` is
+        `margin + height · p(s)`: `"bump"` is `p(s) = 4 s (1 − s)` (`height` at
+        mid-swing, 0 at the ends: a minimum-height arc), `"flat"` is 0; an array of
+        `m >= 2` values is a piecewise-linear `p` at equally spaced `s` (a user's own
+        profile, differentiable).
+
+    Margins are one per point, in m.
+    """
+
+    model: object
+    frame: str = eqx.field(static=True)
+    points: Array
+    ground: object
+    margin: Array
+    height: Array
+    profile: Array | None
+    profile_name: str = eqx.field(static=True)
+
+    def __init__(
+        self, model, frame: str, points=None, *, ground=0.0, margin=0.0, height=0.0, profile="bump"
+    ):
+        inner = _kinematic_model(model, "Clearance")
+        inner._frame_index(frame)  # a clear error for an unknown frame
+        f = inner.masses.dtype
+        self.model = inner
+        self.frame = frame
+        self.points = _points(points, "Clearance", f)
+        if isinstance(ground, AbstractObstacle):
+            self.ground = ground
+        else:
+            g = jnp.asarray(ground, f)
+            if g.ndim != 0:
+                raise ValueError(
+                    "Clearance: `ground` must be a height (m) or an obstacle (a HeightField "
+                    f"for uneven ground); got shape {g.shape}."
+                )
+            self.ground = HeightField(jnp.full((2, 2), g), origin=(0.0, 0.0), spacing=(1.0, 1.0))
+        self.margin = jnp.asarray(margin, f)
+        self.height = jnp.asarray(height, f)
+        if isinstance(profile, str):
+            if profile not in PROFILES:
+                raise ValueError(
+                    f"Clearance: profile must be one of {PROFILES} or an array of heights; "
+                    f"got {profile!r}."
+                )
+            self.profile, self.profile_name = None, profile
+        else:
+            p = jnp.asarray(profile, f)
+            if p.ndim != 1 or p.shape[0] < 2:
+                raise ValueError(
+                    f"Clearance: a profile array needs at least 2 values; got shape {p.shape}."
+                )
+            self.profile, self.profile_name = p, "array"
+
+    def required(self, s: Scalar) -> Scalar:
+        """The least clearance (m) at path parameter `s`."""
+        if self.profile is None:
+            p = 4.0 * s * (1.0 - s) if self.profile_name == "bump" else jnp.zeros_like(s)
+        else:
+            m = self.profile.shape[0]
+            p = jnp.interp(s, jnp.linspace(0.0, 1.0, m, dtype=self.profile.dtype), self.profile)
+        return self.margin + self.height * p
+
+    def __call__(self, q: Config, s: Scalar) -> Array:
+        world = _world_points(self.model, self.frame, self.points.astype(q.dtype), q)
+        gap = jax.vmap(self.ground.signed_distance)(world)
+        return gap - self.required(s)
+
+
+def capsule_points(a, b, count: int = 5):
+    """`count` points evenly along the segment from `a` to `b` (m, in one frame): with a
+    radius, the spheres of an [`Avoid`][] that cover a capsule of that radius around
+    the segment (a shank, a foot): between two neighbouring spheres the covered
+    radius dips to `sqrt(radius² − (|b − a| / (2 (count − 1)))²)`."""
+    t = jnp.linspace(0.0, 1.0, count)[:, None]
+    a, b = jnp.asarray(a), jnp.asarray(b)
+    return a + t * (b - a)
+
+
+class Avoid(AbstractConstraint):
+    """Points of the robot's links kept out of obstacles.
+
+    **Arguments:**
+
+    - `model`: a URDF model (or one with motors attached).
+    - `obstacles`: a sequence of [`AbstractObstacle`][]s ([`Box`][], [`Sphere`][],
+        [`Capsule`][], [`HeightField`][]).
+    - `links`: a sequence of `(frame, points, radius)`: points fixed in `frame` (m,
+        `(k, 3)`), each the centre of a sphere of `radius` (m) on the robot (a
+        capsule on a shank or a foot: [`capsule_points`][]).
+    - `margin` (m): the clearance kept from every obstacle.
+
+    Margins: for each obstacle, for each link's points, `signed distance − radius −
+    margin` (m).
+    """
+
+    model: object
+    obstacles: tuple
+    frames: tuple[str, ...] = eqx.field(static=True)
+    points: tuple
+    radii: tuple
+    margin: Array
+
+    def __init__(self, model, obstacles: Sequence[AbstractObstacle], links, *, margin=0.0):
+        inner = _kinematic_model(model, "Avoid")
+        f = inner.masses.dtype
+        obstacles = tuple(obstacles)
+        for i, o in enumerate(obstacles):
+            if not isinstance(o, AbstractObstacle):
+                raise TypeError(
+                    f"Avoid: obstacle {i} must be a gaitgeo obstacle (Box, Sphere, Capsule, "
+                    f"HeightField), got {type(o).__name__}."
+                )
+        if not obstacles:
+            raise ValueError("Avoid: give at least one obstacle.")
+        frames, points, radii = [], [], []
+        for i, link in enumerate(links):
+            if len(link) != 3:
+                raise ValueError(f"Avoid: link {i} must be (frame, points, radius), got {link!r}.")
+            frame, pts, radius = link
+            inner._frame_index(frame)
+            frames.append(frame)
+            points.append(_points(pts, f"Avoid (link {i}, {frame!r})", f))
+            radii.append(jnp.asarray(radius, f))
+        if not frames:
+            raise ValueError("Avoid: give at least one link (frame, points, radius).")
+        self.model = inner
+        self.obstacles = obstacles
+        self.frames = tuple(frames)
+        self.points = tuple(points)
+        self.radii = tuple(radii)
+        self.margin = jnp.asarray(margin, f)
+
+    def __call__(self, q: Config, s: Scalar) -> Array:
+        del s
+        out = []
+        for frame, pts, radius in zip(self.frames, self.points, self.radii):
+            world = _world_points(self.model, frame, pts.astype(q.dtype), q)
+            for o in self.obstacles:
+                out.append(jax.vmap(o.signed_distance)(world) - radius - self.margin)
+        return jnp.concatenate(out)

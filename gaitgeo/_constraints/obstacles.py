@@ -1,0 +1,124 @@
+"""Obstacles as signed-distance primitives (m): positive outside, negative inside.
+
+Every field is a differentiable array, so an obstacle can be vmapped over (a batch of
+boxes) and differentiated (the path's energy with respect to a box's height)."""
+
+import abc
+
+import equinox as eqx
+import jax.numpy as jnp
+
+from .._custom_types import Array, Scalar
+
+
+class AbstractObstacle(eqx.Module):
+    """A solid whose `signed_distance(p)` (m) at a point `p = (x, y, z)` is positive
+    outside it, zero on its surface and negative inside."""
+
+    @abc.abstractmethod
+    def signed_distance(self, p: Array) -> Scalar:
+        """The signed distance (m) from `p` (shape `(3,)`) to the obstacle's surface."""
+
+
+def _as_vector(x, name: str, where: str) -> Array:
+    x = jnp.asarray(x, dtype=jnp.result_type(float))
+    if x.shape != (3,):
+        raise ValueError(f"{where}: `{name}` must be (x, y, z), got shape {x.shape}.")
+    return x
+
+
+class Sphere(AbstractObstacle):
+    """A ball of `radius` (m) about `center` (m)."""
+
+    center: Array
+    radius: Array
+
+    def __init__(self, center, radius):
+        self.center = _as_vector(center, "center", "Sphere")
+        self.radius = jnp.asarray(radius, dtype=self.center.dtype)
+
+    def signed_distance(self, p: Array) -> Scalar:
+        d = p - self.center
+        return jnp.sqrt(jnp.sum(d * d) + 1e-300) - self.radius
+
+
+class Box(AbstractObstacle):
+    """An axis-aligned box: `center` (m) and `half_size` (m, half the extent along
+    x, y and z). Its signed distance is exact outside (the distance to the nearest
+    face, edge or corner) and inside (minus the distance to the nearest face)."""
+
+    center: Array
+    half_size: Array
+
+    def __init__(self, center, half_size):
+        self.center = _as_vector(center, "center", "Box")
+        self.half_size = _as_vector(half_size, "half_size", "Box")
+
+    def signed_distance(self, p: Array) -> Scalar:
+        d = jnp.abs(p - self.center) - self.half_size
+        outside = jnp.sqrt(jnp.sum(jnp.maximum(d, 0.0) ** 2) + 1e-300)
+        inside = jnp.minimum(jnp.max(d), 0.0)
+        return jnp.where(jnp.max(d) > 0, outside, inside)
+
+
+class Capsule(AbstractObstacle):
+    """The points within `radius` (m) of the segment from `a` to `b` (m): a curb, a
+    bar, a pipe."""
+
+    a: Array
+    b: Array
+    radius: Array
+
+    def __init__(self, a, b, radius):
+        self.a = _as_vector(a, "a", "Capsule")
+        self.b = _as_vector(b, "b", "Capsule")
+        self.radius = jnp.asarray(radius, dtype=self.a.dtype)
+
+    def signed_distance(self, p: Array) -> Scalar:
+        ab = self.b - self.a
+        t = jnp.clip(jnp.dot(p - self.a, ab) / jnp.maximum(jnp.dot(ab, ab), 1e-300), 0.0, 1.0)
+        d = p - (self.a + t * ab)
+        return jnp.sqrt(jnp.sum(d * d) + 1e-300) - self.radius
+
+
+class HeightField(AbstractObstacle):
+    """Uneven ground: heights `heights[i, j]` (m) at `x = x0 + i dx`, `y = y0 + j dy`,
+    bilinear between, constant beyond the edges. Its signed distance is the vertical
+    one, `z − height(x, y)` (TOWR's terrain constraint), exact for flat ground and
+    within `1/cos(slope)` of the true distance elsewhere."""
+
+    origin: Array
+    spacing: Array
+    heights: Array
+
+    def __init__(self, heights, origin=(0.0, 0.0), spacing=(1.0, 1.0)):
+        f = jnp.result_type(float)
+        self.heights = jnp.asarray(heights, f)
+        self.origin = jnp.asarray(origin, f)
+        self.spacing = jnp.asarray(spacing, f)
+        if self.heights.ndim != 2 or min(self.heights.shape) < 2:
+            raise ValueError(
+                f"HeightField: `heights` must be a grid (nx, ny) with nx, ny >= 2, got "
+                f"shape {self.heights.shape}."
+            )
+        if self.origin.shape != (2,) or self.spacing.shape != (2,):
+            raise ValueError("HeightField: `origin` and `spacing` must be (x, y) pairs.")
+
+    def height(self, x: Scalar, y: Scalar) -> Scalar:
+        """The ground's height (m) at `(x, y)`."""
+        nx, ny = self.heights.shape
+        u = jnp.clip((x - self.origin[0]) / self.spacing[0], 0.0, nx - 1.0)
+        v = jnp.clip((y - self.origin[1]) / self.spacing[1], 0.0, ny - 1.0)
+        i = jnp.clip(jnp.floor(u).astype(jnp.int32), 0, nx - 2)
+        j = jnp.clip(jnp.floor(v).astype(jnp.int32), 0, ny - 2)
+        fu, fv = u - i, v - j
+        h = self.heights
+        return (
+            (1 - fu) * (1 - fv) * h[i, j]
+            + fu * (1 - fv) * h[i + 1, j]
+            + (1 - fu) * fv * h[i, j + 1]
+            + fu * fv * h[i + 1, j + 1]
+        )
+
+    def signed_distance(self, p: Array) -> Scalar:
+        return p[2] - self.height(p[0], p[1])

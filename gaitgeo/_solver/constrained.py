@@ -1,0 +1,474 @@
+"""Constrained geodesics: the shortest path of the metric that keeps constraints
+`g(q(s), s) >= 0` (a swing foot's clearance, obstacles, joint limits).
+
+The path is the energy method's (midpoint rule, `nodes` nodes, ends clamped), and the
+constraints are kept by an augmented Lagrangian: an outer loop of multiplier updates
+`λ ← max(0, λ − ρ g)` around the structured Newton of the energy method, whose
+merit `E(q) + Σ ψ(g_k)` only adds a block to each node's diagonal, so the
+block-tridiagonal solve is kept. Where no constraint is active the path is the
+discrete geodesic; where one is, it slides along the boundary.
+
+The constraints are imposed at the nodes and must hold along the continuous path (the
+quintic Hermite interpolant of `Geodesic.evaluate`): after each outer iteration the
+path is sampled `samples` times per segment, and a node next to a segment that dips
+below a constraint has that constraint tightened by the dip, until the samples hold to
+`constraint_tol`. Gradients with respect to `qa`, `qb`, the metric's and the
+constraints' parameters come from the implicit function theorem on the KKT point, the
+active constraints held as equalities by a stiff penalty (relative error ~1e-8).
+"""
+
+from collections.abc import Sequence
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import jax.tree_util as jtu
+
+from .._constraints.base import AbstractConstraint, constraint_values
+from .._custom_types import Array, BoolScalar, Config, Scalar, Velocity
+from .._geometry.metric import Metric
+from .._solution import _HERMITE, RESULTS, Geodesic, monomials
+from .._trace import count_trace, default_tolerance
+from .base import AbstractGeodesicSolver
+from .energy import (
+    HESSIANS,
+    _blocks,
+    block_tridiagonal_apply,
+    block_tridiagonal_factor,
+    block_tridiagonal_solve,
+    path_energy,
+    path_length,
+)
+
+#: The implicit function theorem holds the active constraints by a penalty this much
+#: stiffer than the energy's own curvature: their residual motion is ~1e-8 relative.
+_STIFF = 1e8
+
+
+class Multipliers(eqx.Module):
+    """The augmented Lagrangian's state at the nodes: multipliers `lam` `(N, p)`, the
+    tightening `offset` `(N, p)` (m or rad) that keeps the samples between nodes inside,
+    and the penalty `rho`."""
+
+    lam: Array
+    offset: Array
+    rho: Scalar
+
+
+class ALResult(eqx.Module):
+    """What the augmented Lagrangian found: the nodes `z`, its state, the outer and
+    Newton iterations, and whether it converged (KKT to tolerance, samples inside)."""
+
+    z: Array
+    state: Multipliers
+    outer: Array
+    newton: Array
+    converged: BoolScalar
+
+
+def _node_derivatives(q: Array, h: float) -> tuple[Array, Array]:
+    """`dq/ds` and `d²q/ds²` at the nodes by second-order finite differences (central
+    inside, one-sided at the ends)."""
+    v_first = (-3.0 * q[0] + 4.0 * q[1] - q[2]) / (2.0 * h)
+    v_last = (3.0 * q[-1] - 4.0 * q[-2] + q[-3]) / (2.0 * h)
+    v = jnp.concatenate([v_first[None], (q[2:] - q[:-2]) / (2.0 * h), v_last[None]])
+    a_first = (2.0 * q[0] - 5.0 * q[1] + 4.0 * q[2] - q[3]) / h**2
+    a_last = (2.0 * q[-1] - 5.0 * q[-2] + 4.0 * q[-3] - q[-4]) / h**2
+    a = jnp.concatenate([a_first[None], (q[2:] - 2.0 * q[1:-1] + q[:-2]) / h**2, a_last[None]])
+    return v, a
+
+
+def _between_nodes(q: Array, samples: int) -> tuple[Array, Array]:
+    """The path's quintic Hermite interpolant (as `Geodesic.evaluate`) at `samples − 1`
+    interior points of each segment: configurations `(N − 1, samples − 1, n)` and their
+    `s`."""
+    n_nodes = q.shape[0]
+    h = 1.0 / (n_nodes - 1)
+    v, a = _node_derivatives(q, h)
+    t = jnp.arange(1, samples, dtype=q.dtype) / samples
+    basis = jnp.asarray(_HERMITE, q.dtype) @ jax.vmap(lambda x: monomials(x, 6))(t).T  # (6, S)
+    pts = (
+        basis[0][None, :, None] * q[:-1, None]
+        + basis[1][None, :, None] * h * v[:-1, None]
+        + basis[2][None, :, None] * h**2 * a[:-1, None]
+        + basis[3][None, :, None] * q[1:, None]
+        + basis[4][None, :, None] * h * v[1:, None]
+        + basis[5][None, :, None] * h**2 * a[1:, None]
+    )
+    s = (jnp.arange(n_nodes - 1, dtype=q.dtype)[:, None] + t[None]) * h
+    return pts, s
+
+
+def _values(constraints, q: Array, s: Array) -> Array:
+    """Margins at many points: `q` `(..., n)`, `s` `(...)` -> `(..., p)`."""
+    flat = jax.vmap(lambda x, t: constraint_values(constraints, x, t))(
+        q.reshape(-1, q.shape[-1]), s.reshape(-1)
+    )
+    return flat.reshape(s.shape + flat.shape[-1:])
+
+
+def _penalty(c: Array, lam: Array, rho: Scalar) -> Array:
+    """The augmented-Lagrangian term of an inequality `c >= 0`: `−λc + ρc²/2` up to
+    `c = λ/ρ`, constant beyond (written with `min`, so no branch is ever non-finite)."""
+    cc = jnp.minimum(c, lam / rho)
+    return -lam * cc + 0.5 * rho * cc**2
+
+
+def _merit(metric, constraints, z, s, mask, state: Multipliers):
+    c = _values(constraints, z, s) - state.offset
+    return path_energy(metric, z, "midpoint") + jnp.sum(
+        mask[:, None] * _penalty(c, state.lam, state.rho)
+    )
+
+
+def _constraint_blocks(constraints, z, s, mask, state: Multipliers):
+    """The gradient `(N, n)` and the per-node Hessian blocks `(N, n, n)` of the
+    augmented-Lagrangian terms: `−w ∇g` and `ρ [g < λ/ρ] ∇g ∇gᵀ − Σ w ∇²g`, with
+    `w = max(0, λ − ρ g)`."""
+
+    def node(q, t, lam, off):
+        c = constraint_values(constraints, q, t) - off
+        jac = jax.jacfwd(constraint_values, argnums=1)(constraints, q, t)
+        w = jnp.maximum(0.0, lam - state.rho * c)
+        on = (c < lam / state.rho).astype(q.dtype)
+        curvature = jax.hessian(lambda x: jnp.dot(w, constraint_values(constraints, x, t)))(q)
+        grad = -(w @ jac)
+        hess = state.rho * (jac.T * on) @ jac - curvature
+        return grad, hess
+
+    grad, hess = jax.vmap(node)(z, s, state.lam, state.offset)
+    return grad * mask[:, None], hess * mask[:, None, None]
+
+
+def _newton(method, metric, constraints, z0, free, s, state: Multipliers, active):
+    """Newton on the merit at fixed multipliers, with a backtracking (Armijo) line search:
+    `(z, iterations, converged)`.
+
+    The merit is once, not twice, differentiable where a constraint turns on, so its
+    Newton model does not see a constraint that a full step would break (a sole corner
+    not yet touching the floor); the search cuts the step at such a kink, and the next
+    iteration's model has the constraint. (Levenberg–Marquardt damping instead turned
+    the direction and crawled: 50 iterations without converging on the Talos sole.)"""
+    mask = free[:, 0]
+    tol = method.tolerance(z0.dtype)
+
+    def merit(z):
+        return _merit(metric, constraints, z, s, mask, state)
+
+    def direction(z):
+        grad, diag, upper = _blocks(metric, z, free, "midpoint", method.hessian)
+        g_c, h_c = _constraint_blocks(constraints, z, s, mask, state)
+        grad, diag = grad + g_c, diag + h_c
+        scale = jnp.maximum(jnp.max(jnp.abs(jnp.diagonal(diag, axis1=1, axis2=2))), 1e-30)
+        eye = jax.vmap(jnp.diag)(free)
+
+        def shifted(shift):
+            return block_tridiagonal_solve(diag + (shift * scale) * eye, upper, -grad)
+
+        # The smallest shift (from 1e-10) that makes the model positive definite.
+        def cond(c):
+            shift, _, ok = c
+            return jnp.invert(ok) & (shift < 1e6)
+
+        def body(c):
+            shift, _, _ = c
+            step, ok = shifted(shift * 100.0)
+            return shift * 100.0, step, ok
+
+        step, ok = shifted(jnp.asarray(1e-10, z.dtype))
+        _, step, ok = jax.lax.while_loop(cond, body, (jnp.asarray(1e-10, z.dtype), step, ok))
+        return step, grad, ok
+
+    def cond(carry):
+        _, _, it, done, failed = carry
+        return active & jnp.invert(done | failed) & (it < method.max_steps)
+
+    def body(carry):
+        z, e, it, _, _ = carry
+        step, grad, ok = direction(z)
+        slope = jnp.sum(grad * step)
+
+        def ls_cond(c):
+            alpha, e_trial = c
+            return (e_trial > e + 1e-4 * alpha * slope) & (alpha > 1e-10)
+
+        def ls_body(c):
+            alpha, _ = c
+            alpha = 0.5 * alpha
+            return alpha, merit(z + alpha * step)
+
+        one = jnp.asarray(1.0, z.dtype)
+        alpha, e_trial = jax.lax.while_loop(ls_cond, ls_body, (one, merit(z + step)))
+        finite = ok & jnp.all(jnp.isfinite(step)) & jnp.isfinite(e_trial)
+        small = finite & (jnp.max(jnp.abs(step)) <= tol)
+        # A step below `tol` is Newton's own: converged, whether or not rounding lets
+        # the merit show its last decrease (with a stiff penalty, `ρ g²` terms are 1e10
+        # times the energy's digits).
+        take = finite & ((e_trial <= e + 1e-4 * alpha * slope) | small)
+        z = jnp.where(take, z + alpha * step, z)
+        e = jnp.where(take, e_trial, e)
+        return z, e, it + 1, small, jnp.invert(take)
+
+    init = (z0, merit(z0), jnp.array(0), jnp.array(False), jnp.array(False))
+    z, _, it, done, _ = jax.lax.while_loop(cond, body, init)
+    return z, it, done
+
+
+def _initial_penalty(metric, constraints, z, free, s) -> Scalar:
+    """`ρ₀`: ten times the energy's largest curvature over the constraints' largest
+    squared gradient, so that the penalty is felt at once and the units agree."""
+    _, diag, _ = _blocks(metric, z, free, "midpoint", "first-derivatives")
+    curv = jnp.max(jnp.abs(jnp.diagonal(diag, axis1=1, axis2=2)))
+    jac = jax.vmap(jax.jacfwd(constraint_values, argnums=1), in_axes=(None, 0, 0))(
+        constraints, z, s
+    )
+    size = jnp.max(jnp.sum(jac**2, axis=-1))
+    return 10.0 * curv / jnp.maximum(size, 1e-12)
+
+
+def _augmented_lagrangian(method, metric, constraints, z0, free, s, active) -> ALResult:
+    """The outer loop: Newton at fixed multipliers, then the multiplier, penalty and
+    tightening updates, until KKT holds to `constraint_tol` at the nodes and the
+    samples between them are inside; each element of a batch stops on its own."""
+    mask = free[:, 0]
+    ctol = method.constraint_tolerance(z0.dtype)
+    p = _values(constraints, z0[:1], s[:1]).shape[-1]
+    zeros = jnp.zeros((z0.shape[0], p), z0.dtype)
+    rho0 = _initial_penalty(metric, constraints, z0, free, s)
+    state0 = Multipliers(zeros, zeros, rho0)
+
+    def cond(carry):
+        _, _, outer, _, done, _ = carry
+        return active & jnp.invert(done) & (outer < method.outer_steps)
+
+    def body(carry):
+        z, state, outer, newton, _, violation = carry
+        z, it, inner_ok = _newton(method, metric, constraints, z, free, s, state, active)
+        c = _values(constraints, z, s) - state.offset
+        new_violation = jnp.max(mask[:, None] * jnp.maximum(-c, 0.0))
+        lam = mask[:, None] * jnp.maximum(0.0, state.lam - state.rho * c)
+        slack = jnp.max(lam * jnp.maximum(c, 0.0)) / (1.0 + jnp.max(lam))
+        # Between the nodes: tighten a node's constraint by the dip of either segment.
+        pts, s_mid = _between_nodes(z, method.samples)
+        dip = jnp.maximum(0.0, -jnp.min(_values(constraints, pts, s_mid), axis=1))  # (N-1, p)
+        near = jnp.maximum(jnp.pad(dip, ((1, 0), (0, 0))), jnp.pad(dip, ((0, 1), (0, 0))))
+        # (once the nodes hold: before, the path is still moving towards the boundary)
+        settled = new_violation <= 10.0 * ctol
+        tighten = ((near > ctol) & settled).astype(z.dtype) * mask[:, None]
+        # Over-relaxed: raising a node also moves its neighbours' interpolant, and the
+        # dip shrank only ~0.75x per iteration tightened by itself (Talos sole).
+        offset = state.offset + tighten * (2.0 * near + ctol)
+        stalled = (new_violation > 0.25 * violation) & (new_violation > ctol)
+        rho = jnp.where(stalled, jnp.minimum(state.rho * 10.0, rho0 * 1e10), state.rho)
+        done = inner_ok & (new_violation <= ctol) & (slack <= ctol) & (jnp.max(dip) <= ctol)
+        state = Multipliers(lam, offset, rho)
+        return z, state, outer + 1, newton + it, done, new_violation
+
+    inf = jnp.asarray(jnp.inf, z0.dtype)
+    carry = (z0, state0, jnp.array(0), jnp.array(0), jnp.array(False), inf)
+    z, state, outer, newton, done, _ = jax.lax.while_loop(cond, body, carry)
+    return ALResult(z, state, outer, newton, done)
+
+
+# -- the implicit function theorem on the KKT point -------------------------------------
+
+
+@eqx.filter_custom_jvp
+def _kkt_point(method, metric, constraints, z, free, s, state: Multipliers):
+    """`z`, promised to be the KKT point of the constrained energy with multipliers
+    `state.lam`, with its derivative."""
+    del method, metric, constraints, free, s, state
+    return z
+
+
+@_kkt_point.def_jvp
+def _kkt_point_jvp(primals, tangents):
+    """`dz = t_pin − H⁻¹ ∂G/∂(θ, c, z_pin) · (dθ, dc, t_pin)`, `G` the gradient of the
+    Lagrangian with the active constraints held by a stiff penalty (their `λ` fixed),
+    `H` its Hessian in the block-tridiagonal layout: one JVP and one block solve,
+    linear in the tangents (JAX transposes it for `grad`)."""
+    count_trace("constrained_jvp")
+    method, metric, constraints, z, free, s, state = primals
+    _, t_metric, t_cons, t_z, _, _, _ = tangents
+    mask = free[:, 0]
+    t_pin = jnp.zeros_like(z) if t_z is None else t_z * (1.0 - free)
+    # The constraints that hold the path (λ > 0) as equalities through the point itself
+    # (so that their weight is exactly λ there); the others out of the problem.
+    c = jax.lax.stop_gradient(_values(constraints, z, s))
+    held = Multipliers(state.lam, jnp.where(state.lam > 0, c, -1e30), state.rho * _STIFF)
+    _, diag, upper = _blocks(metric, z, free, "midpoint", "exact")
+    _, h_c = _constraint_blocks(constraints, z, s, mask, held)
+    diag = diag + h_c
+
+    def gradient(m, cons, zz):
+        return jax.grad(lambda x: _merit(m, cons, x, s, mask, held))(zz) * free
+
+    t_metric = jtu.tree_map(lambda _: None, metric) if t_metric is None else t_metric
+    t_cons = jtu.tree_map(lambda _: None, constraints) if t_cons is None else t_cons
+    _, dg = eqx.filter_jvp(gradient, (metric, constraints, z), (t_metric, t_cons, t_pin))
+    schur, _ = block_tridiagonal_factor(diag, upper)
+    step = block_tridiagonal_apply(schur, upper, -dg)
+    return z, t_pin + step * free
+
+
+def _no_gradient(tree):
+    """`stop_gradient` on every array of a pytree (its other leaves kept)."""
+    return jtu.tree_map(lambda x: jax.lax.stop_gradient(x) if eqx.is_array(x) else x, tree)
+
+
+# -- the method -------------------------------------------------------------------------
+
+
+class ConstrainedEnergy(AbstractGeodesicSolver):
+    """The shortest path of the metric that keeps `constraints` (margins `g(q, s) >= 0`).
+
+    The energy method's path (midpoint rule on `nodes` nodes, from the straight line)
+    with the constraints kept by an augmented Lagrangian around its structured Newton
+    (module notes). The constraints are any [`gaitgeo.AbstractConstraint`][]s:
+    [`gaitgeo.Clearance`][] (a swing foot above the ground, with a mid-swing height),
+    [`gaitgeo.Avoid`][] (links kept out of boxes, spheres, capsules, uneven ground),
+    [`gaitgeo.JointLimits`][], or a [`gaitgeo.Constraint`][] of your own.
+
+    The result's `clearance` is the least margin over a dense resampling of the path
+    (`samples` points per segment), `clearance_s` where it is, and `active` which
+    nodes the constraints hold (a multiplier above zero): the path touches the
+    boundary there. `RESULTS.constraint_infeasible` when a key state violates a
+    constraint or the constraints cannot be met (an obstacle the leg cannot pass), and
+    the energy method's codes otherwise. Success requires every sample to be inside
+    to `constraint_tol`.
+
+    **Arguments:**
+
+    - `constraints`: one constraint or a sequence of them.
+    - `nodes`: nodes of the path, ends included (at least 5). Default 33.
+    - `tol`: Newton's step tolerance. Default `1e-10` (float64) / `1e-5` (float32).
+    - `constraint_tol`: how far (in the constraints' units) a margin may be negative at
+        a node or a sample, and the KKT tolerance. Default `1e-8` / `1e-4`.
+    - `max_steps`: Newton iterations per outer iteration at most. Default 50.
+    - `outer_steps`: multiplier updates at most. Default 30.
+    - `samples`: samples per segment of the continuous check (at least 2). Default 8.
+    - `hessian`: the energy's Hessian blocks, as for [`gaitgeo.EnergyMinimisation`][].
+
+    `v_guess` is not used.
+    """
+
+    constraints: tuple[AbstractConstraint, ...]
+    nodes: int = eqx.field(static=True, default=33)
+    tol: float | None = eqx.field(static=True, default=None)
+    constraint_tol: float | None = eqx.field(static=True, default=None)
+    max_steps: int = eqx.field(static=True, default=50)
+    outer_steps: int = eqx.field(static=True, default=30)
+    samples: int = eqx.field(static=True, default=8)
+    hessian: str = eqx.field(static=True, default="exact")
+
+    def __init__(
+        self,
+        constraints: AbstractConstraint | Sequence[AbstractConstraint],
+        nodes: int = 33,
+        *,
+        tol: float | None = None,
+        constraint_tol: float | None = None,
+        max_steps: int = 50,
+        outer_steps: int = 30,
+        samples: int = 8,
+        hessian: str = "exact",
+    ):
+        if isinstance(constraints, AbstractConstraint):
+            constraints = (constraints,)
+        constraints = tuple(constraints)
+        if not constraints:
+            raise ValueError("ConstrainedEnergy: give at least one constraint.")
+        for i, c in enumerate(constraints):
+            if not isinstance(c, AbstractConstraint):
+                raise TypeError(
+                    f"ConstrainedEnergy: constraint {i} must be a gaitgeo constraint "
+                    f"(Clearance, Avoid, JointLimits, Constraint), got {type(c).__name__}."
+                )
+        if nodes < 5:
+            raise ValueError(f"ConstrainedEnergy(nodes=...) needs at least 5, got {nodes}.")
+        if samples < 2:
+            raise ValueError(f"ConstrainedEnergy(samples=...) needs at least 2, got {samples}.")
+        if hessian not in HESSIANS:
+            raise ValueError(f"ConstrainedEnergy(hessian=...) must be one of {HESSIANS}.")
+        if max_steps < 1 or outer_steps < 1:
+            raise ValueError("ConstrainedEnergy(max_steps, outer_steps) must be positive.")
+        self.constraints = constraints
+        self.nodes = int(nodes)
+        self.tol = tol
+        self.constraint_tol = constraint_tol
+        self.max_steps = int(max_steps)
+        self.outer_steps = int(outer_steps)
+        self.samples = int(samples)
+        self.hessian = hessian
+
+    def tolerance(self, dtype) -> float:
+        return default_tolerance(dtype, 1e-10, 1e-5) if self.tol is None else self.tol
+
+    def constraint_tolerance(self, dtype) -> float:
+        if self.constraint_tol is None:
+            return default_tolerance(dtype, 1e-8, 1e-4)
+        return self.constraint_tol
+
+    def solve(
+        self,
+        metric: Metric,
+        qa: Config,
+        qb: Config,
+        active: BoolScalar,
+        v_guess: Velocity | None = None,
+    ) -> Geodesic:
+        del v_guess
+        dtype = qa.dtype
+        n_nodes = self.nodes
+        s = jnp.linspace(0.0, 1.0, n_nodes, dtype=dtype)
+        z0 = qa + s[:, None] * (qb - qa)
+        free = jnp.ones_like(z0).at[0].set(0.0).at[-1].set(0.0)
+        ctol = self.constraint_tolerance(dtype)
+        ends = _values(self.constraints, jnp.stack([qa, qb]), jnp.stack([s[0], s[-1]]))
+        ends_ok = jnp.all(ends >= -ctol)
+
+        fixed = _no_gradient((metric, self.constraints, z0))
+        found = _augmented_lagrangian(self, fixed[0], fixed[1], fixed[2], free, s, active & ends_ok)
+        state = _no_gradient(found.state)
+        pinned = jax.lax.stop_gradient(found.z) * free + z0 * (1.0 - free)
+        z = _kkt_point(self, metric, self.constraints, pinned, free, s, state)
+
+        q = z
+        h = 1.0 / (n_nodes - 1)
+        v, a = _node_derivatives(q, h)
+        pts, s_mid = _between_nodes(jax.lax.stop_gradient(q), self.samples)
+        dense_q = jnp.concatenate([pts.reshape(-1, q.shape[1]), q])
+        dense_s = jnp.concatenate([s_mid.reshape(-1), s])
+        margins = jnp.min(_values(self.constraints, dense_q, dense_s), axis=-1)
+        k = jnp.argmin(margins)
+        clearance, clearance_s = margins[k], dense_s[k]
+
+        result = RESULTS.where(
+            found.converged, RESULTS.successful, RESULTS.nonlinear_max_steps_reached
+        )
+        infeasible = jnp.invert(ends_ok) | (found.converged & (clearance < -ctol))
+        infeasible = infeasible | (jnp.invert(found.converged) & (clearance < -1e3 * ctol))
+        result = RESULTS.where(infeasible, RESULTS.constraint_infeasible, result)
+        energy = path_energy(metric, z, "midpoint")
+        length = path_length(metric, z, "midpoint")
+        finite = jnp.all(jnp.isfinite(z)) & jnp.isfinite(energy)
+        result = RESULTS.where(finite, result, RESULTS.nonfinite)
+        result = metric.admissibility(jnp.concatenate([q, 0.5 * (q[1:] + q[:-1])]), result)
+        return Geodesic(
+            s=s,
+            q=q,
+            v=v,
+            a=a,
+            v0=v[0],
+            length=length,
+            energy=energy,
+            endpoint_error=jnp.zeros((), dtype),
+            error_estimate=jnp.zeros((), dtype),
+            iterations=jnp.asarray(found.newton, dtype=jnp.int32),
+            evaluations=jnp.zeros((), jnp.int32),
+            result=result,
+            success=result == RESULTS.successful,
+            clearance=clearance,
+            clearance_s=clearance_s,
+            active=jnp.any(state.lam > 0, axis=-1),
+        )
