@@ -44,6 +44,7 @@ nav:
   - Sweeps: sweeps.md
   - Design studies: design-studies.md
   - URDF robots: urdf.md
+  - Ground clearance: clearance.md
   - The methods: methods.md
   - Benchmarks: benchmarks.md
   - Known limits: limits.md

@@ -111,7 +111,7 @@ class HeightField(AbstractObstacle):
         v = jnp.clip((y - self.origin[1]) / self.spacing[1], 0.0, ny - 1.0)
         i = jnp.clip(jnp.floor(u).astype(jnp.int32), 0, nx - 2)
         j = jnp.clip(jnp.floor(v).astype(jnp.int32), 0, ny - 2)
-        fu, fv = u - i, v - j
+        fu, fv = u - i.astype(u.dtype), v - j.astype(v.dtype)
         h = self.heights
         return (
             (1 - fu) * (1 - fv) * h[i, j]

@@ -253,14 +253,15 @@ def _augmented_lagrangian(method, metric, constraints, z0, free, s, active) -> A
         dip = jnp.maximum(0.0, -jnp.min(_values(constraints, pts, s_mid), axis=1))  # (N-1, p)
         near = jnp.maximum(jnp.pad(dip, ((1, 0), (0, 0))), jnp.pad(dip, ((0, 1), (0, 0))))
         # (once the nodes hold: before, the path is still moving towards the boundary)
-        settled = new_violation <= 10.0 * ctol
+        settled = (new_violation <= 10.0 * ctol) & method.refine
         tighten = ((near > ctol) & settled).astype(z.dtype) * mask[:, None]
         # Over-relaxed: raising a node also moves its neighbours' interpolant, and the
         # dip shrank only ~0.75x per iteration tightened by itself (Talos sole).
         offset = state.offset + tighten * (2.0 * near + ctol)
         stalled = (new_violation > 0.25 * violation) & (new_violation > ctol)
-        rho = jnp.where(stalled, jnp.minimum(state.rho * 10.0, rho0 * 1e10), state.rho)
-        done = inner_ok & (new_violation <= ctol) & (slack <= ctol) & (jnp.max(dip) <= ctol)
+        rho = jnp.where(stalled, jnp.minimum(state.rho * 10.0, rho0 * 1e6), state.rho)
+        inside = (jnp.max(dip) <= ctol) | (not method.refine)
+        done = inner_ok & (new_violation <= ctol) & (slack <= ctol) & inside
         state = Multipliers(lam, offset, rho)
         return z, state, outer + 1, newton + it, done, new_violation
 
@@ -347,6 +348,12 @@ class ConstrainedEnergy(AbstractGeodesicSolver):
     - `max_steps`: Newton iterations per outer iteration at most. Default 50.
     - `outer_steps`: multiplier updates at most. Default 30.
     - `samples`: samples per segment of the continuous check (at least 2). Default 8.
+    - `refine`: whether to tighten the nodes until the samples hold (default). With
+        `False` the constraints hold at the nodes only (the samples are still
+        reported in `clearance`), and the path is a smooth function of the problem's
+        parameters, as the implicit-function-theorem derivative assumes: the
+        tightening is an adaptation, like a step-size controller, whose offsets
+        move in jumps (finite differences of a refined path are not derivatives).
     - `hessian`: the energy's Hessian blocks, as for [`gaitgeo.EnergyMinimisation`][].
 
     `v_guess` is not used.
@@ -359,6 +366,7 @@ class ConstrainedEnergy(AbstractGeodesicSolver):
     max_steps: int = eqx.field(static=True, default=50)
     outer_steps: int = eqx.field(static=True, default=30)
     samples: int = eqx.field(static=True, default=8)
+    refine: bool = eqx.field(static=True, default=True)
     hessian: str = eqx.field(static=True, default="exact")
 
     def __init__(
@@ -371,6 +379,7 @@ class ConstrainedEnergy(AbstractGeodesicSolver):
         max_steps: int = 50,
         outer_steps: int = 30,
         samples: int = 8,
+        refine: bool = True,
         hessian: str = "exact",
     ):
         if isinstance(constraints, AbstractConstraint):
@@ -399,6 +408,7 @@ class ConstrainedEnergy(AbstractGeodesicSolver):
         self.max_steps = int(max_steps)
         self.outer_steps = int(outer_steps)
         self.samples = int(samples)
+        self.refine = bool(refine)
         self.hessian = hessian
 
     def tolerance(self, dtype) -> float:
@@ -446,7 +456,9 @@ class ConstrainedEnergy(AbstractGeodesicSolver):
         result = RESULTS.where(
             found.converged, RESULTS.successful, RESULTS.nonlinear_max_steps_reached
         )
-        infeasible = jnp.invert(ends_ok) | (found.converged & (clearance < -ctol))
+        node_margin = jnp.min(_values(self.constraints, q, s))
+        least = clearance if self.refine else node_margin
+        infeasible = jnp.invert(ends_ok) | (found.converged & (least < -ctol))
         infeasible = infeasible | (jnp.invert(found.converged) & (clearance < -1e3 * ctol))
         result = RESULTS.where(infeasible, RESULTS.constraint_infeasible, result)
         energy = path_energy(metric, z, "midpoint")

@@ -1,0 +1,198 @@
+"""Constrained geodesics (`ConstrainedEnergy`): a closed-form case (a flat plane around
+a disc: tangent lines and an arc), KKT at the nodes, the constraint on a dense
+resampling, implicit gradients against finite differences, no recompilation for new
+obstacles, an inactive constraint giving the free geodesic, a swing foot kept above
+the floor on a URDF leg, and bad input."""
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import gaitgeo
+from gaitgeo._trace import TRACES
+
+
+def _flat(q, params):
+    del params
+    return jnp.eye(2, dtype=q.dtype)
+
+
+def _outside_disc(q, s, p):
+    del s
+    return jnp.sqrt(jnp.sum((q - p["c"]) ** 2)) - p["r"]
+
+
+PLANE = gaitgeo.Metric(_flat, None)
+QA, QB = jnp.array([-2.0, 0.05]), jnp.array([2.0, 0.05])
+
+
+def _disc(r=1.0, c=(0.0, 0.0)):
+    return gaitgeo.Constraint(_outside_disc, {"c": jnp.asarray(c), "r": jnp.asarray(r)})
+
+
+def _around_disc(a, b, r):
+    """The shortest path's length from `a` to `b` around the disc of radius `r` at the
+    origin, over its top: the two tangents and the arc between their feet."""
+    da, db = math.hypot(*a), math.hypot(*b)
+    between = math.atan2(a[1], a[0]) - math.atan2(b[1], b[0])  # the angle over the top
+    arc = between - math.acos(r / da) - math.acos(r / db)
+    return math.sqrt(da**2 - r**2) + math.sqrt(db**2 - r**2) + r * arc
+
+
+def _solve(method, qa=QA, qb=QB):
+    return gaitgeo.solve_geodesic(PLANE, qa, qb, method, throw=False)
+
+
+def test_path_around_a_disc_is_tangents_and_an_arc_with_kkt_at_the_nodes():
+    method = gaitgeo.ConstrainedEnergy(_disc(), nodes=65)
+    geo = _solve(method)
+    assert bool(geo.success), gaitgeo.RESULTS[geo.result]
+    want = _around_disc((-2.0, 0.05), (2.0, 0.05), 1.0)
+    assert float(geo.length) == pytest.approx(want, rel=1e-4)  # 2.7e-5 measured
+    # Constant speed: a geodesic wherever free, and along the arc.
+    assert float(geo.energy) == pytest.approx(float(geo.length) ** 2, rel=1e-5)
+
+    # The constraint holds on a dense resampling of the continuous path.
+    s = jnp.linspace(0.0, 1.0, 1001)
+    margins = jax.vmap(lambda q: _outside_disc(q, 0.0, {"c": jnp.zeros(2), "r": 1.0}))(
+        geo.evaluate(s)
+    )
+    assert float(margins.min()) >= -1e-7
+    assert float(geo.clearance) == pytest.approx(float(margins.min()), abs=1e-6)
+
+    # KKT at the interior nodes: ∇E = λ ∇g with λ >= 0 where the path touches the disc
+    # (the active nodes), ∇E = 0 (the discrete geodesic equation) elsewhere.
+    q = geo.q
+    grad = jax.grad(lambda x: gaitgeo.discrete_energy(PLANE, x))(q)[1:-1]
+    normal = q[1:-1] / jnp.linalg.norm(q[1:-1], axis=1, keepdims=True)  # ∇g, unit
+    lam = jnp.sum(grad * normal, axis=1)
+    residual = grad - lam[:, None] * normal
+    scale = float(jnp.max(jnp.abs(grad)))
+    active = np.asarray(geo.active[1:-1])
+    assert 3 <= active.sum() < active.size - 10  # the arc, and free tangents beside it
+    assert float(jnp.max(jnp.abs(residual))) <= 1e-6 * scale
+    assert bool(jnp.all(lam[active] >= -1e-9 * scale))
+    assert float(jnp.max(jnp.abs(grad[~active]))) <= 1e-6 * scale
+    # The free nodes are off the disc; the active ones on the circle, raised by the
+    # tightening that keeps the samples between them outside: 2.8e-4 at the arc's two
+    # ends (where the curvature jumps from 0 to 1/r), falling ~6x per node to 1e-6 in
+    # its middle.
+    r = jnp.linalg.norm(q[1:-1], axis=1) - 1.0
+    assert bool(jnp.all(r[~active] > 0.0))
+    assert float(jnp.max(r[active])) < 5e-4 and float(jnp.min(r[active])) > -1e-8
+    middle = np.flatnonzero(active)[4:-4]
+    assert float(jnp.max(r[middle])) < 1e-5
+
+
+def test_gradients_through_the_constrained_path_match_finite_differences():
+    # The energy of the path around the disc with respect to its radius and centre and
+    # to a key state: the implicit function theorem at the KKT point.
+    # - Against central differences of the path held at the nodes (`refine=False`: a
+    #   smooth function of the parameters; the refined path's tightening moves in
+    #   jumps, and differences of it are not derivatives).
+    # - The refined path's against the closed form dE/dr = d(L²)/dr (second order in
+    #   the node spacing: 0.25 % at 33 nodes, 0.06 % at 65).
+    # New obstacles reuse the compiled program.
+    def energy_fn(refine, nodes):
+        @jax.jit
+        def energy(r, c, qa):
+            method = gaitgeo.ConstrainedEnergy(_disc(r, c), nodes=nodes, refine=refine)
+            return gaitgeo.solve_geodesic(PLANE, qa, QB, method, throw=False).energy
+
+        return energy
+
+    energy = energy_fn(False, 33)
+    r, c, qa = jnp.asarray(1.0), jnp.array([0.1, -0.05]), QA
+    g_r, g_c, g_qa = jax.grad(energy, argnums=(0, 1, 2))(r, c, qa)
+    traces = TRACES["solve_geodesic"]
+
+    def fd(f, h=1e-4):
+        return (f(h) - f(-h)) / (2 * h)
+
+    e1 = jnp.array([0.0, 1.0])
+    assert float(g_r) == pytest.approx(float(fd(lambda t: energy(r + t, c, qa))), rel=1e-5)
+    assert float(g_c[1]) == pytest.approx(float(fd(lambda t: energy(r, c + t * e1, qa))), rel=1e-5)
+    assert float(g_qa[1]) == pytest.approx(float(fd(lambda t: energy(r, c, qa + t * e1))), rel=1e-5)
+    assert TRACES["solve_geodesic"] == traces  # new radii and centres: no new program
+
+    refined = energy_fn(True, 65)
+    zero = jnp.zeros(2)
+    exact = fd(lambda t: _around_disc((-2.0, 0.05), (2.0, 0.05), 1.0 + t) ** 2, 1e-6)
+    assert float(jax.grad(refined)(r, zero, QA)) == pytest.approx(exact, rel=1e-3)
+
+
+def test_an_inactive_constraint_gives_the_free_geodesic():
+    far = gaitgeo.ConstrainedEnergy(_disc(0.5, (0.0, 3.0)), nodes=33)
+    free = gaitgeo.EnergyMinimisation(nodes=33, error_estimate=False)
+    curved = gaitgeo.models.paper_swing_leg_metric()
+    qa, qb = jnp.array([-0.5, 1.03, -0.49]), jnp.array([-0.8, 1.24, -0.41])
+    never = gaitgeo.Constraint(_outside_disc, {"c": jnp.full(3, 10.0), "r": jnp.asarray(1.0)})
+    for metric, a, b, method in ((PLANE, QA, QB, far), (curved, qa, qb, None)):
+        method = gaitgeo.ConstrainedEnergy(never, nodes=33) if method is None else method
+        geo = gaitgeo.solve_geodesic(metric, a, b, method)
+        ref = gaitgeo.solve_geodesic(metric, a, b, free)
+        np.testing.assert_allclose(geo.q, ref.q, atol=1e-9)
+        assert not bool(jnp.any(geo.active))
+
+
+def test_bad_constrained_problems_get_a_code_or_a_clear_error():
+    inside = _solve(gaitgeo.ConstrainedEnergy(_disc(), nodes=17), qa=jnp.array([0.2, 0.1]))
+    assert int(gaitgeo._solution.result_code(inside.result)) == int(
+        gaitgeo._solution.result_code(gaitgeo.RESULTS.constraint_infeasible)
+    )
+    assert float(inside.clearance) < 0
+    with pytest.raises(ValueError, match="at least one constraint"):
+        gaitgeo.ConstrainedEnergy([])
+    with pytest.raises(TypeError, match="constraint 0 must be"):
+        gaitgeo.ConstrainedEnergy([lambda q, s: q])
+    with pytest.raises(ValueError, match="half_size"):
+        gaitgeo.Box([0.0, 0.0, 0.0], [1.0, 1.0])
+    with pytest.raises(ValueError, match="profile must be one of"):
+        gaitgeo.Clearance(
+            gaitgeo.models.robot_preset("solo12-front-left-leg"), "FL_FOOT", profile="x"
+        )
+    with pytest.raises(TypeError, match="named frames"):
+        gaitgeo.Clearance(gaitgeo.models.swing_leg(), "foot")
+
+
+def test_signed_distances_of_the_primitives():
+    p = jnp.array([2.0, 0.0, 0.0])
+    assert float(gaitgeo.Sphere([0.0, 0.0, 0.0], 0.5).signed_distance(p)) == pytest.approx(1.5)
+    box = gaitgeo.Box([0.0, 0.0, 0.0], [1.0, 1.0, 1.0])
+    assert float(box.signed_distance(p)) == pytest.approx(1.0)
+    assert float(box.signed_distance(jnp.array([2.0, 2.0, 0.0]))) == pytest.approx(math.sqrt(2))
+    assert float(box.signed_distance(jnp.array([0.5, 0.0, 0.0]))) == pytest.approx(-0.5)
+    cap = gaitgeo.Capsule([0.0, 0.0, 0.0], [0.0, 0.0, 2.0], 0.1)
+    assert float(cap.signed_distance(jnp.array([1.0, 0.0, 1.0]))) == pytest.approx(0.9)
+    assert float(cap.signed_distance(jnp.array([0.0, 0.0, 3.0]))) == pytest.approx(0.9)
+    ground = gaitgeo.HeightField(jnp.array([[0.0, 0.0], [1.0, 1.0]]), spacing=(2.0, 1.0))
+    assert float(ground.signed_distance(jnp.array([1.0, 0.5, 1.0]))) == pytest.approx(0.5)
+
+
+def test_clearance_keeps_a_swing_foot_above_the_floor_with_a_mid_swing_height():
+    # Solo12's front-left leg (3 joints): between two footholds 0.16 m apart, the free
+    # geodesic puts the foot below the floor; with the clearance the foot stays above
+    # it on 1,001 samples and reaches 4 cm at mid-swing.
+    leg = gaitgeo.models.robot_preset("solo12-front-left-leg")
+    bent = jnp.array([0.0, 0.8, -1.6])
+    _, p = leg.frame_pose(bent, "FL_FOOT")
+    floor = float(p[2])
+    qa = leg.inverse_kinematics("FL_FOOT", p + jnp.array([-0.08, 0.0, 0.0]), q0=bent)
+    qb = leg.inverse_kinematics("FL_FOOT", p + jnp.array([0.08, 0.0, 0.0]), q0=bent)
+    s = jnp.linspace(0.0, 1.0, 1001)
+
+    def foot_height(geo):
+        return jax.vmap(lambda q: leg.frame_pose(q, "FL_FOOT")[1][2])(geo.evaluate(s)) - floor
+
+    free = gaitgeo.solve_geodesic(leg, qa, qb, gaitgeo.EnergyMinimisation(nodes=33))
+    assert float(foot_height(free).min()) < -1e-3  # 4.6 mm below the floor
+
+    clearance = gaitgeo.Clearance(leg, "FL_FOOT", ground=floor, height=0.04)
+    geo = gaitgeo.solve_geodesic(leg, qa, qb, gaitgeo.ConstrainedEnergy(clearance))
+    z = foot_height(geo)
+    assert float(jnp.min(z - 0.04 * 4 * s * (1 - s))) >= -1e-6
+    assert float(z[500]) == pytest.approx(0.04, abs=1e-4)
+    assert float(geo.energy) > float(free.energy)  # clearance costs energy
