@@ -67,7 +67,9 @@ class RESULTS(dfx.RESULTS):  # pyright: ignore[reportGeneralTypeIssues]
     )
 
 
-_HERMITE = np.array(  # NumPy: importing gaitgeo must not start a JAX backend
+#: The quintic Hermite basis (from q, q', q'' at both ends of a unit interval), shared
+#: by `Geodesic.evaluate` and the constrained method's samples between nodes.
+QUINTIC_HERMITE = np.array(  # NumPy: importing gaitgeo must not start a JAX backend
     [
         # coefficients of t^0..t^5 for the six quintic Hermite basis functions
         [1.0, 0.0, 0.0, -10.0, 15.0, -6.0],
@@ -191,7 +193,7 @@ class Geodesic(eqx.Module):
         h = nodes[k + 1] - nodes[k]
         t = (s - nodes[k]) / h
         powers = monomials(t, 6)
-        basis = jnp.asarray(_HERMITE, dtype=t.dtype) @ powers
+        basis = jnp.asarray(QUINTIC_HERMITE, dtype=t.dtype) @ powers
         return (
             basis[0] * self.q[k]
             + basis[1] * h * self.v[k]

@@ -153,14 +153,7 @@ def test_g1_leg_study_gradients_and_optimum_are_a_constrained_stationary_point()
 
     gears = {f"N{i}": d[f"N{i}"] for i in range(1, 7)}
     lower, upper = 5.0, 45.0
-    res = design.optimise(
-        objective,
-        gears,
-        lower={k: lower for k in gears},
-        upper={k: upper for k in gears},
-        tol=1e-10,
-        progress=False,
-    )
+    res = design.optimise(objective, gears, lower=lower, upper=upper, tol=1e-10, progress=False)
     assert res.converged
     best, grad = objective.value_and_grad(res.params)
     assert float(best) < 0.5 * float(value(gears))  # the G1's ratios are far from it

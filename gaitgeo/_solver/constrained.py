@@ -27,12 +27,13 @@ import jax.tree_util as jtu
 from .._constraints.base import AbstractConstraint, constraint_values
 from .._custom_types import Array, BoolScalar, Config, Scalar, Velocity
 from .._geometry.metric import Metric
-from .._solution import _HERMITE, RESULTS, Geodesic, monomials
+from .._solution import QUINTIC_HERMITE, RESULTS, Geodesic, monomials
 from .._trace import count_trace, default_tolerance
 from .base import AbstractGeodesicSolver
 from .energy import (
     HESSIANS,
     _blocks,
+    _node_velocities,
     block_tridiagonal_apply,
     block_tridiagonal_factor,
     block_tridiagonal_solve,
@@ -69,9 +70,7 @@ class ALResult(eqx.Module):
 def _node_derivatives(q: Array, h: float) -> tuple[Array, Array]:
     """`dq/ds` and `d²q/ds²` at the nodes by second-order finite differences (central
     inside, one-sided at the ends)."""
-    v_first = (-3.0 * q[0] + 4.0 * q[1] - q[2]) / (2.0 * h)
-    v_last = (3.0 * q[-1] - 4.0 * q[-2] + q[-3]) / (2.0 * h)
-    v = jnp.concatenate([v_first[None], (q[2:] - q[:-2]) / (2.0 * h), v_last[None]])
+    v = _node_velocities(q, h)
     a_first = (2.0 * q[0] - 5.0 * q[1] + 4.0 * q[2] - q[3]) / h**2
     a_last = (2.0 * q[-1] - 5.0 * q[-2] + 4.0 * q[-3] - q[-4]) / h**2
     a = jnp.concatenate([a_first[None], (q[2:] - 2.0 * q[1:-1] + q[:-2]) / h**2, a_last[None]])
@@ -86,7 +85,8 @@ def _between_nodes(q: Array, samples: int) -> tuple[Array, Array]:
     h = 1.0 / (n_nodes - 1)
     v, a = _node_derivatives(q, h)
     t = jnp.arange(1, samples, dtype=q.dtype) / samples
-    basis = jnp.asarray(_HERMITE, q.dtype) @ jax.vmap(lambda x: monomials(x, 6))(t).T  # (6, S)
+    powers = jax.vmap(lambda x: monomials(x, 6))(t).T
+    basis = jnp.asarray(QUINTIC_HERMITE, q.dtype) @ powers  # (6, S)
     pts = (
         basis[0][None, :, None] * q[:-1, None]
         + basis[1][None, :, None] * h * v[:-1, None]

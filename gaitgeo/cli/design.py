@@ -9,7 +9,8 @@ from .common import UsageError
 
 HELP = """\
 Run a gradient-based design study: optimise robot and gait parameters through the
-geodesic solves, from a TOML spec, or a shipped study by name: swing_leg, lipm_step
+geodesic solves, from a TOML spec, or a shipped study by name: swing_leg, lipm_step,
+g1_gears (the Unitree G1 leg's gear ratios; ~5 minutes, most of it compiling)
 (gaitgeo/design/specs/).
 
 DIR receives history.csv (one row per iteration, rewritten after every step, with a
@@ -24,6 +25,7 @@ and writes nothing.
 EPILOG = """\
 examples:
   gaitgeo design swing_leg --out design-leg
+  gaitgeo design g1_gears --out design-g1
   gaitgeo design my_study.toml --out design-mine --resume
 """
 
@@ -39,7 +41,9 @@ def add_parser(sub):
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument(
-        "spec", metavar="SPEC.toml", help="the design spec, or swing_leg / lipm_step (shipped)"
+        "spec",
+        metavar="SPEC.toml",
+        help="the design spec, or swing_leg / lipm_step / g1_gears (shipped)",
     )
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument("--resume", action="store_true", help="continue an interrupted run in --out")

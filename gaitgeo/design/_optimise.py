@@ -289,6 +289,8 @@ def _step(problem: "_Problem", run: "_Run", it: _Iterate, reset, init) -> _StepR
 def _bound_vector(name, bound, params0, layout, default) -> jax.Array:
     if bound is None:
         return jnp.full(layout.size, default)
+    if isinstance(bound, (int, float)) or (hasattr(bound, "shape") and jnp.ndim(bound) == 0):
+        return jnp.full(layout.size, float(bound))  # one bound for every variable
     if isinstance(params0, dict) and isinstance(bound, dict):
         unknown = sorted(set(bound) - set(params0))
         if unknown:
@@ -376,7 +378,8 @@ def optimise(
         its update is the step (projected onto the feasible set), with the line
         search only if `line_search=True`.
     - `lower`, `upper`: bounds, like `params0` or a dict over some of its keys (a
-        scalar bound applies to every element of a variable); unbounded by default.
+        scalar bound applies to every element of a variable), or one number for
+        every variable; unbounded by default.
     - `fixed_sum`: variables whose sum stays at its starting value: a name (the sum of
         that array's elements, e.g. `"masses"` for a fixed total mass) or a tuple of
         names (the sum over several scalars). Groups must not overlap.

@@ -147,7 +147,8 @@ SPECS_DIR = os.path.join(os.path.dirname(__file__), "specs")
 
 
 def example_specs() -> dict[str, str]:
-    """The design specs that ship with gaitgeo: `{name: path}` (`swing_leg`, `lipm_step`)."""
+    """The design specs that ship with gaitgeo: `{name: path}` (`swing_leg`, `lipm_step`,
+    `g1_gears`)."""
     return {
         os.path.splitext(f)[0]: os.path.join(SPECS_DIR, f)
         for f in sorted(os.listdir(SPECS_DIR))
