@@ -1,5 +1,7 @@
 """`solve_geodesic`: the boundary value problem, with validation and error handling."""
 
+from collections.abc import Sequence
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -7,11 +9,13 @@ import numpy as np
 
 from ._ahead import Program
 from ._checks import check_config, check_pair, raise_if_failed, screen_inputs, screened_result
+from ._constraints.base import AbstractConstraint
 from ._custom_types import Config, Velocity
 from ._geometry.metric import Metric
 from ._sharding import RowLayout, padded_rows, row_sharding
 from ._solution import RESULTS, Geodesic
 from ._solver.base import AbstractGeodesicSolver
+from ._solver.constrained import ConstrainedEnergy
 from ._solver.warm_start import WarmStartShooting
 from ._trace import count_trace
 from .models._base import as_metric
@@ -24,6 +28,7 @@ def solve_geodesic(
     method: AbstractGeodesicSolver | None = None,
     *,
     v_guess: Velocity | None = None,
+    constraints: Sequence[AbstractConstraint] | AbstractConstraint | None = None,
     throw: bool = True,
 ) -> Geodesic:
     """The geodesic from `qa` (at `s = 0`) to `qb` (at `s = 1`).
@@ -37,6 +42,10 @@ def solve_geodesic(
         warm-starts shooting, which is robust for long paths and accurate to the
         shooting tolerance).
     - `v_guess`: optional initial guess for `dq/ds` at `s = 0`.
+    - `constraints`: constraints the path must keep ([`gaitgeo.Clearance`][],
+        [`gaitgeo.Avoid`][], [`gaitgeo.JointLimits`][], ...): the shortest path that
+        keeps them, by [`gaitgeo.ConstrainedEnergy`][] with its defaults (pass that
+        as `method` instead to set its options).
     - `throw`: if true, raise when the solve fails (under `vmap`, when any element
         fails). If false, every element carries its own `result` and `success`, and
         a failing element does not change the others' answers.
@@ -66,6 +75,7 @@ def solve_geodesic(
         geo.v0, geo.length, geo.success
         ```
     """
+    method = with_constraints(method, constraints)
     geo = solve_program(metric, qa, qb, method, v_guess=v_guess)()
     return raise_if_failed(geo, "solve_geodesic") if throw else geo
 
@@ -82,6 +92,20 @@ def solve_program(
     `.compile()` compiles it ahead (a [`gaitgeo.CompileAhead`][] thread), `()` runs it
     (and returns the `Geodesic` whatever its `result`, as with `throw=False`)."""
     return Program(compiled_solve, (as_metric(metric), qa, qb, method, v_guess))
+
+
+def with_constraints(method, constraints) -> AbstractGeodesicSolver | None:
+    """The method for `constraints=`: `ConstrainedEnergy(constraints)` when no method is
+    given; a clear error when both are (a method of its own would ignore them)."""
+    if constraints is None:
+        return method
+    if method is not None:
+        raise ValueError(
+            "Give the constraints either as `constraints=` (solved by ConstrainedEnergy "
+            "with its defaults) or inside the method, ConstrainedEnergy(constraints, ...), "
+            f"not both; got method={type(method).__name__}."
+        )
+    return ConstrainedEnergy(constraints)
 
 
 def _method_or_default(method) -> AbstractGeodesicSolver:
@@ -122,6 +146,7 @@ def solve_batch(
     qb,
     method: AbstractGeodesicSolver | None = None,
     *,
+    constraints: Sequence[AbstractConstraint] | AbstractConstraint | None = None,
     devices=None,
     chunk_size: int = 256,
     throw: bool = False,
@@ -130,7 +155,8 @@ def solve_batch(
     over devices and, on each device, solved `chunk_size` rows at a time.
 
     `qa`, `qb` have shape `(rows, n)`; the result is a batched [`gaitgeo.Geodesic`][]
-    (every field with a leading axis of `rows`). The same as
+    (every field with a leading axis of `rows`); `constraints=` as for
+    [`gaitgeo.solve_geodesic`][]. The same as
     `jax.vmap(lambda a, b: solve_geodesic(metric, a, b, method, throw=False))`, except
     that:
 
@@ -172,7 +198,7 @@ def solve_batch(
     if not (isinstance(chunk_size, int) and chunk_size >= 1):
         raise ValueError(f"solve_batch(chunk_size=...) must be a positive int; got {chunk_size!r}.")
     devices = list(jax.local_devices() if devices is None else devices)
-    method = _method_or_default(method)
+    method = _method_or_default(with_constraints(method, constraints))
     first, retry = method.batch_passes
     traced = any(isinstance(x, jax.core.Tracer) for x in jax.tree.leaves((metric, qa, qb)))
     if traced or retry is None:  # under a transformation: one pass of the whole method

@@ -138,12 +138,34 @@ def test_an_inactive_constraint_gives_the_free_geodesic():
         assert not bool(jnp.any(geo.active))
 
 
+def test_vmapped_over_obstacles_and_boundary_states():
+    # One program for a batch of discs and start states, each path its own closed form.
+    radii = jnp.array([0.6, 0.8, 1.0, 1.2])
+    starts = jnp.array([[-2.0, 0.05], [-2.5, 0.1], [-1.8, 0.2], [-2.2, 0.3]])
+
+    @jax.jit
+    def lengths(r, qa):
+        def one(r, qa):
+            return gaitgeo.solve_geodesic(PLANE, qa, QB, constraints=_disc(r), throw=False)
+
+        geo = jax.vmap(one)(r, qa)
+        return geo.length, geo.success
+
+    length, ok = lengths(radii, starts)
+    assert bool(jnp.all(ok))
+    for i in range(4):
+        want = _around_disc(tuple(map(float, starts[i])), (2.0, 0.05), float(radii[i]))
+        assert float(length[i]) == pytest.approx(want, rel=3e-4)
+
+
 def test_bad_constrained_problems_get_a_code_or_a_clear_error():
     inside = _solve(gaitgeo.ConstrainedEnergy(_disc(), nodes=17), qa=jnp.array([0.2, 0.1]))
     assert int(gaitgeo._solution.result_code(inside.result)) == int(
         gaitgeo._solution.result_code(gaitgeo.RESULTS.constraint_infeasible)
     )
     assert float(inside.clearance) < 0
+    with pytest.raises(ValueError, match="either as `constraints=`"):
+        gaitgeo.solve_geodesic(PLANE, QA, QB, gaitgeo.Shooting(), constraints=_disc())
     with pytest.raises(ValueError, match="at least one constraint"):
         gaitgeo.ConstrainedEnergy([])
     with pytest.raises(TypeError, match="constraint 0 must be"):
@@ -191,7 +213,7 @@ def test_clearance_keeps_a_swing_foot_above_the_floor_with_a_mid_swing_height():
     assert float(foot_height(free).min()) < -1e-3  # 4.6 mm below the floor
 
     clearance = gaitgeo.Clearance(leg, "FL_FOOT", ground=floor, height=0.04)
-    geo = gaitgeo.solve_geodesic(leg, qa, qb, gaitgeo.ConstrainedEnergy(clearance))
+    geo = gaitgeo.solve_geodesic(leg, qa, qb, constraints=clearance)
     z = foot_height(geo)
     assert float(jnp.min(z - 0.04 * 4 * s * (1 - s))) >= -1e-6
     assert float(z[500]) == pytest.approx(0.04, abs=1e-4)
