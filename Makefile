@@ -35,6 +35,7 @@ bench: $(STAMP)
 	$(PY) benchmarks/design_study.py
 	$(PY) benchmarks/urdf_rhs.py
 	$(PY) benchmarks/optimal_control.py
+	$(PY) benchmarks/clearance.py
 	$(PY) benchmarks/soak.py
 
 bench-quick: $(STAMP)

@@ -12,7 +12,8 @@ bump profile), key states by the leg's foot-pose inverse kinematics. For each ro
   on 1,000 samples of every solved path, and its length and energy against the free
   geodesic's.
 
-Results: `benchmarks/results/clearance.json`. `--rows` sets the batch (default 256).
+Results: `benchmarks/results/clearance.json`. `--rows` sets the batch (default 64: at
+today's 0.2 BVP/s a 4,096-row run takes hours).
 """
 
 import argparse
@@ -47,7 +48,8 @@ def problems(leg, rows: int, seed: int = 0):
     """Key states and clearance heights of `rows` random swings."""
     rng = np.random.default_rng(seed)
     rot0, p0 = leg.frame_pose(jnp.zeros(6), FOOT)
-    floor = float(p0[2]) + 0.06  # the foot frame 6 cm above its straight-leg height
+    # The key states' foot frame 6 cm above its straight-leg height, its sole on the floor.
+    floor = float(p0[2]) + 0.06 + float(SOLE[0, 2])
     step = rng.uniform(0.1, 0.4, rows)
     height = rng.uniform(0.05, 0.10, rows)
     start = jnp.array([-0.3, 0.0, 0.0, 0.6, -0.3, 0.0])
@@ -77,7 +79,7 @@ def sole_margin(leg, floor, geo, height, samples: int = 1000):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--rows", type=int, default=256)
+    ap.add_argument("--rows", type=int, default=64)
     args = ap.parse_args()
     floor_rate = three_link_floor()
     print(f"3-link floor (one batched 8-step integration, batch 4096): {floor_rate:.0f}/s")

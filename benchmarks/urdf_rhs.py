@@ -116,6 +116,7 @@ def pinocchio_rhs(preset, q, v, rows=512):
     data = red.createData()
     idx = [red.joints[red.getJointId(j)].idx_q for j in joints]
     zero = np.zeros(red.nv)
+    rows = min(rows, len(q))
     qp, vp = np.tile(pin.neutral(red), (rows, 1)), np.zeros((rows, red.nv))
     qp[:, idx], vp[:, idx] = q[:rows], v[:rows]
     t = time.perf_counter()
