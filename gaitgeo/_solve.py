@@ -75,8 +75,7 @@ def solve_geodesic(
         geo.v0, geo.length, geo.success
         ```
     """
-    method = with_constraints(method, constraints)
-    geo = solve_program(metric, qa, qb, method, v_guess=v_guess)()
+    geo = solve_program(metric, qa, qb, method, v_guess=v_guess, constraints=constraints)()
     return raise_if_failed(geo, "solve_geodesic") if throw else geo
 
 
@@ -87,10 +86,12 @@ def solve_program(
     method: AbstractGeodesicSolver | None = None,
     *,
     v_guess: Velocity | None = None,
+    constraints: Sequence[AbstractConstraint] | AbstractConstraint | None = None,
 ) -> Program:
     """The program that [`gaitgeo.solve_geodesic`][] runs for these arguments, not run:
     `.compile()` compiles it ahead (a [`gaitgeo.CompileAhead`][] thread), `()` runs it
     (and returns the `Geodesic` whatever its `result`, as with `throw=False`)."""
+    method = with_constraints(method, constraints)
     return Program(compiled_solve, (as_metric(metric), qa, qb, method, v_guess))
 
 
