@@ -209,7 +209,11 @@ def test_clearance_keeps_a_swing_foot_above_the_floor_with_a_mid_swing_height():
     def foot_height(geo):
         return jax.vmap(lambda q: leg.frame_pose(q, "FL_FOOT")[1][2])(geo.evaluate(s)) - floor
 
-    free = gaitgeo.solve_geodesic(leg, qa, qb, gaitgeo.EnergyMinimisation(nodes=33))
+    # The free geodesic: the same program with the floor a metre lower (never active;
+    # an inactive constraint gives the free geodesic, tested above).
+    away = gaitgeo.Clearance(leg, "FL_FOOT", ground=floor - 1.0, height=0.0)
+    free = gaitgeo.solve_geodesic(leg, qa, qb, constraints=away)
+    assert not bool(jnp.any(free.active))
     assert float(foot_height(free).min()) < -1e-3  # 4.6 mm below the floor
 
     clearance = gaitgeo.Clearance(leg, "FL_FOOT", ground=floor, height=0.04)
