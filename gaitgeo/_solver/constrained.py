@@ -127,8 +127,12 @@ def _constraint_blocks(constraints, z, s, mask, state: Multipliers):
     `w = max(0, λ − ρ g)`."""
 
     def node(q, t, lam, off):
-        c = constraint_values(constraints, q, t) - off
-        jac = jax.jacfwd(constraint_values, argnums=1)(constraints, q, t)
+        def values(x):
+            g = constraint_values(constraints, x, t)
+            return g, g
+
+        jac, c = jax.jacfwd(values, has_aux=True)(q)  # the margins and their Jacobian at once
+        c = c - off
         w = jnp.maximum(0.0, lam - state.rho * c)
         on = (c < lam / state.rho).astype(q.dtype)
         curvature = jax.hessian(lambda x: jnp.dot(w, constraint_values(constraints, x, t)))(q)
