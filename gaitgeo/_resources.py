@@ -75,7 +75,10 @@ class MappingGuard:
             self._warned = True
         jax.clear_caches()
         self.freed += 1
-        self._near = False
+        # Freeing leaves what the process holds besides compiled programs, which may
+        # itself be past half the threshold: recount, so that the next compilations
+        # are checked each time rather than once a second.
+        self._near = mapping_count() > self.threshold // 2
 
 
 def mapping_count() -> int:

@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 import gaitgeo
+from gaitgeo import _resources
 
 HERE = Path(__file__).parent
 
@@ -86,3 +87,27 @@ def test_mapping_guard_frees_compiled_programs_before_the_limit():
     # Every program still computes its own value, before and after the caches are freed.
     assert [float(r[3]) for r in rows] == [16.0 * (3 + k) for k in range(8)]
     assert "vm.max_map_count" in out.stderr  # the warning says what happened
+
+
+def test_mapping_guard_checks_every_compilation_after_freeing_near_the_threshold(
+    monkeypatch,
+):
+    # The CI failure this keeps fixed: after a free the guard forgot that the process was
+    # still past half its threshold, and the next compilations within its one-second
+    # interval went unchecked, so two programs passed the threshold. Counted here with a
+    # stand-in count and an interval no run of compilations outlasts.
+    counts = iter([600, 1100, 530, 810, 1090, 530])
+    monkeypatch.setattr(_resources, "mapping_count", lambda: next(counts))
+    monkeypatch.setattr(_resources.jax, "clear_caches", lambda: None)
+    guard = _resources.MappingGuard(fraction=0.01, interval=1e9)
+    guard.limit = 100_000  # threshold 1,000 mappings; half of it 500
+    event = _resources._COMPILE_EVENT
+    guard(event, 0.1)  # 600: past half the threshold, so the next one is checked too
+    with pytest.warns(RuntimeWarning, match="vm.max_map_count"):
+        guard(event, 0.1)  # 1,100: freed, recounted (530), still near
+    assert guard.freed == 1
+    guard(event, 0.1)  # 810
+    guard(event, 0.1)  # 1,090: freed again, within the same interval
+    assert guard.freed == 2
+    guard("/jax/some/other/event", 0.1)  # other events are not compilations
+    assert guard.freed == 2
