@@ -1,19 +1,20 @@
 """Constrained swings (issue 21): the G1 left leg's swing foot kept above a flat floor.
 
-Rows: footholds 0.1-0.4 m apart on the floor (uniform), the sole's four corners (an
-assumed 0.20 x 0.08 m sole, 3 cm below the ankle-roll frame: the URDF's collision
-geometry is not read yet) at least `height` = 0.05-0.10 m above it at mid-swing (the
-bump profile), key states by the leg's foot-pose inverse kinematics. For each row:
+Rows: footholds 0.1-0.4 m apart on the floor (uniform), the sole's four corners (the
+preset's sole: an assumed 0.20 x 0.08 m sole, 3 cm below the ankle-roll frame, since
+the URDF's collision spheres are not read) at least `height` = 0.05-0.10 m above it
+at mid-swing (the bump profile), key states by the leg's foot-pose inverse kinematics. For each row:
 
 - the unconstrained geodesic (`EnergyMinimisation`, the same 33 nodes): whether the
   sole goes below the floor (on 1,000 samples), and how far;
-- the constrained path (`ConstrainedEnergy`, each row its own height): BVP/s with the
+- the constrained path (`ConstrainedEnergy`, each row its own height, the leg's joint
+  limits kept too, as a user would: without them 19 of 64 rows left them): BVP/s with the
   rows split over every CPU device (second call), its result codes, the least margin
   on 1,000 samples of every solved path, and its length and energy against the free
   geodesic's.
 
-Results: `benchmarks/results/clearance.json`. `--rows` sets the batch (default 64: at
-today's 0.2 BVP/s a 4,096-row run takes hours).
+Results: `benchmarks/results/clearance.json`. `--rows` sets the batch (default 256; the
+issue's 4,096 rows take ~10 minutes at today's rate).
 """
 
 import argparse
@@ -41,7 +42,7 @@ from _rss import peak_rss_mib  # noqa: E402
 
 RESULTS = Path(__file__).parent / "results" / "clearance.json"
 FOOT = "left_ankle_roll_link"
-SOLE = gaitgeo.sole_corners(0.20, 0.08, x=0.03, z=-0.03)
+SOLE = gaitgeo.sole_corners(*gaitgeo.models.ROBOT_PRESETS["g1-left-leg"].sole)
 
 
 def problems(leg, rows: int, seed: int = 0):
@@ -79,7 +80,7 @@ def sole_margin(leg, floor, geo, height, samples: int = 1000):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--rows", type=int, default=64)
+    ap.add_argument("--rows", type=int, default=256)
     args = ap.parse_args()
     floor_rate = three_link_floor()
     print(f"3-link floor (one batched 8-step integration, batch 4096): {floor_rate:.0f}/s")
@@ -98,7 +99,9 @@ def main():
     )
 
     def constraints(h):
-        return gaitgeo.Clearance(leg, FOOT, SOLE, ground=floor, height=h)
+        return [gaitgeo.Clearance(leg, FOOT, SOLE, ground=floor, height=h), limits]
+
+    limits = gaitgeo.JointLimits(leg)
 
     @jax.jit
     def plan(qa, qb, height):
@@ -134,6 +137,11 @@ def main():
         "free_below_floor_share": float(np.mean(free_margin < 0)),
         "free_lowest_mm": float(free_margin.min() * 1e3),
         "constrained_least_margin_m": float(margin[ok].min()) if ok.any() else None,
+        "newton_iterations": {
+            "mean": float(np.mean(np.asarray(geo.iterations))),
+            "p90": float(np.percentile(np.asarray(geo.iterations), 90)),
+            "max": int(np.max(np.asarray(geo.iterations))),
+        },
         "length_ratio_mean": float(np.mean(np.asarray(geo.length / free.length)[ok])),
         "energy_ratio_mean": float(np.mean(np.asarray(geo.energy / free.energy)[ok])),
         "peak_rss_mib": peak_rss_mib(),

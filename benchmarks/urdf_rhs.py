@@ -108,7 +108,7 @@ def jax_rhs(metric, q, v):
 def pinocchio_rhs(preset, q, v, rows=512):
     import pinocchio as pin
 
-    path, joints, _ = gaitgeo.models.ROBOT_PRESETS[preset]
+    path, joints = gaitgeo.models.ROBOT_PRESETS[preset][:2]
     full = pin.buildModelFromUrdf(os.path.join(gaitgeo.models.example_robots_dir(), path))
     lock = [j for j in range(1, full.njoints) if full.names[j] not in joints]
     red = pin.buildReducedModel(full, lock, pin.neutral(full))

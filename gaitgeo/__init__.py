@@ -40,6 +40,7 @@ from ._motion import Effort as Effort
 from ._motion import GeodesicTrajectory as GeodesicTrajectory
 from ._motion import JacobiTrajectory as JacobiTrajectory
 from ._motion import MinimumJerk as MinimumJerk
+from ._motion import MinimumJerkVia as MinimumJerkVia
 from ._motion import PassiveMotion as PassiveMotion
 from ._motion import TrajectorySamples as TrajectorySamples
 from ._motion import chain_mjcf as chain_mjcf

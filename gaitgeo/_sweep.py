@@ -31,7 +31,7 @@ from ._io import atomic_savez, atomic_write, fingerprint, is_stale_tmp, write_cs
 from ._sharding import padded_rows, row_sharding
 from ._solution import RESULT_NAMES as RESULT_NAMES
 from ._solution import result_code
-from ._solve import solve_geodesic
+from ._solve import solve_geodesic, with_constraints
 from ._trace import count_trace
 from .models._base import AbstractRobotModel, as_metric
 
@@ -159,6 +159,9 @@ class _ChunkSolver(eqx.Module):
             "result": result_code(geo.result),
             "success": geo.success,
         }
+        if geo.clearance is not None:  # a constrained solve: its least margin, and where
+            out["clearance"] = geo.clearance
+            out["clearance_s"] = geo.clearance_s
         if self.path_nodes:
             s = jnp.linspace(0.0, 1.0, self.path_nodes, dtype=qa.dtype)
             out["path"] = geo.evaluate(s)
@@ -188,7 +191,8 @@ def _run_chunk(solver: _ChunkSolver, params, qa, qb):
 def _fingerprint(metric, qa, qb, grid, method, chunk_size, path_nodes) -> str:
     fn = f"{metric.fn.__module__}.{getattr(metric.fn, '__qualname__', metric.fn)}"
     options = f"v{_FORMAT_VERSION}|{chunk_size}|{path_nodes}|{qa.dtype}"
-    leaves = jax.tree.leaves((metric.params, grid))
+    # The method's arrays too: a constrained method's obstacles and heights print alike.
+    leaves = jax.tree.leaves((metric.params, grid, eqx.filter(method, eqx.is_array)))
     return fingerprint(options, fn, repr(method), qa, qb, *leaves)
 
 
@@ -256,6 +260,7 @@ def sweep(
     qb,
     *,
     method=None,
+    constraints=None,
     params_grid=None,
     chunk_size: int = 1024,
     devices: Sequence | None = None,
@@ -273,6 +278,10 @@ def sweep(
     - `metric_or_model`: a [`gaitgeo.Metric`][] or a model with `.metric`.
     - `qa`, `qb`: boundary configurations, shape `(rows, n)` each.
     - `method`: any gaitgeo solver (default: [`gaitgeo.solve_geodesic`][]'s).
+    - `constraints`: constraints every row's path keeps (a swing foot's clearance,
+        obstacles, joint limits), as for [`gaitgeo.solve_geodesic`][]: solved by
+        [`gaitgeo.ConstrainedEnergy`][], with columns `clearance` (the least margin)
+        and `clearance_s` (where it is).
     - `params_grid`: optional parameter sets to cross with every pair: either a list
         of models/metrics of the same kind as `metric_or_model` (e.g.
         `[get_model("swing-leg", m3=m) for m in masses]`), or a pytree like
@@ -293,6 +302,7 @@ def sweep(
     Rows that fail do not abort the sweep: each carries its `result` code.
     """
     metric = as_metric(metric_or_model)
+    method = with_constraints(method, constraints)
     qa, qb = _check_pairs(metric, qa, qb, path_nodes)
     grid, n_sets = _param_sets(params_grid)
     n_pairs = qa.shape[0]
@@ -461,6 +471,8 @@ _ORDER = (
     "energy",
     "endpoint_error",
     "iterations",
+    "clearance",
+    "clearance_s",
     "result",
     "result_name",
     "success",

@@ -4,6 +4,7 @@ resampling, implicit gradients against finite differences, no recompilation for 
 obstacles, an inactive constraint giving the free geodesic, a swing foot kept above
 the floor on a URDF leg, and bad input."""
 
+import csv
 import math
 
 import jax
@@ -12,7 +13,10 @@ import numpy as np
 import pytest
 
 import gaitgeo
+from gaitgeo import cli
+from gaitgeo._motion.measures import compiled_effort
 from gaitgeo._trace import TRACES
+from gaitgeo.models import MotorModel
 
 
 def _flat(q, params):
@@ -77,14 +81,15 @@ def test_path_around_a_disc_is_tangents_and_an_arc_with_kkt_at_the_nodes():
     assert bool(jnp.all(lam[active] >= -1e-9 * scale))
     assert float(jnp.max(jnp.abs(grad[~active]))) <= 1e-6 * scale
     # The free nodes are off the disc; the active ones on the circle, raised by the
-    # tightening that keeps the samples between them outside: 2.8e-4 at the arc's two
-    # ends (where the curvature jumps from 0 to 1/r), falling ~6x per node to 1e-6 in
-    # its middle.
+    # tightening that keeps the samples between them outside (twice the dip beside a
+    # node, four times on a second raise): 2.8e-4 at the arc's two ends (where the
+    # curvature jumps from 0 to 1/r), 2.6e-5 four nodes in, 6.5e-6 in its middle.
     r = jnp.linalg.norm(q[1:-1], axis=1) - 1.0
     assert bool(jnp.all(r[~active] > 0.0))
     assert float(jnp.max(r[active])) < 5e-4 and float(jnp.min(r[active])) > -1e-8
     middle = np.flatnonzero(active)[4:-4]
-    assert float(jnp.max(r[middle])) < 1e-5
+    assert float(jnp.max(r[middle])) < 4e-5
+    assert float(jnp.min(r[middle])) < 1e-5
 
 
 def test_gradients_through_the_constrained_path_match_finite_differences():
@@ -216,9 +221,146 @@ def test_clearance_keeps_a_swing_foot_above_the_floor_with_a_mid_swing_height():
     assert not bool(jnp.any(free.active))
     assert float(foot_height(free).min()) < -1e-3  # 4.6 mm below the floor
 
+    traces = TRACES["solve_geodesic"]
     clearance = gaitgeo.Clearance(leg, "FL_FOOT", ground=floor, height=0.04)
     geo = gaitgeo.solve_geodesic(leg, qa, qb, constraints=clearance)
     z = foot_height(geo)
     assert float(jnp.min(z - 0.04 * 4 * s * (1 - s))) >= -1e-6
     assert float(z[500]) == pytest.approx(0.04, abs=1e-4)
     assert float(geo.energy) > float(free.energy)  # clearance costs energy
+    # New footholds, a new floor and a new height: the same compiled program.
+    higher = gaitgeo.Clearance(leg, "FL_FOOT", ground=floor - 0.01, height=0.05)
+    step = gaitgeo.solve_geodesic(leg, qa, qb + jnp.array([0.0, -0.05, 0.0]), constraints=higher)
+    assert bool(step.success)
+    assert TRACES["solve_geodesic"] == traces
+
+
+def _cli(capsys, *argv):
+    rc = cli.main(list(argv))
+    out = capsys.readouterr()
+    return rc, out.out, out.err
+
+
+def test_command_line_steps_over_a_box_and_names_bad_constraints(tmp_path, capsys):
+    # Solo12's front-left foot between two footholds 0.16 m apart on the floor, over a
+    # 4 cm box between them: the plan's clearance column holds on every sample, and the
+    # foot passes over the box's top.
+    leg = gaitgeo.models.robot_preset("solo12-front-left-leg")
+    bent = jnp.array([0.0, 0.8, -1.6])
+    _, p = leg.frame_pose(bent, "FL_FOOT")
+    qa = leg.inverse_kinematics("FL_FOOT", p + jnp.array([-0.08, 0.0, 0.0]), q0=bent)
+    qb = leg.inverse_kinematics("FL_FOOT", p + jnp.array([0.08, 0.0, 0.0]), q0=bent)
+    floor = float(p[2])
+    states = ["--start", ",".join(f"{x:.12f}" for x in qa)]
+    states += ["--end", ",".join(f"{x:.12f}" for x in qb)]
+    box = f"box:{float(p[0])},{float(p[1])},{floor + 0.02},0.03,0.1,0.04"
+    out = tmp_path / "over.csv"
+    argv = ["plan", "solo12-front-left-leg", *states, "--clearance", "0.01", "--obstacle", box]
+    rc, text, err = _cli(capsys, *argv, "--out", str(out), "--samples", "401")
+    assert rc == 0, err
+    assert "least margin" in text
+    with open(out) as f:
+        rows = list(csv.DictReader(f))
+    margin = np.array([float(r["clearance [m]"]) for r in rows])
+    assert float(margin.min()) >= -1e-6
+    q = np.array([[float(r[f"{n} [rad]"]) for n in leg.joint_names] for r in rows])
+    z = jax.vmap(lambda x: leg.frame_pose(x, "FL_FOOT")[1][2])(jnp.asarray(q)) - floor
+    assert float(z.max()) > 0.04  # over the top of the box
+
+    # Bad input: exit status 2 with the item named, nothing written.
+    foot = [float(x) for x in leg.frame_pose(qa, "FL_FOOT")[1]]
+    bad = [
+        (["--obstacle", "box:1,2"], "--obstacle 1 ('box:1,2'): a box takes 6 values"),
+        (["--obstacle", "cone:0,0,0,1"], "expected KIND:VALUES"),
+        (
+            ["--obstacle", box, "--obstacle", f"sphere:{foot[0]},{foot[1]},{foot[2]},0.02"],
+            "--obstacle 2",
+        ),
+        (["--clearance", "0.05", "--foot", "FL_SHOULDER_X"], "not a link"),
+        (["--clearance", "0.05", "--ground", str(floor + 0.01)], "below the ground"),
+        (["--sole", "0.1"], "--sole: expected"),
+    ]
+    for extra, match in bad:
+        target = tmp_path / "bad.csv"
+        rc, _, err = _cli(
+            capsys, "plan", "solo12-front-left-leg", *states, *extra, "--out", str(target)
+        )
+        assert rc == 2, (extra, err)
+        assert match in err, (extra, err)
+        assert not target.exists()
+    rc, _, err = _cli(
+        capsys,
+        "plan",
+        "swing-leg",
+        "--start",
+        "0,0,0",
+        "--end",
+        "0.1,0.1,0.1",
+        "--clearance",
+        "0.05",
+    )
+    assert rc == 2 and "URDF robot" in err
+
+
+def _knee_above(q, s, p):
+    """The swing leg's second joint kept above its straight line plus a bump `p["h"]`."""
+    return q[1] - (1.03 + 0.21 * s + p["h"] * 4.0 * s * (1.0 - s))
+
+
+_QA, _QB = jnp.array([-0.50, 1.03, -0.49]), jnp.array([-0.80, 1.24, -0.41])
+
+
+def _two_bumps(p):
+    """Two scenarios of the same swing, each its own bump height (batched constraints)."""
+    model = gaitgeo.models.swing_leg(masses=(3.0, 2.0, p["m3"]))
+    bumps = jax.vmap(lambda h: gaitgeo.Constraint(_knee_above, {"h": h}))(jnp.array([0.05, 0.1]))
+    scen = gaitgeo.design.Scenarios(
+        jnp.stack([_QA, _QA]), jnp.stack([_QB, _QB]), 0.5, constraints=bumps, batched=True
+    )
+    return model, scen
+
+
+def test_design_objective_keeps_each_scenarios_constraints_and_differentiates():
+    # gait_effort with a constraint per scenario: each scenario's effort is that of its
+    # own constrained geodesic (solved directly here), and the gradient with respect to
+    # a mass matches central differences (the path held at the nodes, `refine=False`:
+    # a smooth function of the parameters).
+    method = gaitgeo.ConstrainedEnergy(_disc(), refine=False)  # its constraints replaced
+    objective = gaitgeo.design.gait_effort(_two_bumps, measure="torque_sq", method=method)
+    params = {"m3": jnp.asarray(1.0)}
+    value, grad = objective.value_and_grad(params)
+    model, _ = _two_bumps(params)
+    ev = objective.evaluate(params)
+    assert bool(jnp.all(ev.success))
+    for k, h in enumerate((0.05, 0.1)):  # each scenario from its own bump
+        bump = gaitgeo.Constraint(_knee_above, {"h": jnp.asarray(h)})
+        geo = gaitgeo.solve_geodesic(model, _QA, _QB, gaitgeo.ConstrainedEnergy(bump, refine=False))
+        assert bool(jnp.any(geo.active))  # the bump holds the path
+        traj = gaitgeo.GeodesicTrajectory(geo, 0.5)
+        own = compiled_effort(model, traj, 101, MotorModel()).torque_sq
+        assert float(ev.measures["torque_sq"][k]) == pytest.approx(float(own), rel=1e-9)
+    assert float(ev.measures["torque_sq"][1]) > float(ev.measures["torque_sq"][0])
+    assert float(value) == pytest.approx(float(jnp.mean(ev.measures["torque_sq"])), rel=1e-12)
+    h = 1e-5
+    up = objective.value_and_grad({"m3": jnp.asarray(1.0 + h)})[0]
+    down = objective.value_and_grad({"m3": jnp.asarray(1.0 - h)})[0]
+    fd = (float(up) - float(down)) / (2 * h)
+    assert float(grad["m3"]) == pytest.approx(fd, rel=1e-5)
+    with pytest.raises(ValueError, match="ConstrainedEnergy"):
+        gaitgeo.design.gait_effort(_two_bumps, method=gaitgeo.EnergyMinimisation())(params)
+    with pytest.raises(ValueError, match="leading axis"):
+        gaitgeo.design.Scenarios(_QA, _QB, 0.5, constraints=_disc(), batched=True)
+
+
+def test_sweep_keeps_the_constraints_and_reports_the_least_margin():
+    qa = np.array([[-2.0, 0.05], [-2.0, 0.3], [-2.0, 1.5]])
+    qb = np.array([[2.0, 0.05], [2.0, 0.2], [2.0, 1.5]])
+    res = gaitgeo.sweep(PLANE, qa, qb, constraints=_disc(), progress=False)
+    assert bool(np.all(res.success))
+    assert float(np.min(res["clearance"])) >= -1e-7
+    assert np.all((res["clearance_s"] >= 0) & (res["clearance_s"] <= 1))
+    # The third row's straight line misses the disc: free, its length that of the line.
+    assert float(res["length"][2]) == pytest.approx(4.0, rel=1e-9)
+    assert float(res["clearance"][2]) > 0.1
+    with pytest.raises(ValueError, match="not both"):
+        gaitgeo.sweep(PLANE, qa, qb, method=gaitgeo.Shooting(), constraints=_disc())

@@ -53,6 +53,31 @@ def test_minimum_jerk_boundary_conditions_and_closed_form_action():
     np.testing.assert_allclose(eff.current, eff.torque / (0.0302 * 100.0), rtol=1e-14)
 
 
+def test_minimum_jerk_through_a_via_point_is_at_rest_passes_it_and_is_optimal():
+    qa, qm, qb, T = jnp.array([0.0, 1.0]), jnp.array([0.8, 1.5]), jnp.array([1.0, -1.0]), 1.2
+    via = gaitgeo.MinimumJerkVia(qa, qm, qb, T)
+    for t, q in ((0.0, qa), (T / 2, qm), (T, qb)):
+        np.testing.assert_allclose(via.position(jnp.asarray(t)), q, atol=1e-12)
+    for t in (0.0, T):
+        np.testing.assert_allclose(via.derivatives(jnp.asarray(t))[1:3], 0.0, atol=1e-12)
+    _, vm, am, _ = via.first.derivatives(jnp.asarray(T / 2))
+
+    def jerk_sq(x):  # ∫|q⃛|² dt over both halves, by quadrature, at via state x
+        halves = (
+            gaitgeo.MinimumJerk(qa, qm, T / 2, vb=x[0], ab=x[1]),
+            gaitgeo.MinimumJerk(qm, qb, T / 2, va=x[0], aa=x[1]),
+        )
+        return sum(integrate(h.sample(201).t, jnp.sum(h.sample(201).qddd ** 2, 1)) for h in halves)
+
+    # The via state is the minimiser: the objective's gradient vanishes there, and any
+    # other via velocity or acceleration costs more jerk.
+    x = jnp.stack([vm, am])
+    g = jax.grad(jerk_sq)(x)
+    assert float(jnp.max(jnp.abs(g))) <= 1e-8 * float(jerk_sq(x))
+    for dx in (jnp.array([[0.1, 0.0], [0.0, 0.0]]), jnp.array([[0.0, 0.0], [0.0, -0.5]])):
+        assert float(jerk_sq(x + dx)) > float(jerk_sq(x))
+
+
 def test_integrate_simpson_and_trapezoid():
     t = jnp.linspace(0.0, 2.0, 11)
     assert float(integrate(t, t**3)) == pytest.approx(4.0, rel=1e-13)

@@ -78,7 +78,7 @@ def _random_states(model, k=6, seed=0):
 )
 def test_shipped_robots_match_pinocchio(preset):
     model = gaitgeo.models.robot_preset(preset)
-    path, joints, _ = gaitgeo.models.ROBOT_PRESETS[preset]
+    path, joints = gaitgeo.models.ROBOT_PRESETS[preset][:2]
     q, qd, qdd = _random_states(model)
     out = _dynamics(model, jnp.asarray(q), jnp.asarray(qd), jnp.asarray(qdd))
     M, G, tau, acc = out["M"], out["G"], out["tau"], out["aba"]

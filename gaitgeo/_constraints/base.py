@@ -40,3 +40,20 @@ class Constraint(AbstractConstraint):
 def constraint_values(constraints: Sequence[AbstractConstraint], q: Config, s: Scalar) -> Array:
     """Every constraint's margins at `(q, s)`, concatenated: shape `(k,)`."""
     return jnp.concatenate([jnp.atleast_1d(c(q, s)).astype(q.dtype) for c in constraints])
+
+
+def as_constraints(constraints, where: str) -> tuple[AbstractConstraint, ...]:
+    """One constraint or a sequence of them as a non-empty tuple, each checked; `where`
+    names the caller in the errors."""
+    if isinstance(constraints, AbstractConstraint):
+        constraints = (constraints,)
+    constraints = tuple(constraints)
+    if not constraints:
+        raise ValueError(f"{where}: give at least one constraint.")
+    for i, c in enumerate(constraints):
+        if not isinstance(c, AbstractConstraint):
+            raise TypeError(
+                f"{where}: constraint {i} must be a gaitgeo constraint (Clearance, Avoid, "
+                f"JointLimits, Constraint), got {type(c).__name__}."
+            )
+    return constraints

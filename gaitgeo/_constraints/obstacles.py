@@ -54,6 +54,22 @@ class Box(AbstractObstacle):
         self.center = _as_vector(center, "center", "Box")
         self.half_size = _as_vector(half_size, "half_size", "Box")
 
+    @classmethod
+    def on_ground(cls, x: float, y: float, size, ground: float = 0.0, depth: float = 1.0):
+        """A box of full `size` (m, x, y, z) standing on a floor at height `ground`,
+        centred at `(x, y)`: a step, a curb, a block to step over.
+
+        Its inside is extended `depth` (m) below the floor, where the floor already
+        keeps the foot out, so the free space is the same; but a path that starts
+        through the box (the straight line between two footholds) is pushed up or
+        sideways out of it, never down into the floor (from a box that ends at the
+        floor, the points low inside it are nearest its bottom face)."""
+        sx, sy, sz = (float(v) for v in size)
+        if min(sx, sy, sz) <= 0 or depth <= 0:
+            raise ValueError(f"Box.on_ground: sizes and depth must be positive; got {size}.")
+        bottom, top = ground - depth, ground + sz
+        return cls([x, y, 0.5 * (bottom + top)], [0.5 * sx, 0.5 * sy, 0.5 * (top - bottom)])
+
     def signed_distance(self, p: Array) -> Scalar:
         d = jnp.abs(p - self.center) - self.half_size
         outside = jnp.sqrt(jnp.sum(jnp.maximum(d, 0.0) ** 2) + 1e-300)

@@ -17,4 +17,5 @@ from .trajectory import AbstractTrajectory as AbstractTrajectory
 from .trajectory import CubicSpline as CubicSpline
 from .trajectory import GeodesicTrajectory as GeodesicTrajectory
 from .trajectory import MinimumJerk as MinimumJerk
+from .trajectory import MinimumJerkVia as MinimumJerkVia
 from .trajectory import TrajectorySamples as TrajectorySamples

@@ -261,3 +261,55 @@ class MinimumJerk(AbstractTrajectory):
         tau = t / self.duration
         powers = monomials(tau, 6)
         return powers @ self.coefficients
+
+
+class MinimumJerkVia(AbstractTrajectory):
+    """The minimum-jerk rest-to-rest motion through a via point `qm` at mid-time: the
+    baseline that gait generators use to lift a swing foot (Flash & Hogan 1985).
+
+    Two quintics of duration `T/2`, from `qa` at rest to `qm` and from `qm` to `qb` at
+    rest, whose velocity and acceleration at the via point are those that minimise
+    `∫|q⃛|² dt`: the ones that make the jerk and the snap continuous there (the
+    optimality conditions of a via point at a fixed time), solved as one linear system.
+    """
+
+    first: MinimumJerk
+    second: MinimumJerk
+    duration: Scalar
+
+    def __init__(self, qa, qm, qb, duration):
+        duration = check_duration(duration)
+        qa = jnp.asarray(qa)
+        if not jnp.issubdtype(qa.dtype, jnp.inexact):
+            qa = qa.astype(jnp.result_type(float))
+        qm, qb = jnp.asarray(qm, qa.dtype), jnp.asarray(qb, qa.dtype)
+        if qa.ndim != 1 or qm.shape != qa.shape or qb.shape != qa.shape:
+            raise ValueError(
+                f"MinimumJerkVia needs qa, qm and qb of one shape (n,); got {qa.shape}, "
+                f"{qm.shape}, {qb.shape}."
+            )
+        half = 0.5 * duration.astype(qa.dtype)
+        n = qa.shape[0]
+
+        def segments(x):
+            vm, am = x[:n], x[n:]
+            return (
+                MinimumJerk(qa, qm, half, vb=vm, ab=am),
+                MinimumJerk(qm, qb, half, va=vm, aa=am),
+            )
+
+        def mismatch(x):  # jerk and snap at the via point, in the segments' own τ
+            a, b = segments(x)
+            ca, cb = a.coefficients, b.coefficients
+            jerk = 6 * ca[3] + 24 * ca[4] + 60 * ca[5] - 6 * cb[3]
+            snap = 24 * ca[4] + 120 * ca[5] - 24 * cb[4]
+            return jnp.concatenate([jerk, snap])
+
+        zero = jnp.zeros(2 * n, qa.dtype)
+        x = jnp.linalg.solve(jax.jacfwd(mismatch)(zero), -mismatch(zero))  # affine in x
+        self.first, self.second = segments(x)
+        self.duration = duration
+
+    def position(self, t):
+        half = 0.5 * self.duration
+        return jnp.where(t < half, self.first.position(t), self.second.position(t - half))

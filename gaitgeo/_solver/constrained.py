@@ -2,17 +2,18 @@
 `g(q(s), s) >= 0` (a swing foot's clearance, obstacles, joint limits).
 
 The path is the energy method's (midpoint rule, `nodes` nodes, ends clamped), and the
-constraints are kept by an augmented Lagrangian: an outer loop of multiplier updates
-`λ ← max(0, λ − ρ g)` around the structured Newton of the energy method, whose
-merit `E(q) + Σ ψ(g_k)` only adds a block to each node's diagonal, so the
-block-tridiagonal solve is kept. Where no constraint is active the path is the
+constraints are kept by an augmented Lagrangian: multiplier updates
+`λ ← max(0, λ − ρ g)` between solves by the structured Newton of the energy method,
+whose merit `E(q) + Σ ψ(g_k)` only adds a block to each node's diagonal, so the
+block-tridiagonal solve is kept (both in one loop, so that under `vmap` each element
+pays only its own Newton steps). Where no constraint is active the path is the
 discrete geodesic; where one is, it slides along the boundary.
 
 The constraints are imposed at the nodes and must hold along the continuous path (the
 quintic Hermite interpolant of `Geodesic.evaluate`): after each outer iteration the
 path is sampled `samples` times per segment, and a node next to a segment that dips
 below a constraint has that constraint tightened by the dip, until the samples hold to
-`constraint_tol`. Gradients with respect to `qa`, `qb`, the metric's and the
+`sample_tol`. Gradients with respect to `qa`, `qb`, the metric's and the
 constraints' parameters come from the implicit function theorem on the KKT point, the
 active constraints held as equalities by a stiff penalty (relative error ~1e-8).
 """
@@ -24,7 +25,7 @@ import jax
 import jax.numpy as jnp
 import jax.tree_util as jtu
 
-from .._constraints.base import AbstractConstraint, constraint_values
+from .._constraints.base import AbstractConstraint, as_constraints, constraint_values
 from .._custom_types import Array, BoolScalar, Config, Scalar, Velocity
 from .._geometry.metric import Metric
 from .._solution import QUINTIC_HERMITE, RESULTS, Geodesic, monomials
@@ -121,10 +122,12 @@ def _merit(metric, constraints, z, s, mask, state: Multipliers):
     )
 
 
-def _constraint_blocks(constraints, z, s, mask, state: Multipliers):
+def _constraint_blocks(constraints, z, s, mask, state: Multipliers, curvature: bool = True):
     """The gradient `(N, n)` and the per-node Hessian blocks `(N, n, n)` of the
     augmented-Lagrangian terms: `−w ∇g` and `ρ [g < λ/ρ] ∇g ∇gᵀ − Σ w ∇²g`, with
-    `w = max(0, λ − ρ g)`."""
+    `w = max(0, λ − ρ g)`; without the multipliers' `curvature` (the Gauss–Newton
+    blocks Newton's direction uses: module notes and DESIGN.md) the last term is
+    dropped."""
 
     def node(q, t, lam, off):
         def values(x):
@@ -135,18 +138,48 @@ def _constraint_blocks(constraints, z, s, mask, state: Multipliers):
         c = c - off
         w = jnp.maximum(0.0, lam - state.rho * c)
         on = (c < lam / state.rho).astype(q.dtype)
-        curvature = jax.hessian(lambda x: jnp.dot(w, constraint_values(constraints, x, t)))(q)
         grad = -(w @ jac)
-        hess = state.rho * (jac.T * on) @ jac - curvature
+        hess = state.rho * (jac.T * on) @ jac
+        if curvature:
+            hess = hess - jax.hessian(lambda x: jnp.dot(w, constraint_values(constraints, x, t)))(q)
         return grad, hess
 
     grad, hess = jax.vmap(node)(z, s, state.lam, state.offset)
     return grad * mask[:, None], hess * mask[:, None, None]
 
 
-def _newton(method, metric, constraints, z0, free, s, state: Multipliers, active):
-    """Newton on the merit at fixed multipliers, with a backtracking (Armijo) line search:
-    `(z, iterations, converged)`.
+def _direction(method, metric, constraints, z, free, s, state: Multipliers):
+    """The Newton step on the merit at fixed multipliers, and the merit's gradient: the
+    energy's blocks plus the constraints' Gauss–Newton blocks, shifted by the smallest
+    multiple of the largest diagonal entry (from 1e-10, ×100) that makes the model
+    positive definite. `(step, gradient, ok)`."""
+    mask = free[:, 0]
+    grad, diag, upper = _blocks(metric, z, free, "midpoint", method.hessian)
+    g_c, h_c = _constraint_blocks(constraints, z, s, mask, state, curvature=False)
+    grad, diag = grad + g_c, diag + h_c
+    scale = jnp.maximum(jnp.max(jnp.abs(jnp.diagonal(diag, axis1=1, axis2=2))), 1e-30)
+    eye = jax.vmap(jnp.diag)(free)
+
+    def shifted(shift):
+        return block_tridiagonal_solve(diag + (shift * scale) * eye, upper, -grad)
+
+    def cond(c):
+        shift, _, ok = c
+        return jnp.invert(ok) & (shift < 1e6)
+
+    def body(c):
+        shift, _, _ = c
+        step, ok = shifted(shift * 100.0)
+        return shift * 100.0, step, ok
+
+    step, ok = shifted(jnp.asarray(1e-10, z.dtype))
+    _, step, ok = jax.lax.while_loop(cond, body, (jnp.asarray(1e-10, z.dtype), step, ok))
+    return step, grad, ok
+
+
+def _newton_step(method, metric, constraints, z, e, free, s, state: Multipliers):
+    """One Newton step on the merit at fixed multipliers, with a backtracking (Armijo)
+    line search: `(z, merit, converged, failed)`.
 
     The merit is once, not twice, differentiable where a constraint turns on, so its
     Newton model does not see a constraint that a full step would break (a sole corner
@@ -154,68 +187,36 @@ def _newton(method, metric, constraints, z0, free, s, state: Multipliers, active
     iteration's model has the constraint. (Levenberg–Marquardt damping instead turned
     the direction and crawled: 50 iterations without converging on the Talos sole.)"""
     mask = free[:, 0]
-    tol = method.tolerance(z0.dtype)
+    tol = method.tolerance(z.dtype)
+    step, grad, ok = _direction(method, metric, constraints, z, free, s, state)
+    slope = jnp.sum(grad * step)
 
-    def merit(z):
-        return _merit(metric, constraints, z, s, mask, state)
+    def merit(x):
+        return _merit(metric, constraints, x, s, mask, state)
 
-    def direction(z):
-        grad, diag, upper = _blocks(metric, z, free, "midpoint", method.hessian)
-        g_c, h_c = _constraint_blocks(constraints, z, s, mask, state)
-        grad, diag = grad + g_c, diag + h_c
-        scale = jnp.maximum(jnp.max(jnp.abs(jnp.diagonal(diag, axis1=1, axis2=2))), 1e-30)
-        eye = jax.vmap(jnp.diag)(free)
+    def ls_cond(c):
+        alpha, e_trial = c
+        return (e_trial > e + 1e-4 * alpha * slope) & (alpha > 1e-10)
 
-        def shifted(shift):
-            return block_tridiagonal_solve(diag + (shift * scale) * eye, upper, -grad)
+    def ls_body(c):
+        alpha, _ = c
+        alpha = 0.5 * alpha
+        return alpha, merit(z + alpha * step)
 
-        # The smallest shift (from 1e-10) that makes the model positive definite.
-        def cond(c):
-            shift, _, ok = c
-            return jnp.invert(ok) & (shift < 1e6)
-
-        def body(c):
-            shift, _, _ = c
-            step, ok = shifted(shift * 100.0)
-            return shift * 100.0, step, ok
-
-        step, ok = shifted(jnp.asarray(1e-10, z.dtype))
-        _, step, ok = jax.lax.while_loop(cond, body, (jnp.asarray(1e-10, z.dtype), step, ok))
-        return step, grad, ok
-
-    def cond(carry):
-        _, _, it, done, failed = carry
-        return active & jnp.invert(done | failed) & (it < method.max_steps)
-
-    def body(carry):
-        z, e, it, _, _ = carry
-        step, grad, ok = direction(z)
-        slope = jnp.sum(grad * step)
-
-        def ls_cond(c):
-            alpha, e_trial = c
-            return (e_trial > e + 1e-4 * alpha * slope) & (alpha > 1e-10)
-
-        def ls_body(c):
-            alpha, _ = c
-            alpha = 0.5 * alpha
-            return alpha, merit(z + alpha * step)
-
-        one = jnp.asarray(1.0, z.dtype)
-        alpha, e_trial = jax.lax.while_loop(ls_cond, ls_body, (one, merit(z + step)))
-        finite = ok & jnp.all(jnp.isfinite(step)) & jnp.isfinite(e_trial)
-        small = finite & (jnp.max(jnp.abs(step)) <= tol)
-        # A step below `tol` is Newton's own: converged, whether or not rounding lets
-        # the merit show its last decrease (with a stiff penalty, `ρ g²` terms are 1e10
-        # times the energy's digits).
-        take = finite & ((e_trial <= e + 1e-4 * alpha * slope) | small)
-        z = jnp.where(take, z + alpha * step, z)
-        e = jnp.where(take, e_trial, e)
-        return z, e, it + 1, small, jnp.invert(take)
-
-    init = (z0, merit(z0), jnp.array(0), jnp.array(False), jnp.array(False))
-    z, _, it, done, _ = jax.lax.while_loop(cond, body, init)
-    return z, it, done
+    one = jnp.asarray(1.0, z.dtype)
+    alpha, e_trial = jax.lax.while_loop(ls_cond, ls_body, (one, merit(z + step)))
+    finite = ok & jnp.all(jnp.isfinite(step)) & jnp.isfinite(e_trial)
+    # Converged when the step is below `tol`, or when the merit can no longer see it: a
+    # Newton decrement `−gᵀd` at rounding level of the merit itself, below which the
+    # line search has nothing to measure (near a stiff penalty the step rounding allows
+    # is ~`sqrt(eps / curvature)`, above `tol`). A step below `tol` is Newton's own:
+    # converged, whether or not rounding lets the merit show its last decrease.
+    flat = -slope <= 16.0 * jnp.finfo(z.dtype).eps * (1.0 + jnp.abs(e))
+    small = finite & ((jnp.max(jnp.abs(step)) <= tol) | flat)
+    take = finite & ((e_trial <= e + 1e-4 * alpha * slope) | small)
+    z = jnp.where(take, z + alpha * step, z)
+    e = jnp.where(take, e_trial, e)
+    return z, e, small, jnp.invert(take)
 
 
 def _initial_penalty(metric, constraints, z, free, s) -> Scalar:
@@ -230,49 +231,109 @@ def _initial_penalty(metric, constraints, z, free, s) -> Scalar:
     return 10.0 * curv / jnp.maximum(size, 1e-12)
 
 
+def _tighten(
+    raised_before: Array, margin: Array, near: Array, tighten: Array, ctol: float
+) -> Array:
+    """How far to raise each node's constraint (`(N, p)`, zero where not `tighten`) to
+    close the dip `near` beside it: from the node's current `margin` above its
+    constraint (so that a node with slack moves too), by twice the dip the first time
+    and four times after. A raise also moves the neighbours' interpolant, and closed
+    only 0.2–0.6 of the dip per unit on the G1's sole (0.5 on the disc): raised twice
+    the dip each time, a sole took 20 outer iterations; four times from the start, the
+    disc's arc rose 5x higher than needed."""
+    factor = jnp.where(raised_before > 0, 4.0, 2.0)
+    return jnp.where(tighten, jnp.maximum(margin, 0.0) + factor * near + ctol, 0.0)
+
+
+class _Progress(eqx.Module):
+    """The augmented Lagrangian's loop state: the nodes and their merit, the
+    multipliers, the Newton iterations of the current outer iteration, the outer and
+    total Newton iterations, the last violation at the nodes, and whether done."""
+
+    z: Array
+    merit: Scalar
+    state: Multipliers
+    inner: Array
+    outer: Array
+    newton: Array
+    violation: Scalar
+    done: BoolScalar
+
+
+def _outer_update(method, constraints, z, s, mask, state: Multipliers, violation, rho0, inner_ok):
+    """The multiplier, penalty and tightening updates after a Newton solve at `state`:
+    `(state, violation at the nodes, converged)`, converged when KKT holds to
+    `constraint_tol` at the nodes and the samples between them are inside."""
+    ctol = method.constraint_tolerance(z.dtype)
+    c = _values(constraints, z, s) - state.offset
+    new_violation = jnp.max(mask[:, None] * jnp.maximum(-c, 0.0))
+    lam = mask[:, None] * jnp.maximum(0.0, state.lam - state.rho * c)
+    slack = jnp.max(lam * jnp.maximum(c, 0.0)) / (1.0 + jnp.max(lam))
+    # Between the nodes: tighten a node's constraint by the dip of either segment (once
+    # the nodes hold: before, the path is still moving towards the boundary).
+    pts, s_mid = _between_nodes(z, method.samples)
+    dip = jnp.maximum(0.0, -jnp.min(_values(constraints, pts, s_mid), axis=1))  # (N-1, p)
+    near = jnp.maximum(jnp.pad(dip, ((1, 0), (0, 0))), jnp.pad(dip, ((0, 1), (0, 0))))
+    stol = method.sample_tolerance(z.dtype)
+    settled = (new_violation <= 10.0 * ctol) & method.refine
+    tighten = (near > stol) & settled & (mask[:, None] > 0)
+    offset = state.offset + _tighten(state.offset, c, near, tighten, ctol)
+    stalled = (new_violation > 0.25 * violation) & (new_violation > ctol)
+    rho = jnp.where(stalled, jnp.minimum(state.rho * 10.0, rho0 * 1e6), state.rho)
+    inside = (jnp.max(dip) <= stol) | (not method.refine)
+    converged = inner_ok & (new_violation <= ctol) & (slack <= ctol) & inside
+    return Multipliers(lam, offset, rho), new_violation, converged
+
+
 def _augmented_lagrangian(method, metric, constraints, z0, free, s, active) -> ALResult:
-    """The outer loop: Newton at fixed multipliers, then the multiplier, penalty and
+    """Newton on the merit at fixed multipliers, then the multiplier, penalty and
     tightening updates, until KKT holds to `constraint_tol` at the nodes and the
-    samples between them are inside; each element of a batch stops on its own."""
+    samples between them are inside.
+
+    One loop, not an outer loop around an inner one: each iteration is one Newton
+    step, and an element whose Newton has converged (or run `max_steps`) does its outer
+    update in the same iteration. Under `vmap` a loop runs until its slowest element
+    is done, and nested loops pay that at every level: each outer iteration as long
+    as the longest inner solve of the batch. A single loop costs the batch its
+    slowest element's total Newton steps instead."""
     mask = free[:, 0]
-    ctol = method.constraint_tolerance(z0.dtype)
     p = _values(constraints, z0[:1], s[:1]).shape[-1]
     zeros = jnp.zeros((z0.shape[0], p), z0.dtype)
     rho0 = _initial_penalty(metric, constraints, z0, free, s)
+
+    def merit(z, state):
+        return _merit(metric, constraints, z, s, mask, state)
+
+    def cond(g: _Progress):
+        return active & jnp.invert(g.done) & (g.outer < method.outer_steps)
+
+    def body(g: _Progress):
+        z, e, small, failed = _newton_step(
+            method, metric, constraints, g.z, g.merit, free, s, g.state
+        )
+        inner = g.inner + 1
+        end = small | failed | (inner >= method.max_steps)
+        state, violation, converged = _outer_update(
+            method, constraints, z, s, mask, g.state, g.violation, rho0, small
+        )
+        state = jtu.tree_map(lambda new, old: jnp.where(end, new, old), state, g.state)
+        return _Progress(
+            z=z,
+            merit=jnp.where(end, merit(z, state), e),
+            state=state,
+            inner=jnp.where(end, 0, inner),
+            outer=g.outer + end.astype(g.outer.dtype),
+            newton=g.newton + 1,
+            violation=jnp.where(end, violation, g.violation),
+            done=end & converged,
+        )
+
     state0 = Multipliers(zeros, zeros, rho0)
-
-    def cond(carry):
-        _, _, outer, _, done, _ = carry
-        return active & jnp.invert(done) & (outer < method.outer_steps)
-
-    def body(carry):
-        z, state, outer, newton, _, violation = carry
-        z, it, inner_ok = _newton(method, metric, constraints, z, free, s, state, active)
-        c = _values(constraints, z, s) - state.offset
-        new_violation = jnp.max(mask[:, None] * jnp.maximum(-c, 0.0))
-        lam = mask[:, None] * jnp.maximum(0.0, state.lam - state.rho * c)
-        slack = jnp.max(lam * jnp.maximum(c, 0.0)) / (1.0 + jnp.max(lam))
-        # Between the nodes: tighten a node's constraint by the dip of either segment.
-        pts, s_mid = _between_nodes(z, method.samples)
-        dip = jnp.maximum(0.0, -jnp.min(_values(constraints, pts, s_mid), axis=1))  # (N-1, p)
-        near = jnp.maximum(jnp.pad(dip, ((1, 0), (0, 0))), jnp.pad(dip, ((0, 1), (0, 0))))
-        # (once the nodes hold: before, the path is still moving towards the boundary)
-        settled = (new_violation <= 10.0 * ctol) & method.refine
-        tighten = ((near > ctol) & settled).astype(z.dtype) * mask[:, None]
-        # Over-relaxed: raising a node also moves its neighbours' interpolant, and the
-        # dip shrank only ~0.75x per iteration tightened by itself (Talos sole).
-        offset = state.offset + tighten * (2.0 * near + ctol)
-        stalled = (new_violation > 0.25 * violation) & (new_violation > ctol)
-        rho = jnp.where(stalled, jnp.minimum(state.rho * 10.0, rho0 * 1e6), state.rho)
-        inside = (jnp.max(dip) <= ctol) | (not method.refine)
-        done = inner_ok & (new_violation <= ctol) & (slack <= ctol) & inside
-        state = Multipliers(lam, offset, rho)
-        return z, state, outer + 1, newton + it, done, new_violation
-
+    zero = jnp.array(0)
     inf = jnp.asarray(jnp.inf, z0.dtype)
-    carry = (z0, state0, jnp.array(0), jnp.array(0), jnp.array(False), inf)
-    z, state, outer, newton, done, _ = jax.lax.while_loop(cond, body, carry)
-    return ALResult(z, state, outer, newton, done)
+    init = _Progress(z0, merit(z0, state0), state0, zero, zero, zero, inf, jnp.array(False))
+    g = jax.lax.while_loop(cond, body, init)
+    return ALResult(g.z, g.state, g.outer, g.newton, g.done)
 
 
 # -- the implicit function theorem on the KKT point -------------------------------------
@@ -316,6 +377,18 @@ def _kkt_point_jvp(primals, tangents):
     return z, t_pin + step * free
 
 
+def _onto_limits(metric: Metric, z: Array, ctol: float) -> Array:
+    """The nodes with what the constraint tolerance lets past a joint limit (a
+    `JointLimits` constraint holds to `constraint_tol`) put back on the limit, so that
+    a path that keeps its limits is not reported as leaving them; a node further out
+    is left where it is, and reported."""
+    if metric.limits is None:
+        return z
+    lower, upper = (jnp.asarray(x, z.dtype) for x in metric.limits)
+    near = (z >= lower - ctol) & (z <= upper + ctol)
+    return jnp.where(near, jnp.clip(z, lower, upper), z)
+
+
 def _no_gradient(tree):
     """`stop_gradient` on every array of a pytree (its other leaves kept)."""
     return jtu.tree_map(lambda x: jax.lax.stop_gradient(x) if eqx.is_array(x) else x, tree)
@@ -339,8 +412,8 @@ class ConstrainedEnergy(AbstractGeodesicSolver):
     nodes the constraints hold (a multiplier above zero): the path touches the
     boundary there. `RESULTS.constraint_infeasible` when a key state violates a
     constraint or the constraints cannot be met (an obstacle the leg cannot pass), and
-    the energy method's codes otherwise. Success requires every sample to be inside
-    to `constraint_tol`.
+    the energy method's codes otherwise. Success requires every node to be inside to
+    `constraint_tol` and every sample to `sample_tol`.
 
     **Arguments:**
 
@@ -348,10 +421,15 @@ class ConstrainedEnergy(AbstractGeodesicSolver):
     - `nodes`: nodes of the path, ends included (at least 5). Default 33.
     - `tol`: Newton's step tolerance. Default `1e-10` (float64) / `1e-5` (float32).
     - `constraint_tol`: how far (in the constraints' units) a margin may be negative at
-        a node or a sample, and the KKT tolerance. Default `1e-8` / `1e-4`.
+        a node, and the KKT tolerance. Default `1e-8` / `1e-4`.
+    - `sample_tol`: how far a margin may be negative between the nodes. Default ten
+        times `constraint_tol` (1e-7 m for a clearance: chasing 1e-8 between the
+        nodes took a G1 swing past 30 outer iterations, the last twenty each closing
+        the dip by a fifth).
     - `max_steps`: Newton iterations per outer iteration at most. Default 50.
     - `outer_steps`: multiplier updates at most. Default 30.
-    - `samples`: samples per segment of the continuous check (at least 2). Default 8.
+    - `samples`: samples per segment of the continuous check (at least 2). Default 32
+        (with 8, 1,000 samples of a G1 sole's path found dips of 7e-6 m between them).
     - `refine`: whether to tighten the nodes until the samples hold (default). With
         `False` the constraints hold at the nodes only (the samples are still
         reported in `clearance`), and the path is a smooth function of the problem's
@@ -367,9 +445,10 @@ class ConstrainedEnergy(AbstractGeodesicSolver):
     nodes: int = eqx.field(static=True, default=33)
     tol: float | None = eqx.field(static=True, default=None)
     constraint_tol: float | None = eqx.field(static=True, default=None)
+    sample_tol: float | None = eqx.field(static=True, default=None)
     max_steps: int = eqx.field(static=True, default=50)
     outer_steps: int = eqx.field(static=True, default=30)
-    samples: int = eqx.field(static=True, default=8)
+    samples: int = eqx.field(static=True, default=32)
     refine: bool = eqx.field(static=True, default=True)
     hessian: str = eqx.field(static=True, default="exact")
 
@@ -380,23 +459,14 @@ class ConstrainedEnergy(AbstractGeodesicSolver):
         *,
         tol: float | None = None,
         constraint_tol: float | None = None,
+        sample_tol: float | None = None,
         max_steps: int = 50,
         outer_steps: int = 30,
-        samples: int = 8,
+        samples: int = 32,
         refine: bool = True,
         hessian: str = "exact",
     ):
-        if isinstance(constraints, AbstractConstraint):
-            constraints = (constraints,)
-        constraints = tuple(constraints)
-        if not constraints:
-            raise ValueError("ConstrainedEnergy: give at least one constraint.")
-        for i, c in enumerate(constraints):
-            if not isinstance(c, AbstractConstraint):
-                raise TypeError(
-                    f"ConstrainedEnergy: constraint {i} must be a gaitgeo constraint "
-                    f"(Clearance, Avoid, JointLimits, Constraint), got {type(c).__name__}."
-                )
+        constraints = as_constraints(constraints, "ConstrainedEnergy")
         if nodes < 5:
             raise ValueError(f"ConstrainedEnergy(nodes=...) needs at least 5, got {nodes}.")
         if samples < 2:
@@ -409,6 +479,7 @@ class ConstrainedEnergy(AbstractGeodesicSolver):
         self.nodes = int(nodes)
         self.tol = tol
         self.constraint_tol = constraint_tol
+        self.sample_tol = sample_tol
         self.max_steps = int(max_steps)
         self.outer_steps = int(outer_steps)
         self.samples = int(samples)
@@ -417,6 +488,11 @@ class ConstrainedEnergy(AbstractGeodesicSolver):
 
     def tolerance(self, dtype) -> float:
         return default_tolerance(dtype, 1e-10, 1e-5) if self.tol is None else self.tol
+
+    def sample_tolerance(self, dtype) -> float:
+        if self.sample_tol is None:
+            return 10.0 * self.constraint_tolerance(dtype)
+        return self.sample_tol
 
     def constraint_tolerance(self, dtype) -> float:
         if self.constraint_tol is None:
@@ -447,7 +523,7 @@ class ConstrainedEnergy(AbstractGeodesicSolver):
         pinned = jax.lax.stop_gradient(found.z) * free + z0 * (1.0 - free)
         z = _kkt_point(self, metric, self.constraints, pinned, free, s, state)
 
-        q = z
+        q = _onto_limits(metric, z, ctol)
         h = 1.0 / (n_nodes - 1)
         v, a = _node_derivatives(q, h)
         pts, s_mid = _between_nodes(jax.lax.stop_gradient(q), self.samples)
@@ -462,7 +538,8 @@ class ConstrainedEnergy(AbstractGeodesicSolver):
         )
         node_margin = jnp.min(_values(self.constraints, q, s))
         least = clearance if self.refine else node_margin
-        infeasible = jnp.invert(ends_ok) | (found.converged & (least < -ctol))
+        stol = self.sample_tolerance(dtype) if self.refine else ctol
+        infeasible = jnp.invert(ends_ok) | (found.converged & (least < -stol))
         infeasible = infeasible | (jnp.invert(found.converged) & (clearance < -1e3 * ctol))
         result = RESULTS.where(infeasible, RESULTS.constraint_infeasible, result)
         energy = path_energy(metric, z, "midpoint")

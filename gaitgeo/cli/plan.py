@@ -25,9 +25,15 @@ from .common import (
     parse_params,
     print_geodesic,
 )
+from .constraints import (
+    add_constraint_options,
+    build_constraints,
+    sample_margins,
+    wants_constraints,
+)
 
 #: Options whose value may start with a minus sign (`--start -0.5,1.0,-0.4`).
-VALUE_OPTIONS = ("--start", "--end", "--start-pose", "--end-pose")
+VALUE_OPTIONS = ("--start", "--end", "--start-pose", "--end-pose", "--ground", "--sole")
 
 
 def add_parser(sub) -> None:
@@ -80,6 +86,7 @@ def add_parser(sub) -> None:
     plan.add_argument(
         "--param", action="append", metavar="NAME=VALUE", help="override a model parameter"
     )
+    add_constraint_options(plan)
     plan.set_defaults(func=run)
 
 
@@ -124,6 +131,40 @@ def _foot_state(model, frame, text, option, q0):
         raise UsageError(f"{option}: {e}") from None
 
 
+def _foot_frame(args, model) -> str:
+    """The link `--foot` names, or the preset's foot."""
+    frame = args.foot
+    if frame is None:
+        preset = gaitgeo.models.ROBOT_PRESETS.get(args.model)
+        frame = preset.foot if preset else None
+    if frame is None:
+        raise UsageError("name the frame to place with --foot LINK.")
+    if frame not in model.frame_names:
+        raise UsageError(f"--foot {frame!r}: not a link of the model.")
+    return frame
+
+
+def _constraints(args, model, qa, qb):
+    """The constraints of `--clearance`/`--obstacle`/`--sole`, or `None`."""
+    if not wants_constraints(args):
+        return None
+    if not isinstance(model, gaitgeo.models.URDFModel):
+        raise UsageError(
+            f"--clearance/--obstacle/--sole need a URDF robot's frames; model {args.model!r} "
+            "has none."
+        )
+    if args.planner != "geodesic" or args.timing == "passive":
+        raise UsageError(
+            "--clearance/--obstacle plan constrained geodesics: drop --planner "
+            "least-effort and --timing passive."
+        )
+    if args.method not in ("default", "energy"):
+        raise UsageError("--clearance/--obstacle use the constrained energy method; drop --method.")
+    frame = _foot_frame(args, model)
+    preset = gaitgeo.models.ROBOT_PRESETS.get(args.model)
+    return build_constraints(args, model, frame, preset, qa, qb)
+
+
 def _plan_states(args, model):
     """`(qa, qb)` from `--start/--end` joint values, or from `--start-pose/--end-pose`
     foot poses by the model's inverse kinematics (URDF robots)."""
@@ -139,14 +180,7 @@ def _plan_states(args, model):
                 f"--start-pose/--end-pose need a URDF robot's inverse kinematics; model "
                 f"{args.model!r} takes joint values (--start/--end)."
             )
-        frame = args.foot
-        if frame is None:
-            preset = gaitgeo.models.ROBOT_PRESETS.get(args.model)
-            frame = preset.foot if preset else None
-        if frame is None:
-            raise UsageError("name the frame to place with --foot LINK.")
-        if frame not in model.frame_names:
-            raise UsageError(f"--foot {frame!r}: not a link of the model.")
+        frame = _foot_frame(args, model)
         qa = _foot_state(model, frame, args.start_pose, "--start-pose", None)
         qb = _foot_state(model, frame, args.end_pose, "--end-pose", qa)
         return [float(x) for x in qa], [float(x) for x in qb]
@@ -169,8 +203,11 @@ def run(args) -> int:
     if args.out and ext not in (".csv", ".npz"):
         raise UsageError(f"--out must end in .csv or .npz, got {args.out!r}.")
     qa, qb = jnp.asarray(qa), jnp.asarray(qb)
+    constraints = _constraints(args, model, qa, qb)
     if args.planner == "least-effort":
         return _run_least_effort(args, model, qa, qb, ext)
+    if constraints is not None:
+        return _run_constrained(args, model, qa, qb, ext, constraints)
     method = make_method(args.method, args.nodes)
     passive = args.timing == "passive"
     if args.energy is not None and not passive:
@@ -213,6 +250,33 @@ def run(args) -> int:
     return 0 if bool(geo.success) else 1
 
 
+def _run_constrained(args, model, qa, qb, ext, constraints) -> int:
+    """`--clearance`/`--obstacle`: the constrained geodesic, its least margin, and the
+    trajectory with a `clearance` column (the least margin at each sample)."""
+    method = gaitgeo.ConstrainedEnergy(constraints, nodes=args.nodes)
+    geo = gaitgeo.solve_geodesic(model, qa, qb, method, throw=False)
+    _print_states(args, model, qa, qb)
+    print_geodesic(geo)
+    print(f"  least margin  {float(geo.clearance):.4g} m at s = {float(geo.clearance_s):.4g}")
+    touching = np.flatnonzero(np.asarray(geo.active))
+    print(f"  touching      {touching.size} of {args.nodes} nodes")
+    if args.out:
+        traj = gaitgeo.GeodesicTrajectory(geo, args.duration, timing=args.timing)
+        samples = traj.sample(args.samples)
+        s = jax.vmap(traj.path_parameter)(samples.t)
+        extra = {
+            "length": float(geo.length),
+            "energy": float(geo.energy),
+            "least_margin": float(geo.clearance),
+            "success": bool(geo.success),
+            "result": str(gaitgeo.RESULTS[geo.result]),
+        }
+        margins = sample_margins(constraints, samples.q, s)
+        _write(args, ext, model, traj, extra, path_parameter=True, clearance=margins)
+        print(f"wrote {args.out} ({args.samples} samples, with the clearance column)")
+    return 0 if bool(geo.success) else 1
+
+
 def _run_least_effort(args, model, qa, qb, ext) -> int:
     """`--planner least-effort`: the rest-to-rest motion of least `--cost`."""
     if not isinstance(model, gaitgeo.AbstractRobotModel):
@@ -247,8 +311,9 @@ def _print_states(args, model, qa, qb) -> None:
     print(f"  end           {', '.join(f'{x:.6g}' for x in qb)}")
 
 
-def _write(args, ext, model, traj, extra: dict, *, path_parameter: bool) -> None:
-    """The sampled motion, its torques and effort to `--out` (CSV, or NPZ with `extra`)."""
+def _write(args, ext, model, traj, extra: dict, *, path_parameter: bool, clearance=None) -> None:
+    """The sampled motion, its torques and effort to `--out` (CSV, or NPZ with `extra`),
+    with a `clearance` column (m) where constraints were kept."""
     names, units = model.joint_names, model.joint_units
     samples = traj.sample(args.samples)
     eff = gaitgeo.effort(model, samples)
@@ -257,6 +322,8 @@ def _write(args, ext, model, traj, extra: dict, *, path_parameter: bool) -> None
     cols = trajectory_columns(names, units, samples, eff)
     if path_parameter:
         cols.insert(1, ("s", "", np.asarray(jax.vmap(traj.path_parameter)(samples.t))))
+    if clearance is not None:
+        cols.append(("clearance", "m", clearance))
     if ext == ".csv":
         write_columns_csv(args.out, cols)
     else:

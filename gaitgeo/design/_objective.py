@@ -6,13 +6,16 @@ from typing import Any
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import jax.tree_util as jtu
 
 from .. import optimal
+from .._constraints.base import AbstractConstraint, as_constraints
 from .._custom_types import Array
 from .._motion.measures import MEASURES, compiled_effort
 from .._motion.trajectory import TIMINGS, CubicSpline, GeodesicTrajectory, MinimumJerk
 from .._solve import compiled_solve
 from .._solver.base import AbstractGeodesicSolver
+from .._solver.constrained import ConstrainedEnergy
 from .._trace import count_trace, strong_types
 from ..models._motor import ActuatedModel, MotorModel
 
@@ -28,6 +31,13 @@ class Scenarios(eqx.Module):
     - `duration`: time of each motion (s), a scalar or shape `(B,)`.
     - `per`: each scenario's effort is divided by this (a scalar or `(B,)`; default
         1), e.g. the distance walked for an effort per metre.
+    - `constraints`: constraints the geodesic planner keeps (a swing foot's
+        [`gaitgeo.Clearance`][], obstacles, joint limits), solved by
+        [`gaitgeo.ConstrainedEnergy`][]: one constraint or a sequence, the same for
+        every scenario; or, with `batched=True`, one per scenario: every array leaf
+        with a leading axis of `B`, as `jax.vmap` of a constructor makes them
+        (`jax.vmap(lambda h: Clearance(leg, foot, sole, height=h))(heights)` for a
+        clearance height per scenario).
 
     Key states computed by inverse kinematics with `check=False` are NaN where a
     foot target is out of reach; [`GaitEffort`][] reports those scenarios as
@@ -38,8 +48,9 @@ class Scenarios(eqx.Module):
     qb: Array
     duration: Array
     per: Array
+    constraints: tuple[AbstractConstraint, ...] | None
 
-    def __init__(self, qa, qb, duration, per=1.0):
+    def __init__(self, qa, qb, duration, per=1.0, constraints=None, batched=False):
         qa = jnp.asarray(qa)
         if not jnp.issubdtype(qa.dtype, jnp.inexact):
             qa = qa.astype(jnp.result_type(float))
@@ -62,10 +73,30 @@ class Scenarios(eqx.Module):
         self.qa, self.qb = qa, qb
         self.duration = jnp.broadcast_to(duration, (b,))
         self.per = jnp.broadcast_to(per, (b,))
+        self.constraints = _scenario_constraints(constraints, batched, b)
 
     @property
     def size(self) -> int:
         return self.qa.shape[0]
+
+
+def _scenario_constraints(constraints, batched: bool, b: int):
+    """The scenarios' constraints with a leading axis of `b` on every array leaf (`None`
+    without any), checked."""
+    if constraints is None:
+        return None
+    constraints = as_constraints(constraints, "Scenarios")
+    if not batched:
+        return jtu.tree_map(
+            lambda x: jnp.broadcast_to(x, (b,) + x.shape) if eqx.is_array(x) else x, constraints
+        )
+    for leaf in jtu.tree_leaves(eqx.filter(constraints, eqx.is_array)):
+        if leaf.ndim == 0 or leaf.shape[0] != b:
+            raise ValueError(
+                f"Scenarios(batched=True): every array of the constraints needs a leading "
+                f"axis of one entry per scenario ({b}); got an array of shape {leaf.shape}."
+            )
+    return constraints
 
 
 class Evaluation(eqx.Module):
@@ -165,7 +196,7 @@ class GaitEffort(eqx.Module):
         names = tuple(MEASURES)
         least = _least_effort_cost(self.weights, model, motor)
 
-        def one(qa, qb, duration, per):
+        def one(qa, qb, duration, per, constraints):
             feasible = jnp.all(jnp.isfinite(qa)) & jnp.all(jnp.isfinite(qb)) & (duration > 0)
             # Infeasible rows are planned on a harmless stand-in and masked out, so
             # that their NaNs reach neither the other rows nor any gradient.
@@ -173,7 +204,8 @@ class GaitEffort(eqx.Module):
             qb_ = jnp.where(feasible, qb, 0.0)
             t_ = jnp.where(feasible, duration, 1.0)
             if self.planner == "geodesic":
-                geo = compiled_solve(model.metric, qa_, qb_, self.method, None)
+                method = _with_scenario_constraints(self.method, constraints)
+                geo = compiled_solve(model.metric, qa_, qb_, method, None)
                 traj = GeodesicTrajectory(geo, t_, self.timing)
                 ok = geo.success
             elif self.planner == "least-effort":  # rest to rest, by the measure itself
@@ -192,14 +224,35 @@ class GaitEffort(eqx.Module):
             vals = {k: getattr(eff, k) / per for k in names}
             return vals, feasible, ok & feasible
 
-        rows = (scen.qa, scen.qb, scen.duration, scen.per)
+        if scen.constraints is not None and self.planner != "geodesic":
+            raise ValueError(
+                f"Scenarios with constraints are planned by the constrained geodesic; the "
+                f"{self.planner!r} planner would ignore them (planner='geodesic')."
+            )
+        rows = (scen.qa, scen.qb, scen.duration, scen.per, scen.constraints)
         if self.planner == "least-effort":  # each scenario's Newton loop stops on its own
             vals, feasible, success = jax.lax.map(lambda row: one(*row), rows)
         else:
-            vals, feasible, success = jax.vmap(one)(*rows)
+            vals, feasible, success = eqx.filter_vmap(one)(*rows)
         cost = sum(w * vals[k] for k, w in self.weights)
         value = jnp.where(jnp.all(success), jnp.mean(jnp.where(success, cost, 0.0)), jnp.nan)
         return value, vals, feasible, success
+
+
+def _with_scenario_constraints(method, constraints):
+    """The geodesic method for a scenario's constraints: `ConstrainedEnergy` with its
+    defaults, or the given `ConstrainedEnergy`'s settings with these constraints."""
+    if constraints is None:
+        return method
+    if method is None:
+        return ConstrainedEnergy(constraints)
+    if not isinstance(method, ConstrainedEnergy):
+        raise ValueError(
+            "Scenarios with constraints are solved by ConstrainedEnergy; give "
+            f"method=ConstrainedEnergy(...) (its constraints are replaced), not "
+            f"{type(method).__name__}."
+        )
+    return eqx.tree_at(lambda m: m.constraints, method, tuple(constraints))
 
 
 #: XLA's expensive LLVM passes take a third of the compile time of these programs

@@ -616,11 +616,15 @@ def _from_pinocchio(model, order, names, gravity, where) -> URDFModel:
 
 class RobotPreset(NamedTuple):
     """A named sub-chain of a shipped robot: its URDF (under `example-robot-data`'s
-    `robots/` folder), the joints, and the foot frame for poses (`None`: several feet)."""
+    `robots/` folder), the joints, the foot frame for poses (`None`: several feet), and
+    the foot's sole as `(length, width, x, y, z)` (m) in that frame (a rectangle centred
+    at `(x, y)`, at height `z`: the corners a `Clearance` keeps above the ground;
+    `None` where the foot is a point)."""
 
     path: str
     joints: tuple[str, ...]
     foot: str | None
+    sole: tuple[float, float, float, float, float] | None = None
 
 
 _G1 = "g1_description/urdf/g1_29dof_rev_1_0.urdf"
@@ -633,9 +637,17 @@ ROBOT_PRESETS = {
         "talos_data/robots/talos_reduced.urdf",
         tuple(f"leg_left_{i}_joint" for i in range(1, 7)),
         "left_sole_link",
+        # TSID's and Crocoddyl's Talos contact: 0.10 m ahead of the sole frame, 0.11 behind,
+        # 0.069 to each side, in the sole's plane.
+        (0.21, 0.138, -0.005, 0.0, 0.0),
     ),
     "g1-left-leg": RobotPreset(
-        _G1, tuple(f"left_{j}_joint" for j in _G1_LEG), "left_ankle_roll_link"
+        _G1,
+        tuple(f"left_{j}_joint" for j in _G1_LEG),
+        "left_ankle_roll_link",
+        # Assumed (the URDF's collision spheres are not read): a 0.20 x 0.08 m sole 3 cm
+        # below the ankle-roll frame, 3 cm ahead of it.
+        (0.20, 0.08, 0.03, 0.0, -0.03),
     ),
     "g1-legs": RobotPreset(
         _G1, tuple(f"{side}_{j}_joint" for side in ("left", "right") for j in _G1_LEG), None

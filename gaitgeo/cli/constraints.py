@@ -1,0 +1,163 @@
+"""`gaitgeo plan`'s constraint options: a swing foot's clearance above the ground
+(`--clearance`, `--margin`, `--ground`, `--sole`) and obstacles its sole keeps clear of
+(`--obstacle box:...`), turned into `gaitgeo.Clearance`, `gaitgeo.Avoid` and the
+model's `gaitgeo.JointLimits`, with every malformed or impossible item named."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import gaitgeo
+
+from .._constraints.base import constraint_values
+from .common import UsageError, parse_number
+
+#: `--obstacle KIND:values`: the values each kind takes, and how they build it.
+OBSTACLE_FORMS = {
+    "box": ("x,y,z,sx,sy,sz (centre and full sizes, m)", 6),
+    "sphere": ("x,y,z,r (centre and radius, m)", 4),
+    "capsule": ("x1,y1,z1,x2,y2,z2,r (axis ends and radius, m)", 7),
+}
+
+
+def add_constraint_options(parser) -> None:
+    group = parser.add_argument_group(
+        "constraints (URDF robots: the --foot link's sole kept above the ground and clear "
+        "of obstacles, the joint limits kept)"
+    )
+    group.add_argument(
+        "--clearance",
+        type=float,
+        metavar="H",
+        help="the sole at least H m above the ground at mid-swing (a bump profile "
+        "4s(1-s) H; 0.05-0.10 is typical of humanoids)",
+    )
+    group.add_argument(
+        "--margin",
+        type=float,
+        default=0.0,
+        metavar="M",
+        help="the sole at least M m above the ground all along (default 0; the key states "
+        "must keep it)",
+    )
+    group.add_argument(
+        "--ground",
+        type=float,
+        metavar="Z",
+        help="the floor's height in the base frame (m; default: the sole's lowest point "
+        "over the two key states, which stand on it)",
+    )
+    group.add_argument(
+        "--sole",
+        metavar="L,W[,X,Y,Z]",
+        help="the sole as a rectangle in the foot frame: length, width, centre x, y and "
+        "height z (m; default: the preset's sole, or the foot frame's origin)",
+    )
+    group.add_argument(
+        "--obstacle",
+        action="append",
+        metavar="KIND:VALUES",
+        help="an obstacle the sole keeps clear of (repeatable): "
+        + "; ".join(f"{k}:{v}" for k, (v, _) in OBSTACLE_FORMS.items()),
+    )
+
+
+def wants_constraints(args) -> bool:
+    return args.clearance is not None or bool(args.obstacle) or args.sole is not None
+
+
+def parse_obstacle(text: str, index: int, ground: float):
+    """One `--obstacle` item as a gaitgeo obstacle (a box that reaches the ground
+    standing on it: `Box.on_ground`)."""
+    where = f"--obstacle {index + 1} ({text!r})"
+    kind, sep, values = text.partition(":")
+    kind = kind.strip().lower()
+    if not sep or kind not in OBSTACLE_FORMS:
+        forms = "; ".join(f"{k}:{v}" for k, (v, _) in OBSTACLE_FORMS.items())
+        raise UsageError(f"{where}: expected KIND:VALUES, one of {forms}.")
+    parts = [p.strip() for p in values.split(",") if p.strip()]
+    form, count = OBSTACLE_FORMS[kind]
+    if len(parts) != count:
+        raise UsageError(f"{where}: a {kind} takes {count} values, {form}; got {len(parts)}.")
+    v = [parse_number(p, where) for p in parts]
+    if kind == "box":
+        if min(v[3:]) <= 0:
+            raise UsageError(f"{where}: a box's sizes must be positive.")
+        top = v[2] + 0.5 * v[5]
+        if v[2] - 0.5 * v[5] <= ground + 1e-3 < top:  # standing on the floor
+            return gaitgeo.Box.on_ground(v[0], v[1], (v[3], v[4], top - ground), ground)
+        return gaitgeo.Box(v[:3], [0.5 * x for x in v[3:]])
+    if v[-1] <= 0:
+        raise UsageError(f"{where}: a {kind}'s radius must be positive.")
+    if kind == "sphere":
+        return gaitgeo.Sphere(v[:3], v[3])
+    return gaitgeo.Capsule(v[:3], v[3:6], v[6])
+
+
+def sole_points(text: str | None, preset):
+    """The sole's corner points in the foot frame (`(k, 3)`)."""
+    if text is None:
+        if preset is not None and preset.sole is not None:
+            return gaitgeo.sole_corners(*preset.sole)
+        return jnp.zeros((1, 3))
+    parts = [p.strip() for p in text.split(",") if p.strip()]
+    if len(parts) not in (2, 5):
+        raise UsageError(f"--sole: expected L,W or L,W,X,Y,Z (m), got {text!r}.")
+    v = [parse_number(p, "--sole") for p in parts]
+    if min(v[:2]) <= 0:
+        raise UsageError(f"--sole: the length and width must be positive, got {text!r}.")
+    return gaitgeo.sole_corners(*v)
+
+
+def build_constraints(args, model, frame: str, preset, qa, qb) -> list:
+    """The constraints the options ask for, checked against the key states: each one
+    they break is named (a UsageError, exit status 2)."""
+    points = sole_points(args.sole, preset)
+    ends = jnp.stack([qa, qb])
+    heights = jax.vmap(lambda q: _world(model, frame, points, q)[:, 2])(ends)
+    ground = float(jnp.min(heights)) if args.ground is None else args.ground
+    clearance = gaitgeo.Clearance(
+        model,
+        frame,
+        points,
+        ground=ground,
+        margin=args.margin,
+        height=0.0 if args.clearance is None else args.clearance,
+    )
+    constraints = [clearance]
+    low = float(jnp.min(heights)) - ground - args.margin
+    if low < -1e-6:
+        raise UsageError(
+            f"--ground/--margin: a key state's sole is {-low:.4g} m below the ground plus the "
+            f"margin (ground {ground:.4g} m in the base frame)."
+        )
+    for i, text in enumerate(args.obstacle or []):
+        obstacle = parse_obstacle(text, i, ground)
+        avoid = gaitgeo.Avoid(model, [obstacle], [(frame, points, 0.0)], margin=args.margin)
+        for name, q in (("start", qa), ("end", qb)):
+            inside = float(jnp.min(avoid(q, jnp.zeros(()))))
+            if inside < 0:
+                raise UsageError(
+                    f"--obstacle {i + 1} ({text!r}): the {name} state's sole is inside it "
+                    f"({-inside:.4g} m deep, margin included)."
+                )
+        constraints.append(avoid)
+    if model.position_limits is not None:
+        limits = gaitgeo.JointLimits(model)
+        for name, q in (("start", qa), ("end", qb)):
+            out = np.flatnonzero(np.asarray(limits(q, jnp.zeros(()))) < 0) % q.shape[0]
+            if out.size:
+                joints = ", ".join(model.joint_names[j] for j in sorted(set(out)))
+                raise UsageError(f"the {name} state is outside the joint limits of {joints}.")
+        constraints.append(limits)
+    return constraints
+
+
+def _world(model, frame, points, q):
+    rot, pos = model.frame_pose(q, frame)
+    return pos + points @ rot.T
+
+
+def sample_margins(constraints, q, s):
+    """The least margin (m or rad) of the constraints at each sample `q` `(S, n)`, `s`."""
+    return np.asarray(jax.vmap(lambda x, t: jnp.min(constraint_values(constraints, x, t)))(q, s))
