@@ -29,6 +29,7 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 import gaitgeo  # noqa: E402
+from gaitgeo._solution import result_code  # noqa: E402
 from gaitgeo.models import ROBOT_PRESETS  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).parent))
@@ -101,6 +102,7 @@ def measures(swing: Swing, traj, constraint):
         s = jax.vmap(traj.path_parameter)(samples.t)
     margin = jax.vmap(lambda q, t: jnp.min(constraint(q, t)))(samples.q, s)
     return {
+        "s": np.asarray(s),
         "copper_loss": float(eff.copper_loss),
         "torque_sq": float(eff.torque_sq),
         "height": swing.sole_height(samples.q),
@@ -113,7 +115,8 @@ def study_leg(name: str, out: dict) -> None:
     swing = Swing(name, 0.3)
     t = time.perf_counter()
     free, free_traj = plan(swing, [swing.clearance(0.0, ground=swing.floor - 1.0), swing.limits])
-    out[f"{name}/free_height"] = measures(swing, free_traj, swing.clearance(0.0))["height"]
+    free_m = measures(swing, free_traj, swing.clearance(0.0))
+    out[f"{name}/free_height"], out[f"{name}/free_s"] = free_m["height"], free_m["s"]
     rows = []
     for h in HEIGHTS:
         c = swing.clearance(float(h))
@@ -125,7 +128,7 @@ def study_leg(name: str, out: dict) -> None:
         for planner, tr in (("geodesic", traj), ("cubic-via", cubic), ("min-jerk-via", jerk)):
             m = measures(swing, tr, c)
             key = f"{name}/{planner}/{h:.4f}"
-            out[f"{key}/height"], out[f"{key}/xz"] = m["height"], m["xz"]
+            out[f"{key}/height"], out[f"{key}/xz"], out[f"{key}/s"] = m["height"], m["xz"], m["s"]
             rows.append((planner, h, m["copper_loss"], m["torque_sq"], m["margin"]))
         out[f"{name}/geodesic/{h:.4f}/success"] = bool(geo.success)
         out[f"{name}/geodesic/{h:.4f}/energy"] = float(geo.energy)
@@ -145,7 +148,12 @@ def study_box(out: dict) -> None:
     box = gaitgeo.Box.on_ground(x, y, (0.06, 0.4, 0.10), swing.floor)
     avoid = gaitgeo.Avoid(swing.leg, [box], [(swing.foot, swing.sole, 0.0)], margin=0.01)
     c = swing.clearance(0.02)
-    geo, traj = plan(swing, [c, avoid, swing.limits])
+    # Past the default 30 outer iterations: the box's edges converge slowly (the 10 cm box
+    # ended 50 mm inside after 30, 1e-5 m after 150; a 5 cm box solved in 2,866 Newton
+    # iterations).
+    method = gaitgeo.ConstrainedEnergy([c, avoid, swing.limits], outer_steps=400)
+    geo = gaitgeo.solve_geodesic(swing.leg, swing.qa, swing.qb, method, throw=False)
+    traj = gaitgeo.GeodesicTrajectory(geo, DURATION, "rest-to-rest")
     samples = traj.sample(SAMPLES)
     out["box/xz"] = swing.sole_xz(samples.q)
     out["box/height"] = swing.sole_height(samples.q)
@@ -154,6 +162,8 @@ def study_box(out: dict) -> None:
     corners = pos[:, None, :] + jnp.einsum("sij,kj->ski", rot, swing.sole)
     out["box/corners_xz"] = np.asarray(corners[..., [0, 2]] - jnp.array([0.0, swing.floor]))
     out["box/success"] = bool(geo.success)
+    out["box/result"] = str(gaitgeo.RESULTS[geo.result])
+    out["box/code"] = int(result_code(geo.result))
     out["box/clearance"] = float(geo.clearance)
     print(
         f"\nG1 over a 0.10 m box: {gaitgeo.RESULTS[geo.result]}, least margin "
