@@ -195,6 +195,19 @@ def test_signed_distances_of_the_primitives():
     cap = gaitgeo.Capsule([0.0, 0.0, 0.0], [0.0, 0.0, 2.0], 0.1)
     assert float(cap.signed_distance(jnp.array([1.0, 0.0, 1.0]))) == pytest.approx(0.9)
     assert float(cap.signed_distance(jnp.array([0.0, 0.0, 3.0]))) == pytest.approx(0.9)
+    # A box standing on the floor: inside, low down, nearest its top (the plain box of the
+    # same visible extent: its bottom face); differentiable in its height.
+    low = jnp.array([0.0, 0.0, 0.02])
+    step = gaitgeo.Box.on_ground(0.0, 0.0, (0.2, 0.2, 0.1))
+    assert float(step.signed_distance(low)) == pytest.approx(-0.08)
+    assert float(gaitgeo.Box([0.0, 0.0, 0.05], [0.1, 0.1, 0.05]).signed_distance(low)) == (
+        pytest.approx(-0.02)
+    )
+    above = jnp.array([0.0, 0.0, 0.3])
+    tall = jax.grad(
+        lambda h: gaitgeo.Box.on_ground(0.0, 0.0, jnp.stack([0.2, 0.2, h])).signed_distance(above)
+    )
+    assert float(tall(jnp.asarray(0.1))) == pytest.approx(-1.0)
     ground = gaitgeo.HeightField(jnp.array([[0.0, 0.0], [1.0, 1.0]]), spacing=(2.0, 1.0))
     assert float(ground.signed_distance(jnp.array([1.0, 0.5, 1.0]))) == pytest.approx(0.5)
 
@@ -214,22 +227,29 @@ def test_clearance_keeps_a_swing_foot_above_the_floor_with_a_mid_swing_height():
     def foot_height(geo):
         return jax.vmap(lambda q: leg.frame_pose(q, "FL_FOOT")[1][2])(geo.evaluate(s)) - floor
 
+    # The constraints as the command line builds them (the same compiled program as the
+    # command-line test's): the clearance, a box (here a metre away) and the limits.
+    far = gaitgeo.Box.on_ground(float(p[0]) + 1.0, float(p[1]), (0.03, 0.1, 0.04), floor)
+    avoid = gaitgeo.Avoid(leg, [far], [("FL_FOOT", None, 0.0)])
+    limits = gaitgeo.JointLimits(leg)
+
+    def constraints(ground, height):
+        return [gaitgeo.Clearance(leg, "FL_FOOT", ground=ground, height=height), avoid, limits]
+
     # The free geodesic: the same program with the floor a metre lower (never active;
     # an inactive constraint gives the free geodesic, tested above).
-    away = gaitgeo.Clearance(leg, "FL_FOOT", ground=floor - 1.0, height=0.0)
-    free = gaitgeo.solve_geodesic(leg, qa, qb, constraints=away)
+    free = gaitgeo.solve_geodesic(leg, qa, qb, constraints=constraints(floor - 1.0, 0.0))
     assert not bool(jnp.any(free.active))
     assert float(foot_height(free).min()) < -1e-3  # 4.6 mm below the floor
 
     traces = TRACES["solve_geodesic"]
-    clearance = gaitgeo.Clearance(leg, "FL_FOOT", ground=floor, height=0.04)
-    geo = gaitgeo.solve_geodesic(leg, qa, qb, constraints=clearance)
+    geo = gaitgeo.solve_geodesic(leg, qa, qb, constraints=constraints(floor, 0.04))
     z = foot_height(geo)
     assert float(jnp.min(z - 0.04 * 4 * s * (1 - s))) >= -1e-6
     assert float(z[500]) == pytest.approx(0.04, abs=1e-4)
     assert float(geo.energy) > float(free.energy)  # clearance costs energy
     # New footholds, a new floor and a new height: the same compiled program.
-    higher = gaitgeo.Clearance(leg, "FL_FOOT", ground=floor - 0.01, height=0.05)
+    higher = constraints(floor - 0.01, 0.05)
     step = gaitgeo.solve_geodesic(leg, qa, qb + jnp.array([0.0, -0.05, 0.0]), constraints=higher)
     assert bool(step.success)
     assert TRACES["solve_geodesic"] == traces

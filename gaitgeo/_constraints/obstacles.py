@@ -6,6 +6,7 @@ boxes) and differentiated (the path's energy with respect to a box's height)."""
 import abc
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 
 from .._custom_types import Array, Scalar
@@ -55,7 +56,7 @@ class Box(AbstractObstacle):
         self.half_size = _as_vector(half_size, "half_size", "Box")
 
     @classmethod
-    def on_ground(cls, x: float, y: float, size, ground: float = 0.0, depth: float = 1.0):
+    def on_ground(cls, x, y, size, ground=0.0, depth: float = 1.0):
         """A box of full `size` (m, x, y, z) standing on a floor at height `ground`,
         centred at `(x, y)`: a step, a curb, a block to step over.
 
@@ -63,12 +64,19 @@ class Box(AbstractObstacle):
         keeps the foot out, so the free space is the same; but a path that starts
         through the box (the straight line between two footholds) is pushed up or
         sideways out of it, never down into the floor (from a box that ends at the
-        floor, the points low inside it are nearest its bottom face)."""
-        sx, sy, sz = (float(v) for v in size)
-        if min(sx, sy, sz) <= 0 or depth <= 0:
+        floor, the points low inside it are nearest its bottom face). Every argument
+        but `depth` may be traced: the box's position, size and the floor are
+        differentiable."""
+        size = jnp.asarray(size, jnp.result_type(float))
+        if size.shape != (3,):
+            raise ValueError(f"Box.on_ground: size must be (x, y, z) lengths; got {size.shape}.")
+        concrete = not isinstance(size, jax.core.Tracer)
+        if depth <= 0 or (concrete and bool(jnp.any(size <= 0))):
             raise ValueError(f"Box.on_ground: sizes and depth must be positive; got {size}.")
-        bottom, top = ground - depth, ground + sz
-        return cls([x, y, 0.5 * (bottom + top)], [0.5 * sx, 0.5 * sy, 0.5 * (top - bottom)])
+        bottom, top = ground - depth, ground + size[2]
+        center = jnp.stack([jnp.asarray(x), jnp.asarray(y), 0.5 * (bottom + top)])
+        half = jnp.stack([0.5 * size[0], 0.5 * size[1], 0.5 * (top - bottom)])
+        return cls(center.astype(size.dtype), half.astype(size.dtype))
 
     def signed_distance(self, p: Array) -> Scalar:
         d = jnp.abs(p - self.center) - self.half_size

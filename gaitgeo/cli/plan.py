@@ -253,7 +253,10 @@ def run(args) -> int:
 def _run_constrained(args, model, qa, qb, ext, constraints) -> int:
     """`--clearance`/`--obstacle`: the constrained geodesic, its least margin, and the
     trajectory with a `clearance` column (the least margin at each sample)."""
-    method = gaitgeo.ConstrainedEnergy(constraints, nodes=args.nodes)
+    try:
+        method = gaitgeo.ConstrainedEnergy(constraints, nodes=args.nodes)
+    except ValueError as e:  # e.g. --nodes below the method's 5
+        raise UsageError(str(e)) from None
     geo = gaitgeo.solve_geodesic(model, qa, qb, method, throw=False)
     _print_states(args, model, qa, qb)
     print_geodesic(geo)
