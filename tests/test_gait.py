@@ -62,18 +62,29 @@ def test_minimum_jerk_through_a_via_point_is_at_rest_passes_it_and_is_optimal():
         np.testing.assert_allclose(via.derivatives(jnp.asarray(t))[1:3], 0.0, atol=1e-12)
     _, vm, am, _ = via.first.derivatives(jnp.asarray(T / 2))
 
-    def jerk_sq(x):  # ∫|q⃛|² dt over both halves, by quadrature, at via state x
-        halves = (
-            gaitgeo.MinimumJerk(qa, qm, T / 2, vb=x[0], ab=x[1]),
-            gaitgeo.MinimumJerk(qm, qb, T / 2, va=x[0], aa=x[1]),
-        )
-        return sum(integrate(h.sample(201).t, jnp.sum(h.sample(201).qddd ** 2, 1)) for h in halves)
+    # ∫|q⃛|² dt over both halves at via state x, from the quintics' coefficients (the
+    # jerk of q = Σ c_k τ^k is (6c₃ + 24c₄τ + 60c₅τ²)/h³ on a half of length h; 3-point
+    # Gauss–Legendre is exact for its square).
+    nodes, weights = np.polynomial.legendre.leggauss(3)
+    tau, w = jnp.asarray(0.5 * (nodes + 1.0)), jnp.asarray(0.5 * weights)
+
+    def jerk_sq(x):
+        h = T / 2
+        total = 0.0
+        for half in (
+            gaitgeo.MinimumJerk(qa, qm, h, vb=x[0], ab=x[1]),
+            gaitgeo.MinimumJerk(qm, qb, h, va=x[0], aa=x[1]),
+        ):
+            c = half.coefficients
+            j = (6 * c[3] + 24 * c[4] * tau[:, None] + 60 * c[5] * tau[:, None] ** 2) / h**3
+            total = total + h * jnp.sum(w[:, None] * j**2)
+        return total
 
     # The via state is the minimiser: the objective's gradient vanishes there, and any
     # other via velocity or acceleration costs more jerk.
     x = jnp.stack([vm, am])
     g = jax.grad(jerk_sq)(x)
-    assert float(jnp.max(jnp.abs(g))) <= 1e-8 * float(jerk_sq(x))
+    assert float(jnp.max(jnp.abs(g))) <= 1e-10 * float(jerk_sq(x))
     for dx in (jnp.array([[0.1, 0.0], [0.0, 0.0]]), jnp.array([[0.0, 0.0], [0.0, -0.5]])):
         assert float(jerk_sq(x + dx)) > float(jerk_sq(x))
 
