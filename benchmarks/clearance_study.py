@@ -95,8 +95,8 @@ def plan(swing: Swing, constraints):
 def measures(swing: Swing, traj, constraint):
     """Copper loss, ∫τᵀτ dt, the sole's height and the least margin of `constraint` on
     `SAMPLES` samples of a trajectory."""
-    eff = gaitgeo.effort(swing.leg, traj, samples=SAMPLES)
     samples = traj.sample(SAMPLES)
+    eff = gaitgeo.effort(swing.leg, samples)
     s = samples.t / DURATION
     if isinstance(traj, gaitgeo.GeodesicTrajectory):
         s = jax.vmap(traj.path_parameter)(samples.t)

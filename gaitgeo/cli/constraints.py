@@ -10,6 +10,7 @@ import numpy as np
 import gaitgeo
 
 from .._constraints.base import constraint_values
+from .._constraints.clearance import _world_points
 from .common import UsageError, parse_number
 
 #: `--obstacle KIND:values`: the values each kind takes, and how they build it.
@@ -114,7 +115,7 @@ def build_constraints(args, model, frame: str, preset, qa, qb) -> list:
     they break is named (a UsageError, exit status 2)."""
     points = sole_points(args.sole, preset)
     ends = jnp.stack([qa, qb])
-    heights = jax.vmap(lambda q: _world(model, frame, points, q)[:, 2])(ends)
+    heights = jax.vmap(lambda q: _world_points(model, frame, points, q)[:, 2])(ends)
     ground = float(jnp.min(heights)) if args.ground is None else args.ground
     clearance = gaitgeo.Clearance(
         model,
@@ -151,11 +152,6 @@ def build_constraints(args, model, frame: str, preset, qa, qb) -> list:
                 raise UsageError(f"the {name} state is outside the joint limits of {joints}.")
         constraints.append(limits)
     return constraints
-
-
-def _world(model, frame, points, q):
-    rot, pos = model.frame_pose(q, frame)
-    return pos + points @ rot.T
 
 
 def sample_margins(constraints, q, s):

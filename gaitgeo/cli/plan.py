@@ -265,8 +265,6 @@ def _run_constrained(args, model, qa, qb, ext, constraints) -> int:
     print(f"  touching      {touching.size} of {args.nodes} nodes")
     if args.out:
         traj = gaitgeo.GeodesicTrajectory(geo, args.duration, timing=args.timing)
-        samples = traj.sample(args.samples)
-        s = jax.vmap(traj.path_parameter)(samples.t)
         extra = {
             "length": float(geo.length),
             "energy": float(geo.energy),
@@ -274,8 +272,7 @@ def _run_constrained(args, model, qa, qb, ext, constraints) -> int:
             "success": bool(geo.success),
             "result": str(gaitgeo.RESULTS[geo.result]),
         }
-        margins = sample_margins(constraints, samples.q, s)
-        _write(args, ext, model, traj, extra, path_parameter=True, clearance=margins)
+        _write(args, ext, model, traj, extra, path_parameter=True, constraints=constraints)
         print(f"wrote {args.out} ({args.samples} samples, with the clearance column)")
     return 0 if bool(geo.success) else 1
 
@@ -314,19 +311,21 @@ def _print_states(args, model, qa, qb) -> None:
     print(f"  end           {', '.join(f'{x:.6g}' for x in qb)}")
 
 
-def _write(args, ext, model, traj, extra: dict, *, path_parameter: bool, clearance=None) -> None:
+def _write(args, ext, model, traj, extra: dict, *, path_parameter: bool, constraints=None) -> None:
     """The sampled motion, its torques and effort to `--out` (CSV, or NPZ with `extra`),
-    with a `clearance` column (m) where constraints were kept."""
+    with a `clearance` column (m: the least margin of `constraints` at each sample)
+    where constraints were kept."""
     names, units = model.joint_names, model.joint_units
     samples = traj.sample(args.samples)
     eff = gaitgeo.effort(model, samples)
     for line in eff.limit_violations(names):
         print(f"  limit exceeded: {line}")
     cols = trajectory_columns(names, units, samples, eff)
+    s = jax.vmap(traj.path_parameter)(samples.t) if path_parameter else None
     if path_parameter:
-        cols.insert(1, ("s", "", np.asarray(jax.vmap(traj.path_parameter)(samples.t))))
-    if clearance is not None:
-        cols.append(("clearance", "m", clearance))
+        cols.insert(1, ("s", "", np.asarray(s)))
+    if constraints is not None:
+        cols.append(("clearance", "m", sample_margins(constraints, samples.q, s)))
     if ext == ".csv":
         write_columns_csv(args.out, cols)
     else:
