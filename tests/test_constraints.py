@@ -362,10 +362,12 @@ def test_design_objective_keeps_each_scenarios_constraints_and_differentiates():
     assert float(ev.measures["torque_sq"][1]) > float(ev.measures["torque_sq"][0])
     assert float(value) == pytest.approx(float(jnp.mean(ev.measures["torque_sq"])), rel=1e-12)
     h = 1e-5
+    traces = TRACES["design_value_and_grad"]
     up = objective.value_and_grad({"m3": jnp.asarray(1.0 + h)})[0]
     down = objective.value_and_grad({"m3": jnp.asarray(1.0 - h)})[0]
     fd = (float(up) - float(down)) / (2 * h)
     assert float(grad["m3"]) == pytest.approx(fd, rel=1e-5)
+    assert TRACES["design_value_and_grad"] == traces  # new values: the same program
     with pytest.raises(ValueError, match="ConstrainedEnergy"):
         gaitgeo.design.gait_effort(_two_bumps, method=gaitgeo.EnergyMinimisation())(params)
     with pytest.raises(ValueError, match="leading axis"):
@@ -382,5 +384,9 @@ def test_sweep_keeps_the_constraints_and_reports_the_least_margin():
     # The third row's straight line misses the disc: free, its length that of the line.
     assert float(res["length"][2]) == pytest.approx(4.0, rel=1e-9)
     assert float(res["clearance"][2]) > 0.1
+    traces = TRACES["sweep_chunk"]
+    smaller = gaitgeo.sweep(PLANE, qa, qb, constraints=_disc(r=0.9), progress=False)
+    assert TRACES["sweep_chunk"] == traces  # a new obstacle: the same chunk program
+    assert float(smaller["length"][0]) < float(res["length"][0])
     with pytest.raises(ValueError, match="not both"):
         gaitgeo.sweep(PLANE, qa, qb, method=gaitgeo.Shooting(), constraints=_disc())
