@@ -3,13 +3,19 @@ PYTHON ?= python3
 VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
+# Package downloads resume and retry: a dropped connection to the index is not a failed build.
+PIP_NET := --retries 10 --timeout 60 --resume-retries 20
 
 .PHONY: demo test lint docs bench bench-quick clean
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
-	$(PY) -m pip install -q --upgrade pip
-	$(PY) -m pip install -q -e '.[dev]'
+	$(PY) -m pip install -q --retries 10 --timeout 60 --upgrade pip
+	for attempt in 1 2 3; do \
+	  $(PY) -m pip install -q $(PIP_NET) -e '.[dev]' && break; \
+	  test $$attempt -lt 3 || exit 1; \
+	  echo "pip install failed (attempt $$attempt of 3); retrying"; sleep 10; \
+	done
 	touch $(STAMP)
 
 demo: $(STAMP)
@@ -23,7 +29,7 @@ lint: $(STAMP)
 docs: $(STAMP)
 	NO_MKDOCS_2_WARNING=1 $(VENV)/bin/mkdocs build --strict --quiet
 
-# One pytest invocation: the tests and the notebooks (01-05 in one kernel), two workers;
+# One pytest invocation: the tests and the notebooks (01-06 in one kernel), two workers;
 # files in collection order, which conftest.py starts with the longest (the notebooks).
 test: $(STAMP) lint docs
 	$(PY) -m pytest -q -n 2 --dist loadfile --no-loadscope-reorder --durations=20

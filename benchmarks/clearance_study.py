@@ -56,6 +56,7 @@ class Swing:
         preset = ROBOT_PRESETS[name]
         self.foot = preset.foot
         self.sole = gaitgeo.sole_corners(*preset.sole)
+        self.outline = gaitgeo.sole_edges(*preset.sole)
         start, lift = LEGS[name]
         rot0, p0 = self.leg.frame_pose(jnp.zeros(6), self.foot)
         self.rot0, self.start = rot0, start
@@ -146,12 +147,17 @@ def study_box(out: dict) -> None:
     swing = Swing("g1-left-leg", 0.4)
     x, y = float(swing.base[0]), float(swing.base[1])
     box = gaitgeo.Box.on_ground(x, y, (0.06, 0.4, 0.10), swing.floor)
-    avoid = gaitgeo.Avoid(swing.leg, [box], [(swing.foot, swing.sole, 0.0)], margin=0.01)
+    avoid = gaitgeo.Avoid(swing.leg, [box], [(swing.foot, swing.outline, 0.0)], margin=0.01)
     c = swing.clearance(0.02)
-    # Past the default 30 outer iterations: the box's edges converge slowly (the 10 cm box
-    # ended 50 mm inside after 30, 1e-5 m after 150; a 5 cm box solved in 2,866 Newton
-    # iterations).
-    method = gaitgeo.ConstrainedEnergy([c, avoid, swing.limits], outer_steps=400)
+    # The sole's outline, not its corners: the 6 cm box passes between the corners of the
+    # 20 cm sole (with the corners, the solved path cut 3.7 mm into the box between them).
+    # The outline needs a first path over the box: from the straight line, which runs
+    # through it, the box's signed distance pushes the straddling sole sideways, and the
+    # solve ends 15 mm inside after 400 outer iterations (7 mm after the default 30).
+    # Through the foot 3 cm above the box at mid-swing (the leg's IK), it solves, in
+    # more outer iterations than the default.
+    over = swing.ik(jnp.array([0.0, 0.0, 0.10 + 0.03]))
+    method = gaitgeo.ConstrainedEnergy([c, avoid, swing.limits], guess=over, outer_steps=400)
     geo = gaitgeo.solve_geodesic(swing.leg, swing.qa, swing.qb, method, throw=False)
     traj = gaitgeo.GeodesicTrajectory(geo, DURATION, "rest-to-rest")
     samples = traj.sample(SAMPLES)
@@ -161,23 +167,36 @@ def study_box(out: dict) -> None:
     rot, pos = jax.vmap(lambda x: swing.leg.frame_pose(x, swing.foot))(samples.q)
     corners = pos[:, None, :] + jnp.einsum("sij,kj->ski", rot, swing.sole)
     out["box/corners_xz"] = np.asarray(corners[..., [0, 2]] - jnp.array([0.0, swing.floor]))
+    # An independent check of the outline: 101 points along each sole edge at every sample,
+    # their signed distance to the box (the solve's golden-section minimum not used).
+    t = jnp.linspace(0.0, 1.0, 101)[:, None]
+    along = swing.outline[:, None, 0] + t * (swing.outline[:, None, 1] - swing.outline[:, None, 0])
+    edge_pts = pos[:, None, :] + jnp.einsum("sij,kj->ski", rot, along.reshape(-1, 3))
+    out["box/edge_distance"] = float(jnp.min(jax.vmap(jax.vmap(box.signed_distance))(edge_pts)))
     out["box/success"] = bool(geo.success)
     out["box/result"] = str(gaitgeo.RESULTS[geo.result])
     out["box/code"] = int(result_code(geo.result))
     out["box/clearance"] = float(geo.clearance)
     print(
-        f"\nG1 over a 0.10 m box: {gaitgeo.RESULTS[geo.result]}, least margin "
+        f"\nG1 over a 0.10 m box: {out['box/result'] or 'successful'}, least margin "
         f"{float(geo.clearance) * 1e3:.3f} mm, top of the sole path "
-        f"{float(np.max(out['box/height'])) * 1e3:.0f} mm"
+        f"{float(np.max(out['box/height'])) * 1e3:.0f} mm, sole edges at least "
+        f"{out['box/edge_distance'] * 1e3:.3f} mm from the box (margin 10 mm), "
+        f"{int(geo.iterations)} Newton iterations"
     )
 
 
 def main():
+    """`--box-only` redoes the box and keeps the rest of the saved results."""
     floor = three_link_floor()
     print(f"3-link floor (one batched 8-step integration, batch 4096): {floor:.0f}/s")
-    out = {"heights": HEIGHTS, "duration": DURATION, "floor_rate": floor}
-    for name in LEGS:
-        study_leg(name, out)
+    if "--box-only" in sys.argv[1:]:
+        out = dict(np.load(RESULTS))
+        out["box_floor_rate"] = floor
+    else:
+        out = {"heights": HEIGHTS, "duration": DURATION, "floor_rate": floor}
+        for name in LEGS:
+            study_leg(name, out)
     study_box(out)
     RESULTS.parent.mkdir(exist_ok=True)
     np.savez(RESULTS, **out)

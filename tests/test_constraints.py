@@ -41,7 +41,7 @@ def _around_disc(a, b, r):
     """The shortest path's length from `a` to `b` around the disc of radius `r` at the
     origin, over its top: the two tangents and the arc between their feet."""
     da, db = math.hypot(*a), math.hypot(*b)
-    between = math.atan2(a[1], a[0]) - math.atan2(b[1], b[0])  # the angle over the top
+    between = (math.atan2(a[1], a[0]) - math.atan2(b[1], b[0])) % (2 * math.pi)  # over the top
     arc = between - math.acos(r / da) - math.acos(r / db)
     return math.sqrt(da**2 - r**2) + math.sqrt(db**2 - r**2) + r * arc
 
@@ -90,6 +90,25 @@ def test_path_around_a_disc_is_tangents_and_an_arc_with_kkt_at_the_nodes():
     middle = np.flatnonzero(active)[4:-4]
     assert float(jnp.max(r[middle])) < 4e-5
     assert float(jnp.min(r[middle])) < 1e-5
+
+
+def test_a_first_path_through_a_guess_picks_the_way_round_the_disc():
+    # The straight line passes above the disc's centre, so the path goes over its top; a
+    # first path through a state below it gives the shortest path round the bottom (the
+    # mirror image's closed form), and a malformed guess is refused.
+    under = gaitgeo.ConstrainedEnergy(_disc(), nodes=33, guess=jnp.array([0.0, -1.5]))
+    geo = _solve(under)
+    assert bool(geo.success), gaitgeo.RESULTS[geo.result]
+    assert float(jnp.min(geo.q[:, 1])) < -0.99
+    want = _around_disc((-2.0, -0.05), (2.0, -0.05), 1.0)
+    assert float(geo.length) == pytest.approx(want, rel=1e-3)
+    over = _solve(gaitgeo.ConstrainedEnergy(_disc(), nodes=33))
+    assert float(jnp.max(over.q[:, 1])) > 0.99
+    assert float(over.length) < float(geo.length)  # the top is the shorter way
+    with pytest.raises(ValueError, match="guess"):
+        _solve(gaitgeo.ConstrainedEnergy(_disc(), guess=jnp.zeros(3)))
+    with pytest.raises(ValueError, match="guess"):
+        gaitgeo.ConstrainedEnergy(_disc(), guess=jnp.zeros((1, 1, 2)))
 
 
 def test_gradients_through_the_constrained_path_match_finite_differences():
@@ -210,6 +229,45 @@ def test_signed_distances_of_the_primitives():
     assert float(tall(jnp.asarray(0.1))) == pytest.approx(-1.0)
     ground = gaitgeo.HeightField(jnp.array([[0.0, 0.0], [1.0, 1.0]]), spacing=(2.0, 1.0))
     assert float(ground.signed_distance(jnp.array([1.0, 0.5, 1.0]))) == pytest.approx(0.5)
+
+
+def test_segment_distance_is_the_least_along_the_segment_with_its_derivatives():
+    # Against a dense scan of each primitive along random segments (a scan can only
+    # overestimate the least distance), then the gradient and Hessian of a sole edge's
+    # distance to a box, the edge passing over its top, against finite differences.
+    box = gaitgeo.Box([0.0, 0.0, 0.05], [0.03, 0.2, 0.05])
+    ball = gaitgeo.Sphere([0.0, 0.1, 0.2], 0.05)
+    bar = gaitgeo.Capsule([0.0, -0.3, 0.1], [0.0, 0.3, 0.1], 0.02)
+    ends = jnp.asarray(np.random.default_rng(0).uniform(-0.3, 0.3, (64, 2, 3)))
+    t = jnp.linspace(0.0, 1.0, 4001)
+    for o in (box, ball, bar):
+        got = jax.vmap(o.segment_distance)(ends[:, 0], ends[:, 1])
+        line = ends[:, :1] + t[None, :, None] * (ends[:, 1:] - ends[:, :1])
+        scan = jnp.min(jax.vmap(jax.vmap(o.signed_distance))(line), axis=1)
+        assert float(jnp.max(got - scan)) <= 1e-12, type(o).__name__
+        assert float(jnp.max(scan - got)) < 1e-4, type(o).__name__  # the scan's spacing
+    # Finite derivatives of a segment that ends inside a box (`sqrt(s + 1e-300)` outside
+    # overflowed in the third derivative there: NaN gradients in the constrained Newton).
+    outside, inside = jnp.array([0.2, 0.0, 0.05]), jnp.array([0.01, 0.0, 0.02])
+    by_start = jax.grad(lambda a: box.segment_distance(a, inside))(outside)
+    by_end = jax.grad(lambda b: box.segment_distance(outside, b))(inside)
+    assert bool(jnp.all(jnp.isfinite(by_start)) & jnp.all(jnp.isfinite(by_end)))
+    # A segment whose nearest point is an end: that end's distance.
+    a, b = jnp.array([0.0, 0.0, 0.2]), jnp.array([0.0, 0.0, 0.5])
+    assert float(box.segment_distance(a, b)) == pytest.approx(0.1, abs=1e-12)
+
+    def edge(th):
+        return box.segment_distance(jnp.stack([-0.2, 0.0, th[0]]), jnp.stack([0.2, th[1], th[2]]))
+
+    th = jnp.array([0.12, 0.05, 0.15])
+    h = 1e-6
+    unit = jnp.eye(3)
+    fd = jnp.stack([(edge(th + h * e) - edge(th - h * e)) / (2 * h) for e in unit])
+    np.testing.assert_allclose(jax.grad(edge)(th), fd, atol=1e-8)
+    fd2 = jnp.stack(
+        [(jax.grad(edge)(th + h * e) - jax.grad(edge)(th - h * e)) / (2 * h) for e in unit]
+    )
+    np.testing.assert_allclose(jax.hessian(edge)(th), fd2, atol=1e-7)
 
 
 def test_clearance_keeps_a_swing_foot_above_the_floor_with_a_mid_swing_height():

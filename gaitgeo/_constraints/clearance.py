@@ -34,8 +34,22 @@ def _points(points, where: str, dtype) -> Array:
     return pts
 
 
+def _geometry(geometry, where: str, dtype) -> Array:
+    """A link's points `(k, 3)` or segments `(k, 2, 3)` (m, in its frame)."""
+    if geometry is None:
+        return jnp.zeros((1, 3), dtype)
+    g = jnp.asarray(geometry, dtype)
+    if g.ndim == 3:
+        if g.shape[1:] != (2, 3) or g.shape[0] < 1:
+            raise ValueError(
+                f"{where}: segments must be (k, 2, 3) in the frame (m); got {g.shape}."
+            )
+        return g
+    return _points(g, where, dtype)
+
+
 def _world_points(model, frame: str, points: Array, q: Config) -> Array:
-    """`points` (k, 3) of `frame` in the base frame at `q`."""
+    """`points` (..., 3) of `frame` in the base frame at `q`."""
     rot, pos = model.frame_pose(q, frame)
     return pos + points @ rot.T
 
@@ -130,6 +144,17 @@ class Clearance(AbstractConstraint):
         return gap - self.required(s)
 
 
+def sole_edges(length: float, width: float, x: float = 0.0, y: float = 0.0, z: float = 0.0):
+    """The four edges (m, `(4, 2, 3)`) of a `length × width` sole centred at `(x, y)`
+    in its frame, at height `z`: the segments of an [`Avoid`][] that keep a flat
+    foot's outline out of an obstacle narrower than the sole (a 6 cm box passes
+    between the corners of a 20 cm sole; it cannot pass its edges)."""
+    c = sole_corners(length, width, x, y, z)  # front-left, front-right, back-left, back-right
+    return jnp.stack(
+        [c[jnp.array([0, 1])], c[jnp.array([1, 3])], c[jnp.array([3, 2])], c[jnp.array([2, 0])]]
+    )
+
+
 def capsule_points(a, b, count: int = 5):
     """`count` points evenly along the segment from `a` to `b` (m, in one frame): with a
     radius, the spheres of an [`Avoid`][] that cover a capsule of that radius around
@@ -148,13 +173,17 @@ class Avoid(AbstractConstraint):
     - `model`: a URDF model (or one with motors attached).
     - `obstacles`: a sequence of [`AbstractObstacle`][]s ([`Box`][], [`Sphere`][],
         [`Capsule`][], [`HeightField`][]).
-    - `links`: a sequence of `(frame, points, radius)`: points fixed in `frame` (m,
-        `(k, 3)`), each the centre of a sphere of `radius` (m) on the robot (a
-        capsule on a shank or a foot: [`capsule_points`][]).
+    - `links`: a sequence of `(frame, geometry, radius)`, fixed in `frame` (m):
+        `geometry` either points `(k, 3)`, each the centre of a sphere of `radius`
+        on the robot, or segments `(k, 2, 3)`, each the axis of a capsule of
+        `radius` (a shank; a sole's outline, [`sole_edges`][], with radius 0).
     - `margin` (m): the clearance kept from every obstacle.
 
-    Margins: for each obstacle, for each link's points, `signed distance − radius −
-    margin` (m).
+    Margins: for each obstacle, for each link's points or segments, `signed distance
+    − radius − margin` (m), a segment's the least along it
+    ([`AbstractObstacle.segment_distance`][]: exact for a box, sphere or capsule).
+    A thin obstacle can still pass between the segments (a post through the middle
+    of a sole): give the geometry that bounds what must stay clear.
     """
 
     model: object
@@ -183,7 +212,7 @@ class Avoid(AbstractConstraint):
             frame, pts, radius = link
             inner._frame_index(frame)
             frames.append(frame)
-            points.append(_points(pts, f"Avoid (link {i}, {frame!r})", f))
+            points.append(_geometry(pts, f"Avoid (link {i}, {frame!r})", f))
             radii.append(jnp.asarray(radius, f))
         if not frames:
             raise ValueError("Avoid: give at least one link (frame, points, radius).")
@@ -200,5 +229,9 @@ class Avoid(AbstractConstraint):
         for frame, pts, radius in zip(self.frames, self.points, self.radii):
             world = _world_points(self.model, frame, pts.astype(q.dtype), q)
             for o in self.obstacles:
-                out.append(jax.vmap(o.signed_distance)(world) - radius - self.margin)
+                if world.ndim == 3:  # segments
+                    d = jax.vmap(o.segment_distance)(world[:, 0], world[:, 1])
+                else:
+                    d = jax.vmap(o.signed_distance)(world)
+                out.append(d - radius - self.margin)
         return jnp.concatenate(out)

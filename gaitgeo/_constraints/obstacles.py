@@ -1,7 +1,12 @@
 """Obstacles as signed-distance primitives (m): positive outside, negative inside.
 
 Every field is a differentiable array, so an obstacle can be vmapped over (a batch of
-boxes) and differentiated (the path's energy with respect to a box's height)."""
+boxes) and differentiated (the path's energy with respect to a box's height).
+
+A segment's distance (`segment_distance`) is the least signed distance along it: the
+signed distance of a convex solid is convex along a line, so golden-section search
+finds the nearest point, and one Newton step from it, differentiated, gives the
+minimum's first and second derivatives (module notes of `_nearest_on_segment`)."""
 
 import abc
 
@@ -12,6 +17,53 @@ import jax.numpy as jnp
 from .._custom_types import Array, Scalar
 
 
+def _norm(x: Array) -> Scalar:
+    """`|x|`, with finite derivatives of every order away from `x = 0` and zero ones at
+    it (`sqrt(s + tiny)` overflows in its second derivative: `tiny^(−3/2)`)."""
+    s = jnp.sum(x * x)
+    positive = s > 0
+    return jnp.where(positive, jnp.sqrt(jnp.where(positive, s, 1.0)), 0.0)
+
+
+_GOLDEN = 0.5 * (3.0 - 5.0**0.5)
+_SEARCH_STEPS = 48  # the bracket shrinks to 0.618**48 = 1e-10 of the segment
+
+
+def _nearest_on_segment(f, a: Array, b: Array) -> Scalar:
+    """`min over t in [0, 1] of f(a + t (b − a))`, for `f` convex along the segment,
+    differentiable twice in `a`, `b` and whatever `f` closes over.
+
+    Golden-section search, under `stop_gradient`, finds `t₀`. The value is then taken
+    at `t̃ = t₀ − φ'(t₀)/φ''(t₀)` (`φ(t) = f(a + t (b − a))`), one Newton step that
+    moves `t₀` by rounding only but, differentiated, carries the minimiser's own
+    derivative `dt/dθ = −φ_tθ/φ_tt`. So the minimum's gradient is the envelope
+    theorem's `f_θ` and its Hessian `f_θθ − f_θt f_tθ / f_tt`, as the constrained
+    solver's implicit-function-theorem step needs. At an end of the segment (or where
+    `φ` is flat, `φ_tt = 0`), `t` is held: its derivative is zero there."""
+
+    def phi(t):
+        return f(a + t * (b - a))
+
+    def shrink(_, bracket):
+        lo, hi = bracket
+        m1 = lo + _GOLDEN * (hi - lo)
+        m2 = hi - _GOLDEN * (hi - lo)
+        left = phi(m1) <= phi(m2)
+        return jnp.where(left, lo, m1), jnp.where(left, m2, hi)
+
+    zero = jnp.zeros((), a.dtype)
+    lo, hi = jax.lax.fori_loop(0, _SEARCH_STEPS, shrink, jax.lax.stop_gradient((zero, zero + 1.0)))
+    t0 = jax.lax.stop_gradient(0.5 * (lo + hi))
+    # The ends themselves (golden section never evaluates them).
+    t0 = jnp.where(phi(zero) <= phi(t0), zero, t0)
+    t0 = jax.lax.stop_gradient(jnp.where(phi(zero + 1.0) < phi(t0), zero + 1.0, t0))
+    d1 = jax.grad(phi)(t0)
+    d2 = jax.grad(jax.grad(phi))(t0)
+    interior = (t0 > 0.0) & (t0 < 1.0) & (d2 > 1e-12)
+    t = jnp.where(interior, t0 - d1 / jnp.where(interior, d2, 1.0), t0)
+    return phi(jnp.clip(t, 0.0, 1.0))
+
+
 class AbstractObstacle(eqx.Module):
     """A solid whose `signed_distance(p)` (m) at a point `p = (x, y, z)` is positive
     outside it, zero on its surface and negative inside."""
@@ -19,6 +71,12 @@ class AbstractObstacle(eqx.Module):
     @abc.abstractmethod
     def signed_distance(self, p: Array) -> Scalar:
         """The signed distance (m) from `p` (shape `(3,)`) to the obstacle's surface."""
+
+    def segment_distance(self, a: Array, b: Array) -> Scalar:
+        """The least signed distance (m) along the segment from `a` to `b` (each `(3,)`):
+        a capsule's (less its radius), a sole edge's. Exact for a convex solid (a
+        box, a sphere, a capsule); for uneven ground, the least of a local search."""
+        return _nearest_on_segment(self.signed_distance, a, b)
 
 
 def _as_vector(x, name: str, where: str) -> Array:
@@ -39,8 +97,7 @@ class Sphere(AbstractObstacle):
         self.radius = jnp.asarray(radius, dtype=self.center.dtype)
 
     def signed_distance(self, p: Array) -> Scalar:
-        d = p - self.center
-        return jnp.sqrt(jnp.sum(d * d) + 1e-300) - self.radius
+        return _norm(p - self.center) - self.radius
 
 
 class Box(AbstractObstacle):
@@ -80,9 +137,10 @@ class Box(AbstractObstacle):
 
     def signed_distance(self, p: Array) -> Scalar:
         d = jnp.abs(p - self.center) - self.half_size
-        outside = jnp.sqrt(jnp.sum(jnp.maximum(d, 0.0) ** 2) + 1e-300)
-        inside = jnp.minimum(jnp.max(d), 0.0)
-        return jnp.where(jnp.max(d) > 0, outside, inside)
+        out = jnp.max(d) > 0
+        outside = _norm(jnp.maximum(d, 0.0))
+        inside = jnp.minimum(jnp.max(d), 0.0)  # minus the nearest face's distance
+        return jnp.where(out, outside, inside)
 
 
 class Capsule(AbstractObstacle):
@@ -101,8 +159,7 @@ class Capsule(AbstractObstacle):
     def signed_distance(self, p: Array) -> Scalar:
         ab = self.b - self.a
         t = jnp.clip(jnp.dot(p - self.a, ab) / jnp.maximum(jnp.dot(ab, ab), 1e-300), 0.0, 1.0)
-        d = p - (self.a + t * ab)
-        return jnp.sqrt(jnp.sum(d * d) + 1e-300) - self.radius
+        return _norm(p - (self.a + t * ab)) - self.radius
 
 
 class HeightField(AbstractObstacle):

@@ -389,6 +389,21 @@ def _onto_limits(metric: Metric, z: Array, ctol: float) -> Array:
     return jnp.where(near, jnp.clip(z, lower, upper), z)
 
 
+def _first_path(qa: Config, qb: Config, s: Array, guess: Array | None) -> Array:
+    """The path Newton starts from: piecewise linear from `qa` through the rows of
+    `guess` (at equally spaced `s` inside `(0, 1)`) to `qb`, at the nodes `s`."""
+    if guess is None:
+        return qa + s[:, None] * (qb - qa)
+    if guess.shape[-1] != qa.shape[-1]:
+        raise ValueError(
+            f"ConstrainedEnergy(guess=...): configurations of {guess.shape[-1]} joints for a "
+            f"model of {qa.shape[-1]}."
+        )
+    knots = jnp.concatenate([qa[None], guess.astype(qa.dtype), qb[None]])
+    at = jnp.linspace(0.0, 1.0, knots.shape[0], dtype=s.dtype)
+    return jax.vmap(lambda column: jnp.interp(s, at, column), in_axes=1, out_axes=1)(knots)
+
+
 def _no_gradient(tree):
     """`stop_gradient` on every array of a pytree (its other leaves kept)."""
     return jtu.tree_map(lambda x: jax.lax.stop_gradient(x) if eqx.is_array(x) else x, tree)
@@ -437,6 +452,14 @@ class ConstrainedEnergy(AbstractGeodesicSolver):
         tightening is an adaptation, like a step-size controller, whose offsets
         move in jumps (finite differences of a refined path are not derivatives).
     - `hessian`: the energy's Hessian blocks, as for [`gaitgeo.EnergyMinimisation`][].
+    - `guess`: configurations `(k, n)` the first path passes through, at equally spaced
+        `s` inside `(0, 1)` (one row: at mid-swing), piecewise linear between them and
+        the key states; default the straight line. Give one when the straight line
+        runs through an obstacle that the path must pass over: inside a solid the
+        signed distance pushes towards the nearest face, which for a sole straddling
+        a low box is sideways, and from there the path cannot climb out (a G1 sole
+        over a 5 cm box: `constraint_infeasible`; through a lifted mid-swing state,
+        solved). A traced array: vmapped and swept over like the constraints.
 
     `v_guess` is not used.
     """
@@ -451,6 +474,7 @@ class ConstrainedEnergy(AbstractGeodesicSolver):
     samples: int = eqx.field(static=True, default=32)
     refine: bool = eqx.field(static=True, default=True)
     hessian: str = eqx.field(static=True, default="exact")
+    guess: Array | None = None
 
     def __init__(
         self,
@@ -465,8 +489,17 @@ class ConstrainedEnergy(AbstractGeodesicSolver):
         samples: int = 32,
         refine: bool = True,
         hessian: str = "exact",
+        guess=None,
     ):
         constraints = as_constraints(constraints, "ConstrainedEnergy")
+        if guess is not None:
+            guess = jnp.asarray(guess)
+            guess = guess[None] if guess.ndim == 1 else guess
+            if guess.ndim != 2:
+                raise ValueError(
+                    f"ConstrainedEnergy(guess=...) must be configurations (k, n); got shape "
+                    f"{guess.shape}."
+                )
         if nodes < 5:
             raise ValueError(f"ConstrainedEnergy(nodes=...) needs at least 5, got {nodes}.")
         if samples < 2:
@@ -485,6 +518,7 @@ class ConstrainedEnergy(AbstractGeodesicSolver):
         self.samples = int(samples)
         self.refine = bool(refine)
         self.hessian = hessian
+        self.guess = guess
 
     def tolerance(self, dtype) -> float:
         return default_tolerance(dtype, 1e-10, 1e-5) if self.tol is None else self.tol
@@ -511,7 +545,7 @@ class ConstrainedEnergy(AbstractGeodesicSolver):
         dtype = qa.dtype
         n_nodes = self.nodes
         s = jnp.linspace(0.0, 1.0, n_nodes, dtype=dtype)
-        z0 = qa + s[:, None] * (qb - qa)
+        z0 = _first_path(qa, qb, s, self.guess)
         free = jnp.ones_like(z0).at[0].set(0.0).at[-1].set(0.0)
         ctol = self.constraint_tolerance(dtype)
         ends = _values(self.constraints, jnp.stack([qa, qb]), jnp.stack([s[0], s[-1]]))

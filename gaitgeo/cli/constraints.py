@@ -95,25 +95,28 @@ def parse_obstacle(text: str, index: int, ground: float):
     return gaitgeo.Capsule(v[:3], v[3:6], v[6])
 
 
-def sole_points(text: str | None, preset):
-    """The sole's corner points in the foot frame (`(k, 3)`)."""
+def sole_size(text: str | None, preset) -> tuple | None:
+    """The sole's `(length, width, x, y, z)` in the foot frame (m), from `--sole` or the
+    preset; None for neither (the foot frame's origin stands for the foot)."""
     if text is None:
-        if preset is not None and preset.sole is not None:
-            return gaitgeo.sole_corners(*preset.sole)
-        return jnp.zeros((1, 3))
+        return None if preset is None or preset.sole is None else tuple(preset.sole)
     parts = [p.strip() for p in text.split(",") if p.strip()]
     if len(parts) not in (2, 5):
         raise UsageError(f"--sole: expected L,W or L,W,X,Y,Z (m), got {text!r}.")
     v = [parse_number(p, "--sole") for p in parts]
     if min(v[:2]) <= 0:
         raise UsageError(f"--sole: the length and width must be positive, got {text!r}.")
-    return gaitgeo.sole_corners(*v)
+    return tuple(v)
 
 
 def build_constraints(args, model, frame: str, preset, qa, qb) -> list:
     """The constraints the options ask for, checked against the key states: each one
     they break is named (a UsageError, exit status 2)."""
-    points = sole_points(args.sole, preset)
+    sole = sole_size(args.sole, preset)
+    # The corners keep a flat foot above the ground; its outline keeps it out of an
+    # obstacle narrower than the sole, which could pass between the corners.
+    points = jnp.zeros((1, 3)) if sole is None else gaitgeo.sole_corners(*sole)
+    outline = points if sole is None else gaitgeo.sole_edges(*sole)
     ends = jnp.stack([qa, qb])
     heights = jax.vmap(lambda q: _world_points(model, frame, points, q)[:, 2])(ends)
     ground = float(jnp.min(heights)) if args.ground is None else args.ground
@@ -134,7 +137,7 @@ def build_constraints(args, model, frame: str, preset, qa, qb) -> list:
         )
     for i, text in enumerate(args.obstacle or []):
         obstacle = parse_obstacle(text, i, ground)
-        avoid = gaitgeo.Avoid(model, [obstacle], [(frame, points, 0.0)], margin=args.margin)
+        avoid = gaitgeo.Avoid(model, [obstacle], [(frame, outline, 0.0)], margin=args.margin)
         for name, q in (("start", qa), ("end", qb)):
             inside = float(jnp.min(avoid(q, jnp.zeros(()))))
             if inside < 0:
