@@ -14,6 +14,7 @@ import pytest
 
 import gaitgeo
 from gaitgeo import cli
+from gaitgeo._constraints.clearance import _world_points as _world
 from gaitgeo._motion.measures import compiled_effort
 from gaitgeo._trace import TRACES
 from gaitgeo.models import MotorModel
@@ -229,6 +230,10 @@ def test_signed_distances_of_the_primitives():
     assert float(tall(jnp.asarray(0.1))) == pytest.approx(-1.0)
     ground = gaitgeo.HeightField(jnp.array([[0.0, 0.0], [1.0, 1.0]]), spacing=(2.0, 1.0))
     assert float(ground.signed_distance(jnp.array([1.0, 0.5, 1.0]))) == pytest.approx(0.5)
+    # Their highest points.
+    assert float(box.top) == 1.0 and float(step.top) == pytest.approx(0.1)
+    assert float(cap.top) == pytest.approx(2.1) and float(ground.top) == 1.0
+    assert float(gaitgeo.Sphere([0.0, 0.0, 0.3], 0.5).top) == pytest.approx(0.8)
 
 
 def test_segment_distance_is_the_least_along_the_segment_with_its_derivatives():
@@ -317,6 +322,39 @@ def _cli(capsys, *argv):
     rc = cli.main(list(argv))
     out = capsys.readouterr()
     return rc, out.out, out.err
+
+
+def test_command_line_first_path_lifts_a_sole_over_the_obstacles():
+    # `gaitgeo plan --obstacle` with a sole: the first path passes through a state whose
+    # sole is LIFT above the highest obstacle (and the margin), between the footholds;
+    # none for a point foot or without obstacles.
+    leg = gaitgeo.models.robot_preset("g1-left-leg")
+    sole = gaitgeo.sole_corners(*gaitgeo.models.ROBOT_PRESETS["g1-left-leg"].sole)
+    foot = "left_ankle_roll_link"
+    bent = jnp.array([-0.3, 0.0, 0.0, 0.6, -0.3, 0.0])
+    rot, p = leg.frame_pose(jnp.zeros(6), foot)  # as notebook 06: 6 cm above the straight leg
+    p = p + jnp.array([0.0, 0.0, 0.06])
+    qa = leg.inverse_kinematics(foot, p + jnp.array([-0.2, 0.0, 0.0]), rot, q0=bent)
+    qb = leg.inverse_kinematics(foot, p + jnp.array([0.2, 0.0, 0.0]), rot, q0=bent)
+    floor = float(p[2]) - 0.03
+    lift = cli.constraints.LIFT
+
+    def lowest_corner(height):
+        boxes = [
+            gaitgeo.Box.on_ground(float(p[0]), float(p[1]), (0.06, 0.4, height), floor),
+            gaitgeo.Box.on_ground(float(p[0]) + 0.05, float(p[1]), (0.02, 0.4, 0.04), floor),
+        ]
+        mid = cli.constraints.first_path_over(leg, foot, boxes, sole, 0.01, qa, qb)
+        corners = _world(leg, foot, sole, mid)
+        assert float(jnp.mean(corners[:, 0])) == pytest.approx(float(p[0]) + 0.03, abs=1e-6)
+        return float(jnp.min(corners[:, 2])) - floor, boxes
+
+    assert lowest_corner(0.08)[0] == pytest.approx(0.08 + 0.01 + lift, abs=1e-6)
+    # Out of the leg's reach with the whole lift: a third of it.
+    low, boxes = lowest_corner(0.10)
+    assert low == pytest.approx(0.10 + 0.01 + lift / 3, abs=1e-6)
+    assert cli.constraints.first_path_over(leg, foot, boxes, sole[:1], 0.01, qa, qb) is None
+    assert cli.constraints.first_path_over(leg, foot, [], sole, 0.01, qa, qb) is None
 
 
 def test_command_line_steps_over_a_box_and_names_bad_constraints(tmp_path, capsys):

@@ -72,6 +72,11 @@ class AbstractObstacle(eqx.Module):
     def signed_distance(self, p: Array) -> Scalar:
         """The signed distance (m) from `p` (shape `(3,)`) to the obstacle's surface."""
 
+    @property
+    @abc.abstractmethod
+    def top(self) -> Scalar:
+        """The height (m) of its highest point: how high a foot passing over it goes."""
+
     def segment_distance(self, a: Array, b: Array) -> Scalar:
         """The least signed distance (m) along the segment from `a` to `b` (each `(3,)`):
         a capsule's (less its radius), a sole edge's. Exact for a convex solid (a
@@ -95,6 +100,10 @@ class Sphere(AbstractObstacle):
     def __init__(self, center, radius):
         self.center = _as_vector(center, "center", "Sphere")
         self.radius = jnp.asarray(radius, dtype=self.center.dtype)
+
+    @property
+    def top(self) -> Scalar:
+        return self.center[2] + self.radius
 
     def signed_distance(self, p: Array) -> Scalar:
         return _norm(p - self.center) - self.radius
@@ -135,6 +144,10 @@ class Box(AbstractObstacle):
         half = jnp.stack([0.5 * size[0], 0.5 * size[1], 0.5 * (top - bottom)])
         return cls(center.astype(size.dtype), half.astype(size.dtype))
 
+    @property
+    def top(self) -> Scalar:
+        return self.center[2] + self.half_size[2]
+
     def signed_distance(self, p: Array) -> Scalar:
         d = jnp.abs(p - self.center) - self.half_size
         out = jnp.max(d) > 0
@@ -155,6 +168,10 @@ class Capsule(AbstractObstacle):
         self.a = _as_vector(a, "a", "Capsule")
         self.b = _as_vector(b, "b", "Capsule")
         self.radius = jnp.asarray(radius, dtype=self.a.dtype)
+
+    @property
+    def top(self) -> Scalar:
+        return jnp.maximum(self.a[2], self.b[2]) + self.radius
 
     def signed_distance(self, p: Array) -> Scalar:
         ab = self.b - self.a
@@ -184,6 +201,10 @@ class HeightField(AbstractObstacle):
             )
         if self.origin.shape != (2,) or self.spacing.shape != (2,):
             raise ValueError("HeightField: `origin` and `spacing` must be (x, y) pairs.")
+
+    @property
+    def top(self) -> Scalar:
+        return jnp.max(self.heights)
 
     def height(self, x: Scalar, y: Scalar) -> Scalar:
         """The ground's height (m) at `(x, y)`."""

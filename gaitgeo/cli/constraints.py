@@ -3,6 +3,8 @@
 (`--obstacle box:...`), turned into `gaitgeo.Clearance`, `gaitgeo.Avoid` and the
 model's `gaitgeo.JointLimits`, with every malformed or impossible item named."""
 
+from typing import NamedTuple
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -11,6 +13,7 @@ import gaitgeo
 
 from .._constraints.base import constraint_values
 from .._constraints.clearance import _world_points
+from .._custom_types import Array
 from .common import UsageError, parse_number
 
 #: `--obstacle KIND:values`: the values each kind takes, and how they build it.
@@ -109,9 +112,22 @@ def sole_size(text: str | None, preset) -> tuple | None:
     return tuple(v)
 
 
-def build_constraints(args, model, frame: str, preset, qa, qb) -> list:
-    """The constraints the options ask for, checked against the key states: each one
-    they break is named (a UsageError, exit status 2)."""
+class PlanConstraints(NamedTuple):
+    """What the constraint options build: the constraints, and the first path's
+    mid-swing state (`None`: the straight line)."""
+
+    constraints: list
+    guess: Array | None
+
+
+#: How far (m) above the highest obstacle the first path lifts the foot's sole.
+LIFT = 0.03
+
+
+def build_constraints(args, model, frame: str, preset, qa, qb) -> PlanConstraints:
+    """The constraints the options ask for, checked against the key states (each one
+    they break is named: a UsageError, exit status 2), and with obstacles a first path
+    over them (`first_path_over`)."""
     sole = sole_size(args.sole, preset)
     # The corners keep a flat foot above the ground; its outline keeps it out of an
     # obstacle narrower than the sole, which could pass between the corners.
@@ -129,6 +145,7 @@ def build_constraints(args, model, frame: str, preset, qa, qb) -> list:
         height=0.0 if args.clearance is None else args.clearance,
     )
     constraints = [clearance]
+    obstacles = []
     low = float(jnp.min(heights)) - ground - args.margin
     if low < -1e-6:
         raise UsageError(
@@ -137,6 +154,7 @@ def build_constraints(args, model, frame: str, preset, qa, qb) -> list:
         )
     for i, text in enumerate(args.obstacle or []):
         obstacle = parse_obstacle(text, i, ground)
+        obstacles.append(obstacle)
         avoid = gaitgeo.Avoid(model, [obstacle], [(frame, outline, 0.0)], margin=args.margin)
         for name, q in (("start", qa), ("end", qb)):
             inside = float(jnp.min(avoid(q, jnp.zeros(()))))
@@ -154,7 +172,31 @@ def build_constraints(args, model, frame: str, preset, qa, qb) -> list:
                 joints = ", ".join(model.joint_names[j] for j in sorted(set(out)))
                 raise UsageError(f"the {name} state is outside the joint limits of {joints}.")
         constraints.append(limits)
-    return constraints
+    guess = first_path_over(model, frame, obstacles, points, args.margin, qa, qb)
+    return PlanConstraints(constraints, guess)
+
+
+def first_path_over(model, frame, obstacles, points, margin, qa, qb) -> Array | None:
+    """A mid-swing state with the sole `LIFT` above the highest obstacle (and the
+    margin), halfway between the key states' feet, by the leg's IK: the first path of
+    `ConstrainedEnergy(guess=...)`. From the straight line, which runs through a
+    low obstacle between the footholds, a sole straddling it is pushed sideways and
+    the solve ends inside. Lifted less where the leg cannot reach (a G1 sole reaches 3
+    cm over a 0.10 m box with its 1 cm margin, not 4); `None` without obstacles, for
+    a point foot (which does not straddle), or where the IK cannot reach over them."""
+    if not obstacles or points.shape[0] < 2:
+        return None
+    (ra, pa), (_, pb) = model.frame_pose(qa, frame), model.frame_pose(qb, frame)
+    below = -float(jnp.min(points[:, 2]))  # the frame's height above its lowest point
+    top = max(float(o.top) for o in obstacles)
+    middle = 0.5 * (pa + pb)
+    for lift in (LIFT, LIFT / 3, 0.0):  # lower where the leg cannot reach (joint limits)
+        z = max(float(middle[2]), top + margin + lift + below)
+        try:
+            return model.inverse_kinematics(frame, middle.at[2].set(z), ra, q0=0.5 * (qa + qb))
+        except ValueError:
+            continue
+    return None
 
 
 def sample_margins(constraints, q, s):

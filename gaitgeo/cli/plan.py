@@ -26,6 +26,7 @@ from .common import (
     print_geodesic,
 )
 from .constraints import (
+    PlanConstraints,
     add_constraint_options,
     build_constraints,
     sample_margins,
@@ -250,11 +251,17 @@ def run(args) -> int:
     return 0 if bool(geo.success) else 1
 
 
-def _run_constrained(args, model, qa, qb, ext, constraints) -> int:
+def _run_constrained(args, model, qa, qb, ext, built: PlanConstraints) -> int:
     """`--clearance`/`--obstacle`: the constrained geodesic, its least margin, and the
-    trajectory with a `clearance` column (the least margin at each sample)."""
+    trajectory with a `clearance` column (the least margin at each sample).
+
+    Over obstacles the first path passes above them (`first_path_over`) and the
+    augmented Lagrangian may take `OUTER_OVER` outer iterations (the G1's sole over a
+    0.10 m box took 1,680 Newton iterations over more than the default 30)."""
+    constraints = built.constraints
+    over = {} if built.guess is None else {"guess": built.guess, "outer_steps": OUTER_OVER}
     try:
-        method = gaitgeo.ConstrainedEnergy(constraints, nodes=args.nodes)
+        method = gaitgeo.ConstrainedEnergy(constraints, nodes=args.nodes, **over)
     except ValueError as e:  # e.g. --nodes below the method's 5
         raise UsageError(str(e)) from None
     geo = gaitgeo.solve_geodesic(model, qa, qb, method, throw=False)
@@ -275,6 +282,10 @@ def _run_constrained(args, model, qa, qb, ext, constraints) -> int:
         _write(args, ext, model, traj, extra, path_parameter=True, constraints=constraints)
         print(f"wrote {args.out} ({args.samples} samples, with the clearance column)")
     return 0 if bool(geo.success) else 1
+
+
+#: Outer iterations of the augmented Lagrangian over obstacles.
+OUTER_OVER = 400
 
 
 def _run_least_effort(args, model, qa, qb, ext) -> int:

@@ -18,7 +18,8 @@ from ..models.chain import (
     swing_foot_state,
 )
 from ..models.lipm import LIPM2D
-from ..models.urdf import ROBOT_PRESETS, robot_preset, rpy_matrix
+from ..models.presets import ROBOT_PRESETS, robot_preset
+from ..models.urdf import rpy_matrix
 from ._objective import Scenarios
 
 

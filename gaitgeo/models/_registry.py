@@ -11,7 +11,8 @@ import jax.numpy as jnp
 from ._base import GRAVITY
 from .chain import SWING_LEG_COM_OFFSETS, SWING_LEG_LENGTHS, SWING_LEG_MASSES, swing_leg
 from .lipm import LIPM2D
-from .urdf import ROBOT_PRESETS, example_robots_dir, from_urdf, robot_preset
+from .presets import ROBOT_PRESETS, example_robots_dir, robot_preset
+from .urdf import from_urdf
 
 
 @dataclass(frozen=True)

@@ -370,13 +370,19 @@ def _ancestors(parents: Sequence[int], i: int) -> list[int]:
     return out
 
 
-def _velocities(tree: Tree, kin: Kinematics, qd) -> tuple[list[Motion], list[Motion]]:
-    """Body velocities `v_i = v_parent + S_i q̇_i` and the bias accelerations
-    `c_i = v_i ×ₘ S_i q̇_i` (`Ṡ_i q̇_i`: `S_i` is fixed in body `i`)."""
+def _velocities(
+    tree: Tree, kin: Kinematics, qd, base: Motion | None = None
+) -> tuple[list[Motion], list[Motion]]:
+    """Body velocities `v_i = v_parent + S_i q̇_i` (the base moving at `base`, or fixed)
+    and the bias accelerations `c_i = v_i ×ₘ S_i q̇_i` (`Ṡ_i q̇_i`: `S_i` is fixed in
+    body `i`)."""
     vel, bias = [], []
     for i, parent in enumerate(tree.parents):
         sq = kin.subspaces[i].scale(qd[i])
-        v = sq if parent < 0 else vel[parent] + sq
+        if parent >= 0:
+            v = vel[parent] + sq
+        else:
+            v = sq if base is None else base + sq
         vel.append(v)
         bias.append(v.cross(sq))
     return vel, bias
@@ -412,24 +418,51 @@ def inverse_dynamics(tree: Tree, bodies: Bodies, q, qd, qdd, gravity):
     `None` (zero, folded away: `inverse_dynamics(..., None, None, g)` is `G(q)`), and
     `gravity` the world gravity vector or `None`."""
     kin = kinematics(tree, bodies, q)
-    inertias = world_inertias(kin, bodies)
+    tau, _ = _newton_euler(
+        tree, kin, world_inertias(kin, bodies), qd, qdd, None, _base_acceleration(gravity), {}
+    )
+    return stack_once(tau, q.dtype)
+
+
+def _newton_euler(tree: Tree, kin: Kinematics, inertias, qd, qdd, v0, a0: Motion, external):
+    """The recursive Newton–Euler passes: joint torques (a list) and the force the
+    bodies hanging from the base exert on it (about the origin), for a base moving at
+    `v0` (`None`: fixed) with acceleration `a0` (gravity folded in), and `external`
+    forces `{body: Force}` acting on the bodies."""
     n = len(tree.parents)
     qd = [0.0] * n if qd is None else qd
     qdd = [0.0] * n if qdd is None else qdd
-    vel, bias = _velocities(tree, kin, qd)
-    base = _base_acceleration(gravity)
+    vel, bias = _velocities(tree, kin, qd, v0)
     acc, forces = [], []
     for i, parent in enumerate(tree.parents):
-        a = (base if parent < 0 else acc[parent]) + bias[i] + kin.subspaces[i].scale(qdd[i])
+        a = (a0 if parent < 0 else acc[parent]) + bias[i] + kin.subspaces[i].scale(qdd[i])
         acc.append(a)
-        forces.append((inertias[i] @ a) + vel[i].cross_force(inertias[i] @ vel[i]))
+        f = (inertias[i] @ a) + vel[i].cross_force(inertias[i] @ vel[i])
+        forces.append(f + external[i].scale(-1.0) if i in external else f)
     tau = [None] * n
+    on_base = Force(ZERO, ZERO)
     for i in reversed(range(n)):
         tau[i] = forces[i].apply(kin.subspaces[i])
         p = tree.parents[i]
         if p >= 0:
             forces[p] = forces[p] + forces[i]
-    return stack_once(tau, q.dtype)
+        else:
+            on_base = on_base + forces[i]
+    return tau, on_base
+
+
+def floating_inverse_dynamics(
+    tree: Tree, bodies: Bodies, base: Inertia, q, qd, qdd, v0: Motion, a0: Motion, external
+):
+    """Floating-base recursive Newton–Euler in the base's own frame at this instant:
+    the base (spatial inertia `base`) moves at `v0` with spatial acceleration `a0`
+    (gravity folded in: `a0 − g`), `external` forces `{body: Force}` act on the bodies.
+    `(base wrench, τ)`: the wrench the base needs (`Force`, about its origin) and the
+    joint torques `(n,)`."""
+    kin = kinematics(tree, bodies, q)
+    tau, on_base = _newton_euler(tree, kin, world_inertias(kin, bodies), qd, qdd, v0, a0, external)
+    wrench = (base @ a0) + v0.cross_force(base @ v0) + on_base
+    return wrench, stack_once(tau, q.dtype)
 
 
 def forward_dynamics(tree: Tree, bodies: Bodies, q, qd, tau, gravity, armature=None):

@@ -439,6 +439,17 @@ def _check_xml(xml: str, where: str, joints) -> dict:
     return info
 
 
+class Reduced(NamedTuple):
+    """A URDF's Pinocchio model with every unselected joint locked and merged: the
+    model, the selected joints' ids in configuration order, their names, and the file
+    (for messages)."""
+
+    model: object
+    order: list
+    joints: list
+    where: str
+
+
 def from_urdf(
     path_or_xml: str | os.PathLike,
     joints,
@@ -466,6 +477,15 @@ def from_urdf(
     missing file, a selected joint that is not in the file or not movable, an unknown
     joint type, a moving link without `<inertial>`, or a closed loop.
     """
+    r = reduce_urdf(path_or_xml, joints, base_link=base_link, lock=lock)
+    return model_from_pinocchio(r.model, r.order, r.joints, gravity, r.where)
+
+
+def reduce_urdf(path_or_xml, joints, *, base_link=None, lock=None) -> Reduced:
+    """The URDF's Pinocchio model with the selected `joints` moving and every other one
+    locked (at `lock`'s value, 0, or the nearest limit) and merged into its parent, the
+    root link fixed (its merged inertia is `model.inertias[0]`): the checks and
+    arguments of [`from_urdf`][]."""
     pin = _import_pinocchio()
     joints = [str(j) for j in joints]
     if not joints:
@@ -519,7 +539,7 @@ def from_urdf(
             raise URDFError(f"{where}: cannot lock joint {name!r} ({jm.shortname()}) at a value.")
     reduced = pin.buildReducedModel(full, lock_ids, q_ref)
     order = [reduced.getJointId(j) for j in joints]
-    return _from_pinocchio(reduced, order, joints, gravity, where)
+    return Reduced(reduced, order, joints, where)
 
 
 def _axis_of(joint, where, name):
@@ -535,7 +555,7 @@ def _axis_of(joint, where, name):
     raise URDFError(f"{where}: joint {name!r} became {short} in Pinocchio; not supported.")
 
 
-def _from_pinocchio(model, order, names, gravity, where) -> URDFModel:
+def model_from_pinocchio(model, order, names, gravity, where) -> URDFModel:
     pin = _import_pinocchio()
     n = len(order)
     pos = {jid: k for k, jid in enumerate(order)}
@@ -609,82 +629,3 @@ def _from_pinocchio(model, order, names, gravity, where) -> URDFModel:
         kinds=tuple(kinds),
         joint_names=tuple(names),
     )
-
-
-# -- the robots of `example-robot-data` ------------------------------------------------
-
-
-class RobotPreset(NamedTuple):
-    """A named sub-chain of a shipped robot: its URDF (under `example-robot-data`'s
-    `robots/` folder), the joints, the foot frame for poses (`None`: several feet), and
-    the foot's sole as `(length, width, x, y, z)` (m) in that frame (a rectangle centred
-    at `(x, y)`, at height `z`: the corners a `Clearance` keeps above the ground;
-    `None` where the foot is a point)."""
-
-    path: str
-    joints: tuple[str, ...]
-    foot: str | None
-    sole: tuple[float, float, float, float, float] | None = None
-
-
-_G1 = "g1_description/urdf/g1_29dof_rev_1_0.urdf"
-_G1_LEG = ("hip_pitch", "hip_roll", "hip_yaw", "knee", "ankle_pitch", "ankle_roll")
-
-#: Named sub-chains of the humanoids, bipeds and quadrupeds that `example-robot-data`
-#: ships: `{name: RobotPreset(path, joints, foot)}`.
-ROBOT_PRESETS = {
-    "talos-left-leg": RobotPreset(
-        "talos_data/robots/talos_reduced.urdf",
-        tuple(f"leg_left_{i}_joint" for i in range(1, 7)),
-        "left_sole_link",
-        # TSID's and Crocoddyl's Talos contact: 0.10 m ahead of the sole frame, 0.11 behind,
-        # 0.069 to each side, in the sole's plane.
-        (0.21, 0.138, -0.005, 0.0, 0.0),
-    ),
-    "g1-left-leg": RobotPreset(
-        _G1,
-        tuple(f"left_{j}_joint" for j in _G1_LEG),
-        "left_ankle_roll_link",
-        # Assumed (the URDF's collision spheres are not read): a 0.20 x 0.08 m sole 3 cm
-        # below the ankle-roll frame, 3 cm ahead of it.
-        (0.20, 0.08, 0.03, 0.0, -0.03),
-    ),
-    "g1-legs": RobotPreset(
-        _G1, tuple(f"{side}_{j}_joint" for side in ("left", "right") for j in _G1_LEG), None
-    ),
-    "bolt-legs": RobotPreset(
-        "bolt_description/robots/bolt.urdf",
-        ("FL_HAA", "FL_HFE", "FL_KFE", "FR_HAA", "FR_HFE", "FR_KFE"),
-        None,
-    ),
-    "solo12-front-left-leg": RobotPreset(
-        "solo_description/robots/solo12.urdf", ("FL_HAA", "FL_HFE", "FL_KFE"), "FL_FOOT"
-    ),
-}
-
-
-def example_robots_dir() -> str:
-    """The `robots/` folder of the installed `example-robot-data` package."""
-    from importlib import metadata
-
-    try:
-        files = metadata.files("example-robot-data") or []
-    except metadata.PackageNotFoundError:
-        raise ImportError(
-            "The shipped robots come from the `example-robot-data` package: pip install "
-            "'gaitgeo[urdf]' (or example-robot-data)."
-        ) from None
-    for f in files:
-        parts = str(f).replace("\\", "/").split("/")
-        if "example-robot-data" in parts and "robots" in parts:
-            k = parts.index("robots")
-            return str(f.locate()).split("/".join(parts[k + 1 :]))[0].rstrip("/")
-    raise ImportError("example-robot-data is installed but its robots/ folder was not found.")
-
-
-def robot_preset(name: str, **kwargs) -> URDFModel:
-    """A named sub-chain of a shipped robot (`ROBOT_PRESETS`): `robot_preset("g1-left-leg")`."""
-    if name not in ROBOT_PRESETS:
-        raise ValueError(f"Unknown robot preset {name!r}; valid: {', '.join(ROBOT_PRESETS)}.")
-    preset = ROBOT_PRESETS[name]
-    return from_urdf(os.path.join(example_robots_dir(), preset.path), preset.joints, **kwargs)

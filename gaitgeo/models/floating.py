@@ -1,0 +1,184 @@
+"""Legs on a free-flying base: the whole body's centre of mass, centroidal momentum and
+floating-base inverse dynamics under contact wrenches, in JAX.
+
+The base is a rigid body (the pelvis, with the torso and arms locked and merged into it)
+whose pose `BasePose(position, rotation)` is given in the world, and whose velocity and
+acceleration are Pinocchio's free-flyer ones: the twist `(v, ω)` in the base's own
+frame, `v` the base origin's velocity, and its derivative in that frame (the spatial
+acceleration). The legs are the fixed-base tree of a [`URDFModel`][gaitgeo.models.URDFModel]
+rooted at the base, so every recursion below runs in the base frame at this instant and
+is turned into the world by the base pose."""
+
+import equinox as eqx
+import jax.numpy as jnp
+import numpy as np
+
+from .._custom_types import Array, Config, Velocity
+from . import _tree
+from .urdf import GRAVITY, URDFModel, model_from_pinocchio, reduce_urdf
+
+
+class BasePose(eqx.Module):
+    """The base's pose in the world: its origin `position` (m, `(3,)`) and `rotation`
+    (`(3, 3)`, base axes in world coordinates)."""
+
+    position: Array
+    rotation: Array
+
+
+class Wrench(eqx.Module):
+    """A wrench: `force` (N) and `torque` (N m) about a stated point, each `(3,)`."""
+
+    force: Array
+    torque: Array
+
+    def as_array(self) -> Array:
+        """`(force, torque)`, `(6,)`: Pinocchio's order."""
+        return jnp.concatenate([self.force, self.torque])
+
+
+class Contact(eqx.Module):
+    """A contact wrench on a link: `wrench` in the `frame`'s own axes, about its origin
+    (what the ground exerts on a stance sole)."""
+
+    frame: str = eqx.field(static=True)
+    wrench: Wrench
+
+
+class FloatingBaseModel(eqx.Module):
+    """A humanoid's legs on a free-flying base.
+
+    **Fields:** `legs`, the fixed-base tree of the leg joints (a
+    [`URDFModel`][gaitgeo.models.URDFModel] whose base is the robot's root link), and
+    the base body's `base_mass` (kg), `base_com` (m, in the base frame) and
+    `base_inertia` (kg m², about its centre of mass, base axes): the root link with
+    every locked joint (torso, arms) merged in. All are arrays, differentiable."""
+
+    legs: URDFModel
+    base_mass: Array
+    base_com: Array
+    base_inertia: Array
+
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        return self.legs.joint_names
+
+    @property
+    def total_mass(self) -> Array:
+        return self.base_mass + jnp.sum(self.legs.masses)
+
+    def _base_body(self) -> _tree.Inertia:
+        return _tree.body_inertia(
+            self.base_mass, _tree._vec(self.base_com), _tree._mat(self.base_inertia)
+        )
+
+    def com_in_base(self, q: Config) -> Array:
+        """The whole body's centre of mass (m) in the base frame."""
+        coms = self.legs.com_positions(q)
+        weighted = self.base_mass * self.base_com + self.legs.masses @ coms
+        return weighted / self.total_mass
+
+    def com(self, base: BasePose, q: Config) -> Array:
+        """The whole body's centre of mass (m) in the world (Pinocchio's `centerOfMass`)."""
+        return base.position + base.rotation @ self.com_in_base(q)
+
+    def frame_pose(self, base: BasePose, q: Config, frame: str) -> tuple[Array, Array]:
+        """A link's rotation and origin in the world."""
+        rot, pos = self.legs.frame_pose(q, frame)
+        return base.rotation @ rot, base.position + base.rotation @ pos
+
+    def _momentum_in_base(self, q: Config, twist: Array, qd: Velocity) -> _tree.Force:
+        """The whole body's spatial momentum about the base origin, base axes."""
+        tree, bodies = self.legs.tree, self.legs.bodies
+        kin = _tree.kinematics(tree, bodies, q)
+        inertias = _tree.world_inertias(kin, bodies)
+        v0 = _motion(twist)
+        vel, _ = _tree._velocities(tree, kin, qd, v0)
+        h = self._base_body() @ v0
+        for inertia, v in zip(inertias, vel):
+            h = h + inertia @ v
+        return h
+
+    def centroidal_momentum(self, base: BasePose, q: Config, twist: Array, qd: Velocity) -> Wrench:
+        """The centroidal momentum in the world: linear momentum (kg m/s) and angular
+        momentum about the centre of mass (kg m²/s), as a `Wrench`'s `force` and
+        `torque` (Pinocchio's `computeCentroidalMomentum`). `twist` is the base's
+        `(v, ω)` in its own frame, `(6,)`."""
+        h = self._momentum_in_base(q, twist, qd)
+        linear = _tree.as_array(h.f, q.dtype)
+        about_origin = _tree.as_array(h.n, q.dtype)
+        angular = about_origin - jnp.cross(self.com_in_base(q), linear)
+        return Wrench(base.rotation @ linear, base.rotation @ angular)
+
+    def inverse_dynamics(
+        self,
+        base: BasePose,
+        q: Config,
+        twist: Array,
+        qd: Velocity,
+        base_acceleration: Array,
+        qdd: Velocity,
+        contacts: tuple[Contact, ...] = (),
+    ) -> tuple[Wrench, Array]:
+        """Floating-base inverse dynamics (Pinocchio's `rnea` with external forces):
+        the wrench on the base, in its own frame about its origin, and the joint
+        torques `(n,)` that give the base acceleration `(a, α)` (`(6,)`, the
+        derivative of its twist in its own frame) and joint accelerations `qdd`, with
+        gravity and the `contacts`' wrenches acting. A motion the contacts can carry
+        has a zero base wrench."""
+        dtype = q.dtype
+        gravity = base.rotation.T @ self.legs.gravity_vector
+        a0 = _motion(base_acceleration) + _tree.Motion(_tree.ZERO, _tree._vec(-gravity))
+        external = {}
+        for c in contacts:
+            body, force = self._contact_force(q, c)
+            external[body] = force if body not in external else external[body] + force
+        on_base = {b: f for b, f in external.items() if b < 0}
+        on_bodies = {b: f for b, f in external.items() if b >= 0}
+        wrench, tau = _tree.floating_inverse_dynamics(
+            self.legs.tree,
+            self.legs.bodies,
+            self._base_body(),
+            q,
+            qd,
+            qdd,
+            _motion(twist),
+            a0,
+            on_bodies,
+        )
+        if on_base:
+            wrench = wrench + on_base[-1].scale(-1.0)
+        return Wrench(_tree.as_array(wrench.f, dtype), _tree.as_array(wrench.n, dtype)), tau
+
+    def _contact_force(self, q: Config, contact: Contact) -> tuple[int, _tree.Force]:
+        """The body a contact acts on (−1: the base) and its wrench as a spatial force
+        about the base origin, base axes."""
+        legs = self.legs
+        k = legs._frame_index(contact.frame)
+        rot, pos = legs.frame_pose(q, contact.frame)
+        f = rot @ contact.wrench.force
+        n = rot @ contact.wrench.torque + jnp.cross(pos, f)
+        return legs.frame_parents[k], _tree.Force(_tree._vec(n), _tree._vec(f))
+
+
+def _motion(twist: Array) -> _tree.Motion:
+    """`(v, ω)` (Pinocchio's order) as a spatial motion `(ω, v_O)`."""
+    return _tree.Motion(_tree._vec(twist[3:]), _tree._vec(twist[:3]))
+
+
+def floating_base_from_urdf(
+    path_or_xml, joints, *, lock: dict[str, float] | None = None, gravity=GRAVITY
+) -> FloatingBaseModel:
+    """The selected `joints` of a URDF on its root link, free-flying: the root with every
+    locked joint merged in is the base body ([`from_urdf`][gaitgeo.models.from_urdf]'s
+    arguments and checks)."""
+    r = reduce_urdf(path_or_xml, joints, lock=lock)
+    legs = model_from_pinocchio(r.model, r.order, r.joints, gravity, r.where)
+    root = r.model.inertias[0]
+    f = legs.masses.dtype
+    return FloatingBaseModel(
+        legs,
+        jnp.asarray(float(root.mass), f),
+        jnp.asarray(np.asarray(root.lever, float), f),
+        jnp.asarray(np.asarray(root.inertia, float), f),
+    )

@@ -1,0 +1,96 @@
+"""The robots `example-robot-data` ships, as named sub-chains: `robot_preset(name)`."""
+
+import os
+from typing import NamedTuple
+
+from .floating import floating_base_from_urdf
+from .urdf import from_urdf
+
+
+class RobotPreset(NamedTuple):
+    """A named sub-chain of a shipped robot: its URDF (under `example-robot-data`'s
+    `robots/` folder), the joints, the foot frame for poses (`None`: several feet), and
+    the foot's sole as `(length, width, x, y, z)` (m) in that frame (a rectangle centred
+    at `(x, y)`, at height `z`: the corners a `Clearance` keeps above the ground;
+    `None` where the foot is a point)."""
+
+    path: str
+    joints: tuple[str, ...]
+    foot: str | None
+    sole: tuple[float, float, float, float, float] | None = None
+
+
+_G1 = "g1_description/urdf/g1_29dof_rev_1_0.urdf"
+_TALOS = "talos_data/robots/talos_reduced.urdf"
+_G1_LEG = ("hip_pitch", "hip_roll", "hip_yaw", "knee", "ankle_pitch", "ankle_roll")
+
+#: Named sub-chains of the humanoids, bipeds and quadrupeds that `example-robot-data`
+#: ships: `{name: RobotPreset(path, joints, foot)}`.
+ROBOT_PRESETS = {
+    "talos-left-leg": RobotPreset(
+        _TALOS,
+        tuple(f"leg_left_{i}_joint" for i in range(1, 7)),
+        "left_sole_link",
+        # TSID's and Crocoddyl's Talos contact: 0.10 m ahead of the sole frame, 0.11 behind,
+        # 0.069 to each side, in the sole's plane.
+        (0.21, 0.138, -0.005, 0.0, 0.0),
+    ),
+    "g1-left-leg": RobotPreset(
+        _G1,
+        tuple(f"left_{j}_joint" for j in _G1_LEG),
+        "left_ankle_roll_link",
+        # Assumed (the URDF's collision spheres are not read): a 0.20 x 0.08 m sole 3 cm
+        # below the ankle-roll frame, 3 cm ahead of it.
+        (0.20, 0.08, 0.03, 0.0, -0.03),
+    ),
+    "g1-legs": RobotPreset(
+        _G1, tuple(f"{side}_{j}_joint" for side in ("left", "right") for j in _G1_LEG), None
+    ),
+    "talos-legs": RobotPreset(
+        _TALOS,
+        tuple(f"leg_{side}_{i}_joint" for side in ("left", "right") for i in range(1, 7)),
+        None,
+    ),
+    "bolt-legs": RobotPreset(
+        "bolt_description/robots/bolt.urdf",
+        ("FL_HAA", "FL_HFE", "FL_KFE", "FR_HAA", "FR_HFE", "FR_KFE"),
+        None,
+    ),
+    "solo12-front-left-leg": RobotPreset(
+        "solo_description/robots/solo12.urdf", ("FL_HAA", "FL_HFE", "FL_KFE"), "FL_FOOT"
+    ),
+}
+
+
+def example_robots_dir() -> str:
+    """The `robots/` folder of the installed `example-robot-data` package."""
+    from importlib import metadata
+
+    try:
+        files = metadata.files("example-robot-data") or []
+    except metadata.PackageNotFoundError:
+        raise ImportError(
+            "The shipped robots come from the `example-robot-data` package: pip install "
+            "'gaitgeo[urdf]' (or example-robot-data)."
+        ) from None
+    for f in files:
+        parts = str(f).replace("\\", "/").split("/")
+        if "example-robot-data" in parts and "robots" in parts:
+            k = parts.index("robots")
+            return str(f.locate()).split("/".join(parts[k + 1 :]))[0].rstrip("/")
+    raise ImportError("example-robot-data is installed but its robots/ folder was not found.")
+
+
+def robot_preset(name: str, *, floating_base: bool = False, **kwargs):
+    """A named sub-chain of a shipped robot (`ROBOT_PRESETS`): `robot_preset("g1-left-leg")`,
+    a [`URDFModel`][gaitgeo.models.URDFModel] with its root link fixed; with
+    `floating_base=True` (`robot_preset("g1-legs", floating_base=True)`), a
+    [`FloatingBaseModel`][gaitgeo.models.FloatingBaseModel]: the same joints on a
+    free-flying root link, with everything locked merged into it."""
+    if name not in ROBOT_PRESETS:
+        raise ValueError(f"Unknown robot preset {name!r}; valid: {', '.join(ROBOT_PRESETS)}.")
+    preset = ROBOT_PRESETS[name]
+    path = os.path.join(example_robots_dir(), preset.path)
+    if floating_base:
+        return floating_base_from_urdf(path, preset.joints, **kwargs)
+    return from_urdf(path, preset.joints, **kwargs)
