@@ -45,6 +45,7 @@ nav:
   - Design studies: design-studies.md
   - URDF robots: urdf.md
   - Ground clearance: clearance.md
+  - Walking: walking.md
   - The methods: methods.md
   - Benchmarks: benchmarks.md
   - Known limits: limits.md

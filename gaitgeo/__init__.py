@@ -68,6 +68,9 @@ from ._solver import midpoint_guess as midpoint_guess
 from ._sweep import SweepCheckpointError as SweepCheckpointError
 from ._sweep import SweepResult as SweepResult
 from ._sweep import sweep as sweep
+from ._walking import Footsteps as Footsteps
+from ._walking import PreviewCOM as PreviewCOM
+from ._walking import preview_com as preview_com
 from .models import AbstractRobotModel as AbstractRobotModel
 from .models import MotorModel as MotorModel
 from .models import as_metric as as_metric

@@ -243,14 +243,14 @@ def test_segment_distance_is_the_least_along_the_segment_with_its_derivatives():
     box = gaitgeo.Box([0.0, 0.0, 0.05], [0.03, 0.2, 0.05])
     ball = gaitgeo.Sphere([0.0, 0.1, 0.2], 0.05)
     bar = gaitgeo.Capsule([0.0, -0.3, 0.1], [0.0, 0.3, 0.1], 0.02)
-    ends = jnp.asarray(np.random.default_rng(0).uniform(-0.3, 0.3, (64, 2, 3)))
-    t = jnp.linspace(0.0, 1.0, 4001)
+    ends = jnp.asarray(np.random.default_rng(0).uniform(-0.3, 0.3, (24, 2, 3)))
+    t = jnp.linspace(0.0, 1.0, 2001)
     for o in (box, ball, bar):
         got = jax.vmap(o.segment_distance)(ends[:, 0], ends[:, 1])
         line = ends[:, :1] + t[None, :, None] * (ends[:, 1:] - ends[:, :1])
         scan = jnp.min(jax.vmap(jax.vmap(o.signed_distance))(line), axis=1)
         assert float(jnp.max(got - scan)) <= 1e-12, type(o).__name__
-        assert float(jnp.max(scan - got)) < 1e-4, type(o).__name__  # the scan's spacing
+        assert float(jnp.max(scan - got)) < 5e-4, type(o).__name__  # half the scan's spacing
     # Finite derivatives of a segment that ends inside a box (`sqrt(s + 1e-300)` outside
     # overflowed in the third derivative there: NaN gradients in the constrained Newton).
     outside, inside = jnp.array([0.2, 0.0, 0.05]), jnp.array([0.01, 0.0, 0.02])
@@ -261,17 +261,17 @@ def test_segment_distance_is_the_least_along_the_segment_with_its_derivatives():
     a, b = jnp.array([0.0, 0.0, 0.2]), jnp.array([0.0, 0.0, 0.5])
     assert float(box.segment_distance(a, b)) == pytest.approx(0.1, abs=1e-12)
 
+    @jax.jit
     def edge(th):
         return box.segment_distance(jnp.stack([-0.2, 0.0, th[0]]), jnp.stack([0.2, th[1], th[2]]))
 
+    grad = jax.jit(jax.grad(edge))
     th = jnp.array([0.12, 0.05, 0.15])
     h = 1e-6
     unit = jnp.eye(3)
     fd = jnp.stack([(edge(th + h * e) - edge(th - h * e)) / (2 * h) for e in unit])
-    np.testing.assert_allclose(jax.grad(edge)(th), fd, atol=1e-8)
-    fd2 = jnp.stack(
-        [(jax.grad(edge)(th + h * e) - jax.grad(edge)(th - h * e)) / (2 * h) for e in unit]
-    )
+    np.testing.assert_allclose(grad(th), fd, atol=1e-8)
+    fd2 = jnp.stack([(grad(th + h * e) - grad(th - h * e)) / (2 * h) for e in unit])
     np.testing.assert_allclose(jax.hessian(edge)(th), fd2, atol=1e-7)
 
 

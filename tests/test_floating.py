@@ -9,7 +9,15 @@ import numpy as np
 import pytest
 
 import gaitgeo
-from gaitgeo.models import ROBOT_PRESETS, BasePose, Contact, Wrench, example_robots_dir
+from gaitgeo.models import (
+    ROBOT_PRESETS,
+    BasePose,
+    BodyAcceleration,
+    BodyState,
+    Contact,
+    Wrench,
+    example_robots_dir,
+)
 
 pin = pytest.importorskip("pinocchio")
 
@@ -50,12 +58,14 @@ def test_floating_base_dynamics_match_pinocchio(name):
         v, a = np.zeros(model.nv), np.zeros(model.nv)
         v[:6], v[iv], a[:6], a[iv] = twist, vj, accel, aj
         base = BasePose(jnp.asarray(p), jnp.asarray(rot))
-        jq, jv, ja = jnp.asarray(qj), jnp.asarray(vj), jnp.asarray(aj)
+        jq = jnp.asarray(qj)
+        state = BodyState(base, jq, jnp.asarray(twist), jnp.asarray(vj))
+        accels = BodyAcceleration(jnp.asarray(accel), jnp.asarray(aj))
 
         com = robot.com(base, jq)
         np.testing.assert_allclose(com, pin.centerOfMass(model, data, q), atol=1e-12)
 
-        h = robot.centroidal_momentum(base, jq, jnp.asarray(twist), jv)
+        h = robot.centroidal_momentum(state)
         pin.computeCentroidalMomentum(model, data, q, v)
         want = np.concatenate([data.hg.linear, data.hg.angular])
         np.testing.assert_allclose(h.as_array(), want, atol=1e-9)
@@ -66,9 +76,7 @@ def test_floating_base_dynamics_match_pinocchio(name):
             Contact(f, Wrench(jnp.asarray(w[:3]), jnp.asarray(w[3:])))
             for f, w in zip(FEET[name], wrenches)
         )
-        wrench, tau = robot.inverse_dynamics(
-            base, jq, jnp.asarray(twist), jv, jnp.asarray(accel), ja, contacts
-        )
+        wrench, tau = robot.inverse_dynamics(state, accels, contacts)
         fext = pin.StdVec_Force()
         for _ in range(model.njoints):
             fext.append(pin.Force.Zero())
@@ -80,6 +88,15 @@ def test_floating_base_dynamics_match_pinocchio(name):
         np.testing.assert_allclose(wrench.as_array(), want[:6], atol=1e-9 * scale)
         np.testing.assert_allclose(tau, want[iv], atol=1e-9 * scale)
 
+        # The zero-moment point on a floor 0.8 m below the world origin, from
+        # Pinocchio's base wrench without contacts (in the base frame, about its origin).
+        free = pin.rnea(model, data, q, v, a)
+        force = rot @ free[:3]
+        torque = rot @ free[3:6] + np.cross(p, force)
+        h = -0.8
+        want = [(h * force[0] - torque[1]) / force[2], (torque[0] + h * force[1]) / force[2]]
+        np.testing.assert_allclose(robot.zmp(state, accels, ground=h), want, atol=1e-9)
+
 
 def test_at_rest_the_base_wrench_is_the_weight_through_the_centre_of_mass():
     # Closed form: a robot held still by its base needs the base to carry its weight,
@@ -87,9 +104,13 @@ def test_at_rest_the_base_wrench_is_the_weight_through_the_centre_of_mass():
     robot = gaitgeo.models.robot_preset("g1-legs", floating_base=True)
     q = jnp.zeros(12)
     base = BasePose(jnp.zeros(3), jnp.eye(3))
-    zeros = jnp.zeros(6)
+    rest = BodyState(base, q, jnp.zeros(6), jnp.zeros(12))
+    still = BodyAcceleration(jnp.zeros(6), jnp.zeros(12))
     weight = float(robot.total_mass) * gaitgeo.models.GRAVITY
-    wrench, _ = robot.inverse_dynamics(base, q, zeros, jnp.zeros(12), zeros, jnp.zeros(12))
+    wrench, _ = robot.inverse_dynamics(rest, still)
     np.testing.assert_allclose(wrench.force, [0.0, 0.0, weight], rtol=1e-12)
     com = robot.com(base, q)
     np.testing.assert_allclose(wrench.torque, np.cross(com, [0.0, 0.0, weight]), atol=1e-9)
+    # Standing still, the zero-moment point is under the centre of mass, on any floor.
+    for ground in (0.0, -0.7):
+        np.testing.assert_allclose(robot.zmp(rest, still, ground=ground), com[:2], atol=1e-12)

@@ -24,6 +24,8 @@ from .chain import paper_swing_leg_metric as paper_swing_leg_metric
 from .chain import swing_foot_state as swing_foot_state
 from .chain import swing_leg as swing_leg
 from .floating import BasePose as BasePose
+from .floating import BodyAcceleration as BodyAcceleration
+from .floating import BodyState as BodyState
 from .floating import Contact as Contact
 from .floating import FloatingBaseModel as FloatingBaseModel
 from .floating import Wrench as Wrench

@@ -26,6 +26,26 @@ class BasePose(eqx.Module):
     rotation: Array
 
 
+class BodyState(eqx.Module):
+    """The whole body's configuration and velocity: the `base` pose, the joint angles
+    `q` `(n,)`, the base `twist` `(v, ω)` in its own frame `(6,)` (Pinocchio's
+    free-flyer velocity) and the joint velocities `qd` `(n,)`."""
+
+    base: BasePose
+    q: Config
+    twist: Array
+    qd: Velocity
+
+
+class BodyAcceleration(eqx.Module):
+    """The base's spatial acceleration `(a, α)` `(6,)` (the derivative of its twist in
+    its own frame: Pinocchio's free-flyer acceleration) and the joint accelerations
+    `qdd` `(n,)`."""
+
+    base: Array
+    qdd: Velocity
+
+
 class Wrench(eqx.Module):
     """A wrench: `force` (N) and `torque` (N m) about a stated point, each `(3,)`."""
 
@@ -87,68 +107,75 @@ class FloatingBaseModel(eqx.Module):
         rot, pos = self.legs.frame_pose(q, frame)
         return base.rotation @ rot, base.position + base.rotation @ pos
 
-    def _momentum_in_base(self, q: Config, twist: Array, qd: Velocity) -> _tree.Force:
+    def _momentum_in_base(self, state: BodyState) -> _tree.Force:
         """The whole body's spatial momentum about the base origin, base axes."""
         tree, bodies = self.legs.tree, self.legs.bodies
-        kin = _tree.kinematics(tree, bodies, q)
+        kin = _tree.kinematics(tree, bodies, state.q)
         inertias = _tree.world_inertias(kin, bodies)
-        v0 = _motion(twist)
-        vel, _ = _tree._velocities(tree, kin, qd, v0)
+        v0 = _motion(state.twist)
+        vel, _ = _tree._velocities(tree, kin, state.qd, v0)
         h = self._base_body() @ v0
         for inertia, v in zip(inertias, vel):
             h = h + inertia @ v
         return h
 
-    def centroidal_momentum(self, base: BasePose, q: Config, twist: Array, qd: Velocity) -> Wrench:
+    def centroidal_momentum(self, state: BodyState) -> Wrench:
         """The centroidal momentum in the world: linear momentum (kg m/s) and angular
         momentum about the centre of mass (kg m²/s), as a `Wrench`'s `force` and
-        `torque` (Pinocchio's `computeCentroidalMomentum`). `twist` is the base's
-        `(v, ω)` in its own frame, `(6,)`."""
-        h = self._momentum_in_base(q, twist, qd)
-        linear = _tree.as_array(h.f, q.dtype)
-        about_origin = _tree.as_array(h.n, q.dtype)
-        angular = about_origin - jnp.cross(self.com_in_base(q), linear)
-        return Wrench(base.rotation @ linear, base.rotation @ angular)
+        `torque` (Pinocchio's `computeCentroidalMomentum`)."""
+        h = self._momentum_in_base(state)
+        dtype, rot = state.q.dtype, state.base.rotation
+        linear = _tree.as_array(h.f, dtype)
+        angular = _tree.as_array(h.n, dtype) - jnp.cross(self.com_in_base(state.q), linear)
+        return Wrench(rot @ linear, rot @ angular)
 
     def inverse_dynamics(
-        self,
-        base: BasePose,
-        q: Config,
-        twist: Array,
-        qd: Velocity,
-        base_acceleration: Array,
-        qdd: Velocity,
-        contacts: tuple[Contact, ...] = (),
+        self, state: BodyState, accel: BodyAcceleration, contacts: tuple[Contact, ...] = ()
     ) -> tuple[Wrench, Array]:
         """Floating-base inverse dynamics (Pinocchio's `rnea` with external forces):
         the wrench on the base, in its own frame about its origin, and the joint
-        torques `(n,)` that give the base acceleration `(a, α)` (`(6,)`, the
-        derivative of its twist in its own frame) and joint accelerations `qdd`, with
-        gravity and the `contacts`' wrenches acting. A motion the contacts can carry
-        has a zero base wrench."""
-        dtype = q.dtype
-        gravity = base.rotation.T @ self.legs.gravity_vector
-        a0 = _motion(base_acceleration) + _tree.Motion(_tree.ZERO, _tree._vec(-gravity))
+        torques `(n,)` that give the accelerations `accel`, with gravity and the
+        `contacts`' wrenches acting. A motion the contacts can carry has a zero base
+        wrench."""
+        q, dtype = state.q, state.q.dtype
+        gravity = state.base.rotation.T @ self.legs.gravity_vector
+        a0 = _motion(accel.base) + _tree.Motion(_tree.ZERO, _tree._vec(-gravity))
         external = {}
         for c in contacts:
             body, force = self._contact_force(q, c)
             external[body] = force if body not in external else external[body] + force
-        on_base = {b: f for b, f in external.items() if b < 0}
         on_bodies = {b: f for b, f in external.items() if b >= 0}
         wrench, tau = _tree.floating_inverse_dynamics(
             self.legs.tree,
             self.legs.bodies,
             self._base_body(),
             q,
-            qd,
-            qdd,
-            _motion(twist),
+            state.qd,
+            accel.qdd,
+            _motion(state.twist),
             a0,
             on_bodies,
         )
-        if on_base:
-            wrench = wrench + on_base[-1].scale(-1.0)
+        if -1 in external:  # a contact on the base itself
+            wrench = wrench + external[-1].scale(-1.0)
         return Wrench(_tree.as_array(wrench.f, dtype), _tree.as_array(wrench.n, dtype)), tau
+
+    def contact_wrench(self, state: BodyState, accel: BodyAcceleration) -> Wrench:
+        """The net wrench the ground must exert for this motion, in the world, about the
+        world origin: the base wrench of [`inverse_dynamics`][] without contacts (what
+        an unactuated base must receive through the feet)."""
+        w, _ = self.inverse_dynamics(state, accel)
+        rot, origin = state.base.rotation, state.base.position
+        force = rot @ w.force
+        return Wrench(force, rot @ w.torque + jnp.cross(origin, force))
+
+    def zmp(self, state: BodyState, accel: BodyAcceleration, ground=0.0) -> Array:
+        """The zero-moment point `(x, y)` (m) on the floor `z = ground` (world): where the
+        net contact wrench ([`contact_wrench`][]) has no horizontal moment. A motion
+        the feet can carry has it inside the support polygon."""
+        w = self.contact_wrench(state, accel)
+        (fx, fy, fz), (nx, ny, _) = w.force, w.torque
+        return jnp.stack([(ground * fx - ny) / fz, (nx + ground * fy) / fz])
 
     def _contact_force(self, q: Config, contact: Contact) -> tuple[int, _tree.Force]:
         """The body a contact acts on (−1: the base) and its wrench as a spatial force

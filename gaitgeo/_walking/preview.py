@@ -1,0 +1,118 @@
+"""A dynamically consistent centre of mass: preview control of the zero-moment point
+(Kajita et al. 2003, in Katayama's integral form).
+
+The cart-table model: a centre of mass at constant height `z_c` with horizontal
+position `x`, whose zero-moment point is `p = x − (z_c / g) ẍ`. In discrete time (step
+`dt`, jerk `u` the input) the state `(x, ẋ, ẍ)` moves by `A` and `B`; the controller
+minimises `Σ Q_e e_k² + R u_k²` over an infinite horizon, `e = p − p_ref` summed (the
+integral action), and looks `preview` seconds ahead of the reference. Its gains come
+from the discrete Riccati equation, iterated to its fixed point in JAX, so the COM is
+differentiable in the reference, the height and the weights."""
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+
+from .._custom_types import Array
+from ..models._base import GRAVITY
+
+#: Riccati iterations: the recursion contracts by the closed loop's spectral radius
+#: squared each step (about 0.97 at 5 ms, so 1e-9 after ~700); the test checks the fixed
+#: point's residual.
+_RICCATI_STEPS = 3000
+
+
+class PreviewCOM(eqx.Module):
+    """The centre of mass from preview control: `t` `(N,)`, `com` `(N, 2)` (m, x and
+    y), `com_velocity`, `com_acceleration`, and `zmp` `(N, 2)`, the cart-table
+    zero-moment point `com − (z_c/g) com_acceleration` the COM realises, beside
+    `zmp_reference`."""
+
+    t: Array
+    com: Array
+    com_velocity: Array
+    com_acceleration: Array
+    zmp: Array
+    zmp_reference: Array
+    height: Array
+
+
+def _system(dt: float, height, gravity, dtype):
+    A = jnp.asarray([[1.0, dt, dt * dt / 2], [0.0, 1.0, dt], [0.0, 0.0, 1.0]], dtype)
+    B = jnp.asarray([dt**3 / 6, dt * dt / 2, dt], dtype)[:, None]
+    C = jnp.stack([jnp.ones((), dtype), jnp.zeros((), dtype), -height / gravity])[None, :]
+    return A, B, C
+
+
+def _gains(A, B, C, qe, r, preview_steps: int):
+    """Katayama's augmented system, its Riccati fixed point `P`, and the gains: the
+    integral `Gi`, the state `Gx` `(3,)`, and the preview `Gd` `(preview_steps,)`."""
+    dtype = A.dtype
+    At = jnp.block([[jnp.ones((1, 1), dtype), C @ A], [jnp.zeros((3, 1), dtype), A]])
+    Bt = jnp.concatenate([C @ B, B])
+    It = jnp.zeros((4, 1), dtype).at[0, 0].set(1.0)
+    Q = jnp.zeros((4, 4), dtype).at[0, 0].set(qe)
+
+    def riccati(P, _):
+        S = r + (Bt.T @ P @ Bt)[0, 0]
+        K = (Bt.T @ P @ At) / S
+        return Q + At.T @ P @ At - At.T @ P @ Bt @ K, None
+
+    P, _ = jax.lax.scan(riccati, Q, None, length=_RICCATI_STEPS)
+    S = r + (Bt.T @ P @ Bt)[0, 0]
+    K = ((Bt.T @ P @ At) / S)[0]
+    closed = At - Bt @ K[None, :]
+
+    def preview(X, _):
+        return closed.T @ X, ((Bt.T @ X) / S)[0, 0]
+
+    _, gd = jax.lax.scan(preview, -closed.T @ P @ It, None, length=preview_steps - 1)
+    gd = jnp.concatenate([-K[:1], gd])
+    return K[0], K[1:], gd, P
+
+
+def preview_com(
+    zmp_reference: Array,
+    dt: float,
+    height,
+    *,
+    gravity=GRAVITY,
+    preview: float = 1.6,
+    qe: float = 1.0,
+    r: float = 1e-6,
+    start: Array | None = None,
+) -> PreviewCOM:
+    """The COM whose cart-table zero-moment point tracks `zmp_reference` `(N, 2)`
+    (sampled every `dt` s) at COM height `height` (m), by preview control looking
+    `preview` s ahead (Kajita 2003: 1.6 s, `Q_e = 1`, `R = 1e-6`). The reference is held
+    at its last value beyond its end. Starts at rest at `start` (default: the
+    reference's first point). Jittable and differentiable in the reference, the height
+    and `qe`, `r`."""
+    ref = jnp.asarray(zmp_reference)
+    if ref.ndim != 2 or ref.shape[1] != 2:
+        raise ValueError(f"preview_com: zmp_reference must be (N, 2); got shape {ref.shape}.")
+    if not dt > 0 or not preview > dt:
+        raise ValueError(f"preview_com: need dt > 0 and preview > dt; got {dt}, {preview}.")
+    dtype = ref.dtype
+    height = jnp.asarray(height, dtype)
+    steps = int(round(preview / dt))
+    A, B, C = _system(dt, height, jnp.asarray(gravity, dtype), dtype)
+    gi, gx, gd, _ = _gains(A, B, C, qe, r, steps)
+    n = ref.shape[0]
+    ahead = jnp.concatenate([ref, jnp.broadcast_to(ref[-1], (steps, 2))])
+    window = jax.vmap(lambda k: jax.lax.dynamic_slice_in_dim(ahead, k + 1, steps))(jnp.arange(n))
+    # Σ_j Gd_j p_ref(k + j), j = 1..steps (Gd_1 = −Gi).
+    feedforward = jnp.einsum("j,kjd->kd", gd, window)
+    x0 = ref[0] if start is None else jnp.asarray(start, dtype)
+    state0 = jnp.stack([x0, jnp.zeros(2, dtype), jnp.zeros(2, dtype)])  # (3, 2): x, ẋ, ẍ
+
+    def step(carry, k):
+        state, err = carry
+        p = (C @ state)[0]
+        err = err + p - ref[k]
+        u = -gi * err - gx @ state - feedforward[k]
+        return (A @ state + B @ u[None, :], err), (state, p)
+
+    _, (states, zmp) = jax.lax.scan(step, (state0, jnp.zeros(2, dtype)), jnp.arange(n))
+    t = dt * jnp.arange(n, dtype=dtype)
+    return PreviewCOM(t, states[:, 0], states[:, 1], states[:, 2], zmp, ref, height)

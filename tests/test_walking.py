@@ -1,0 +1,103 @@
+"""Walking plans: footsteps, their zero-moment-point reference, and the centre of mass
+that preview control gives (the cart-table model's closed forms and symmetries)."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import gaitgeo
+from gaitgeo._walking.preview import _gains, _system
+
+DT = 0.005
+
+
+def _walk(length=0.2, first_left=True, extra=0.0):
+    steps = gaitgeo.Footsteps.straight(6, length, 0.2, first_left=first_left)
+    t = jnp.arange(0.0, steps.duration + extra, DT)
+    return steps, t, steps.zmp_reference(t)
+
+
+def test_footsteps_and_their_zero_moment_point_reference():
+    steps, t, ref = _walk()
+    # Standing feet, then six steps alternating from the left, the last closing the feet.
+    np.testing.assert_allclose(steps.positions[:, 0], [0, 0, 0.2, 0.4, 0.6, 0.8, 1.0, 1.0])
+    np.testing.assert_allclose(np.abs(steps.positions[:, 1]), 0.1)
+    assert steps.left == (True, False) * 4
+    assert steps.duration == pytest.approx(6 * 0.8 + 2 * 1.0)
+    # Midway while standing; on the stance foot in single support (step 0 swings the
+    # left foot, so the right one stands); moving linearly in double support.
+    at = jnp.array([0.5, 1.5, 1.1, 2.3, steps.duration - 0.1])
+    want = [[0, 0], [0, -0.1], [0, -0.05], [0.2, 0.1], [1.0, 0.0]]
+    np.testing.assert_allclose(steps.zmp_reference(at), want, atol=1e-12)
+    for bad, match in [
+        (dict(positions=jnp.zeros((2, 2)), left=(True, False)), "k >= 3"),
+        (dict(positions=jnp.zeros((3, 2)), left=(True, True, False)), "two stance feet"),
+        (dict(positions=jnp.zeros((3, 2)), left=(True, False)), "3 positions"),
+        (dict(positions=jnp.zeros((3, 2)), left=(True, False, True), double_support=0.9), "<"),
+    ]:
+        with pytest.raises(ValueError, match=match):
+            gaitgeo.Footsteps(**bad)
+    with pytest.raises(ValueError, match="at least 2"):
+        gaitgeo.Footsteps.straight(1, 0.2, 0.2)
+
+
+def test_preview_control_tracks_the_reference_with_cart_table_dynamics():
+    steps, t, ref = _walk(extra=1.0)  # a second more of standing, to settle
+    com = gaitgeo.preview_com(ref, DT, 0.7)
+    # The realised zero-moment point is the cart table's, and tracks the reference
+    # (Kajita 2003's settings: mm-level, a start-up swing inside the feet).
+    np.testing.assert_allclose(
+        com.zmp, com.com - 0.7 / gaitgeo.models.GRAVITY * com.com_acceleration, atol=1e-12
+    )
+    err = jnp.abs(com.zmp - ref)
+    assert float(jnp.max(err[t > 0.1])) < 5e-3
+    assert float(jnp.max(jnp.sqrt(jnp.mean(err**2, axis=0)))) < 3e-3
+    assert float(jnp.max(err)) < 0.05  # the start: 4.3 mm ... 43 mm, the feet 0.2 m apart
+    np.testing.assert_allclose(com.com[-1], [1.0, 0.0], atol=1e-4)  # standing again
+    # The velocity and acceleration are the derivatives of the position (jerk input).
+    # (Past the start, where the controller's first jerks are large.)
+    central = (com.com[2:] - com.com[:-2]) / (2 * DT)
+    np.testing.assert_allclose(central[10:], com.com_velocity[11:-1], atol=1e-4)
+    # The gains are the Riccati fixed point's.
+    A, B, C = _system(DT, jnp.asarray(0.7), jnp.asarray(gaitgeo.models.GRAVITY), ref.dtype)
+    _, _, _, P = _gains(A, B, C, 1.0, 1e-6, 320)
+    At = jnp.block([[jnp.ones((1, 1)), C @ A], [jnp.zeros((3, 1)), A]])
+    Bt = jnp.concatenate([C @ B, B])
+    S = 1e-6 + (Bt.T @ P @ Bt)[0, 0]
+    Q = jnp.zeros((4, 4)).at[0, 0].set(1.0)
+    residual = Q + At.T @ P @ At - At.T @ P @ Bt @ (Bt.T @ P @ At) / S - P
+    assert float(jnp.max(jnp.abs(residual))) < 1e-9 * float(jnp.max(jnp.abs(P)))
+
+
+def test_walking_in_place_and_mirror_symmetry():
+    # Zero step length: the COM never moves forward; it sways between the feet.
+    _, _, ref = _walk(length=0.0)
+    com = gaitgeo.preview_com(ref, DT, 0.7)
+    assert float(jnp.max(jnp.abs(com.com[:, 0]))) < 1e-12
+    assert 0.02 < float(jnp.max(jnp.abs(com.com[:, 1]))) < 0.1
+    # Starting with the other foot mirrors the walk in y.
+    _, _, left = _walk()
+    _, _, right = _walk(first_left=False)
+    a, b = gaitgeo.preview_com(left, DT, 0.7), gaitgeo.preview_com(right, DT, 0.7)
+    np.testing.assert_allclose(a.com[:, 0], b.com[:, 0], atol=1e-9)
+    np.testing.assert_allclose(a.com[:, 1], -b.com[:, 1], atol=1e-9)
+
+
+def test_the_centre_of_mass_is_differentiable_in_the_height_and_step_length():
+    def sway(height, length):
+        steps = gaitgeo.Footsteps.straight(4, length, 0.2)
+        t = jnp.arange(0.0, steps.duration, DT)
+        com = gaitgeo.preview_com(steps.zmp_reference(t), DT, height)
+        return jnp.mean(com.com[:, 1] ** 2) + jnp.mean(com.com_velocity[:, 0] ** 2)
+
+    x = (0.7, 0.2)
+    grad = jax.grad(sway, argnums=(0, 1))(*x)
+    h = 1e-5
+    for i in range(2):
+        up = [*x]
+        down = [*x]
+        up[i] += h
+        down[i] -= h
+        fd = (sway(*up) - sway(*down)) / (2 * h)
+        assert float(grad[i]) == pytest.approx(float(fd), rel=1e-6)
