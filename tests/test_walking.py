@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import gaitgeo
-from gaitgeo._walking.preview import _gains, _system
+from gaitgeo._walking.preview import _gains, _preview_com, _system
 
 DT = 0.005
 
@@ -101,3 +101,13 @@ def test_the_centre_of_mass_is_differentiable_in_the_height_and_step_length():
         down[i] -= h
         fd = (sway(*up) - sway(*down)) / (2 * h)
         assert float(grad[i]) == pytest.approx(float(fd), rel=1e-6)
+
+
+def test_a_new_height_or_footstep_plan_reuses_the_compiled_rollout():
+    _, _, ref = _walk()
+    _, _, wider = _walk(length=0.25)
+    gaitgeo.preview_com(ref, DT, 0.7)
+    compiled = _preview_com._cache_size()
+    for r, height in ((ref, 0.65), (wider, 0.8)):
+        gaitgeo.preview_com(r, DT, height)
+    assert _preview_com._cache_size() == compiled

@@ -9,6 +9,8 @@ integral action), and looks `preview` seconds ahead of the reference. Its gains 
 from the discrete Riccati equation, iterated to its fixed point in JAX, so the COM is
 differentiable in the reference, the height and the weights."""
 
+import functools
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -86,24 +88,34 @@ def preview_com(
     (sampled every `dt` s) at COM height `height` (m), by preview control looking
     `preview` s ahead (Kajita 2003: 1.6 s, `Q_e = 1`, `R = 1e-6`). The reference is held
     at its last value beyond its end. Starts at rest at `start` (default: the
-    reference's first point). Jittable and differentiable in the reference, the height
-    and `qe`, `r`."""
+    reference's first point). Compiled once per `dt`, `preview` and reference length
+    (a new height, gravity, weight or plan reuses it), jittable, vmappable and
+    differentiable in the reference, the height and `qe`, `r`."""
     ref = jnp.asarray(zmp_reference)
     if ref.ndim != 2 or ref.shape[1] != 2:
         raise ValueError(f"preview_com: zmp_reference must be (N, 2); got shape {ref.shape}.")
     if not dt > 0 or not preview > dt:
         raise ValueError(f"preview_com: need dt > 0 and preview > dt; got {dt}, {preview}.")
     dtype = ref.dtype
-    height = jnp.asarray(height, dtype)
-    steps = int(round(preview / dt))
-    A, B, C = _system(dt, height, jnp.asarray(gravity, dtype), dtype)
+    x0 = ref[0] if start is None else jnp.asarray(start, dtype)
+    numbers = (height, gravity, qe, r)
+    height, gravity, qe, r = (jnp.asarray(x, dtype) for x in numbers)
+    return _preview_com(ref, x0, height, gravity, qe, r, dt=float(dt), steps=round(preview / dt))
+
+
+@functools.partial(jax.jit, static_argnames=("dt", "steps"))
+def _preview_com(ref, x0, height, gravity, qe, r, *, dt: float, steps: int) -> PreviewCOM:
+    """The rollout, compiled once per sampling step, preview length and reference
+    length: the height, gravity, weights and the reference itself are traced (a new
+    COM height or footstep plan reuses the program)."""
+    dtype = ref.dtype
+    A, B, C = _system(dt, height, gravity, dtype)
     gi, gx, gd, _ = _gains(A, B, C, qe, r, steps)
     n = ref.shape[0]
     ahead = jnp.concatenate([ref, jnp.broadcast_to(ref[-1], (steps, 2))])
     window = jax.vmap(lambda k: jax.lax.dynamic_slice_in_dim(ahead, k + 1, steps))(jnp.arange(n))
     # Σ_j Gd_j p_ref(k + j), j = 1..steps (Gd_1 = −Gi).
     feedforward = jnp.einsum("j,kjd->kd", gd, window)
-    x0 = ref[0] if start is None else jnp.asarray(start, dtype)
     state0 = jnp.stack([x0, jnp.zeros(2, dtype), jnp.zeros(2, dtype)])  # (3, 2): x, ẋ, ẍ
 
     def step(carry, k):
