@@ -1,4 +1,6 @@
-"""Walking gaits assembled from geodesic segments: the 2-D LIPM cycle of Zhang & Zhou §3.4."""
+"""Walking gaits: the 2-D LIPM cycle of Zhang & Zhou §3.4 assembled from geodesic
+segments, and `walk`, a humanoid's whole-body walk with geodesic swings (from
+`gaitgeo/_walking/`)."""
 
 import equinox as eqx
 import jax
@@ -9,6 +11,15 @@ from ._motion.trajectory import GeodesicTrajectory
 from ._solution import Geodesic
 from ._solve import solve_geodesic
 from ._solver.base import AbstractGeodesicSolver
+from ._walking import COM_PLANS as COM_PLANS
+from ._walking import SWINGS as SWINGS
+from ._walking import WALKERS as WALKERS
+from ._walking import WalkCheck as WalkCheck
+from ._walking import Walker as Walker
+from ._walking import WalkingMotion as WalkingMotion
+from ._walking import check_walk as check_walk
+from ._walking import walk as walk
+from ._walking import walker as walker
 from .models.lipm import LIPM2D
 
 #: The six critical points of the paper's walking cycle (§3.4): rows (θ, h), rad and m.

@@ -1,6 +1,17 @@
-"""Walking: footstep plans, their zero-moment-point references and a dynamically
-consistent centre of mass (the cart-table model under preview control)."""
+"""Walking: footstep plans, their zero-moment-point references, a dynamically
+consistent centre of mass (the cart-table model under preview control), whole-body
+inverse kinematics, swing legs between lift-off and touch-down, and `walk`, which puts
+them together and is checked by Pinocchio's full dynamics (`check_walk`)."""
 
+from .check import WalkCheck as WalkCheck
+from .check import check_walk as check_walk
 from .footsteps import Footsteps as Footsteps
 from .preview import PreviewCOM as PreviewCOM
 from .preview import preview_com as preview_com
+from .robot import WALKERS as WALKERS
+from .robot import Walker as Walker
+from .robot import walker as walker
+from .swing import SWINGS as SWINGS
+from .walk import COM_PLANS as COM_PLANS
+from .walk import WalkingMotion as WalkingMotion
+from .walk import walk as walk

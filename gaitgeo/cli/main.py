@@ -1,5 +1,5 @@
-"""The `gaitgeo` command line: `demo`, `paper`, `plan`, `sweep` and `design`, one module
-each (`paper.py` holds `demo` and `paper`); `main` owns the process."""
+"""The `gaitgeo` command line: `demo`, `paper`, `plan`, `sweep`, `design` and `walk`, one
+module each (`paper.py` holds `demo` and `paper`); `main` owns the process."""
 
 import argparse
 import os
@@ -8,7 +8,7 @@ import sys
 import jax
 
 from .._sharding import use_cpu_devices
-from . import design, paper, plan, sweep
+from . import design, paper, plan, sweep, walk
 from .common import UsageError
 
 EXAMPLES = """\
@@ -18,6 +18,7 @@ examples:
   gaitgeo plan talos-left-leg --start-pose 0,0.085,-0.95,0,0,0 --end-pose 0.2,0.085,-0.9,0,0,0
   gaitgeo sweep pairs.csv --model swing-leg --out results.npz --param m3=3.5
   gaitgeo design swing_leg --out design-leg
+  gaitgeo walk talos --steps 6 --step-length 0.2 --step-duration 0.8 --out walk/
 """
 
 
@@ -58,6 +59,7 @@ def build_parser() -> argparse.ArgumentParser:
     plan.add_parser(sub)
     sweep.add_parser(sub)
     design.add_parser(sub)
+    walk.add_parser(sub)
     return parser
 
 

@@ -11,6 +11,8 @@
   default) with its motors.
 """
 
+from ..models.presets import G1_LEG_MOTORS as G1_LEG_MOTORS
+from ..models.presets import G1_MOTORS as G1_MOTORS
 from ._objective import PLANNERS as PLANNERS
 from ._objective import Evaluation as Evaluation
 from ._objective import GaitEffort as GaitEffort
@@ -24,8 +26,6 @@ from ._run import run_spec as run_spec
 from ._spec import SpecError as SpecError
 from ._spec import example_specs as example_specs
 from ._spec import load_spec as load_spec
-from ._studies import G1_LEG_MOTORS as G1_LEG_MOTORS
-from ._studies import G1_MOTORS as G1_MOTORS
 from ._studies import LIPMStepDesign as LIPMStepDesign
 from ._studies import SwingLegDesign as SwingLegDesign
 from ._studies import URDFLegDesign as URDFLegDesign

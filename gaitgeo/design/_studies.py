@@ -18,7 +18,7 @@ from ..models.chain import (
     swing_foot_state,
 )
 from ..models.lipm import LIPM2D
-from ..models.presets import ROBOT_PRESETS, robot_preset
+from ..models.presets import G1_LEG_MOTORS, G1_MOTORS, ROBOT_PRESETS, robot_preset
 from ..models.urdf import rpy_matrix
 from ._objective import Scenarios
 
@@ -274,35 +274,6 @@ class LIPMStepDesign(eqx.Module):
 
 
 # -- a URDF leg: gear ratios, rotor inertias and link masses of a real robot ------------
-
-
-def _two_stage(rotor_inertias, stage_ratios) -> tuple[float, float]:
-    """`(J_m, N)` of a two-stage planetary gearbox referred to one motor-side rotor inertia.
-
-    The reflected inertia `J₀ (N₁N₂)² + J₁ N₂² + J₂` (rotor, first and second stage
-    carriers: mjlab's `reflected_inertia_from_two_stage_planetary`) divided by `N²`,
-    `N = N₁ N₂`, so that `N² J_m` is the same at the robot's own ratio.
-    """
-    j0, j1, j2 = rotor_inertias
-    n1, n2 = stage_ratios
-    n = n1 * n2
-    return (j0 * n**2 + j1 * n2**2 + j2) / n**2, n
-
-
-#: Unitree's G1 joint motors (rotor inertias in kg m² and stage ratios, as mjlab's G1
-#: constants give them) as `(J_m, N)`: the motor-side rotor inertia and the gear ratio.
-#: The reflected inertias `N² J_m` are 0.0102, 0.0251 and 0.0036 kg m², the
-#: armatures of MuJoCo Menagerie's G1 model.
-G1_MOTORS = {
-    "7520-14": _two_stage((0.489e-4, 0.098e-4, 0.533e-4), (4.5, 1 + 48 / 22)),
-    "7520-22": _two_stage((0.489e-4, 0.109e-4, 0.738e-4), (4.5, 5.0)),
-    "5020": _two_stage((0.139e-4, 0.017e-4, 0.169e-4), (1 + 46 / 18, 1 + 56 / 16)),
-}
-
-#: The G1 leg's motor per joint (hip pitch, roll, yaw, knee, ankle pitch, roll). Each
-#: ankle joint is modelled as driven by one 5020 (the robot drives its ankle through
-#: a parallel linkage from two).
-G1_LEG_MOTORS = ("7520-14", "7520-22", "7520-14", "7520-22", "5020", "5020")
 
 #: Inverse-kinematics starts per preset: knee bent forward, hip and ankle pitch
 #: sharing the bend (the branch of a walking leg).

@@ -94,7 +94,9 @@ class FloatingBaseModel(eqx.Module):
 
     def com_in_base(self, q: Config) -> Array:
         """The whole body's centre of mass (m) in the base frame."""
-        coms = self.legs.com_positions(q)
+        return self._com_of(self.legs.com_positions(q))
+
+    def _com_of(self, coms: Array) -> Array:
         weighted = self.base_mass * self.base_com + self.legs.masses @ coms
         return weighted / self.total_mass
 
@@ -106,6 +108,14 @@ class FloatingBaseModel(eqx.Module):
         """A link's rotation and origin in the world."""
         rot, pos = self.legs.frame_pose(q, frame)
         return base.rotation @ rot, base.position + base.rotation @ pos
+
+    def frames_and_com(self, base: BasePose, q: Config, frames) -> tuple[tuple, Array]:
+        """Several links' world `(rotation, position)` and the whole body's centre of
+        mass in the world, from one forward kinematics (what inverse kinematics
+        evaluates)."""
+        poses, coms = self.legs.frames_and_coms(q, frames)
+        world = tuple((base.rotation @ r, base.position + base.rotation @ p) for r, p in poses)
+        return world, base.position + base.rotation @ self._com_of(coms)
 
     def _momentum_in_base(self, state: BodyState) -> _tree.Force:
         """The whole body's spatial momentum about the base origin, base axes."""
@@ -173,9 +183,7 @@ class FloatingBaseModel(eqx.Module):
         """The zero-moment point `(x, y)` (m) on the floor `z = ground` (world): where the
         net contact wrench ([`contact_wrench`][]) has no horizontal moment. A motion
         the feet can carry has it inside the support polygon."""
-        w = self.contact_wrench(state, accel)
-        (fx, fy, fz), (nx, ny, _) = w.force, w.torque
-        return jnp.stack([(ground * fx - ny) / fz, (nx + ground * fy) / fz])
+        return zmp_of(self.contact_wrench(state, accel), ground)
 
     def _contact_force(self, q: Config, contact: Contact) -> tuple[int, _tree.Force]:
         """The body a contact acts on (−1: the base) and its wrench as a spatial force
@@ -186,6 +194,13 @@ class FloatingBaseModel(eqx.Module):
         f = rot @ contact.wrench.force
         n = rot @ contact.wrench.torque + jnp.cross(pos, f)
         return legs.frame_parents[k], _tree.Force(_tree._vec(n), _tree._vec(f))
+
+
+def zmp_of(wrench: Wrench, ground=0.0) -> Array:
+    """The zero-moment point `(x, y)` on the floor `z = ground` of a contact wrench
+    (world axes, about the world origin)."""
+    (fx, fy, fz), (nx, ny, _) = wrench.force, wrench.torque
+    return jnp.stack([(ground * fx - ny) / fz, (nx + ground * fy) / fz])
 
 
 def _motion(twist: Array) -> _tree.Motion:

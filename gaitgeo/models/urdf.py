@@ -155,7 +155,9 @@ class URDFModel(AbstractRobotModel):
 
     def com_positions(self, q: Config) -> Array:
         """Centre of mass of every body in the base frame (m), shape `(n, 3)`."""
-        R, P = self.kinematics(q)
+        return self._coms_on(*self.kinematics(q))
+
+    def _coms_on(self, R: Array, P: Array) -> Array:
         return P + jnp.einsum("bij,bj->bi", R, self.coms)
 
     def mass_matrix(self, q: Config) -> Array:
@@ -230,6 +232,62 @@ class URDFModel(AbstractRobotModel):
         """`V(q) = −Σ_b m_b ⟨g, c_b(q)⟩` (J)."""
         return -jnp.sum(self.masses * (self.com_positions(q) @ self.gravity_vector))
 
+    def subtree(self, joints, *, names=None, frames=None) -> "URDFModel":
+        """The fixed-base model of some of the joints (names, in the new order) with
+        the others removed, not locked: one leg of a two-legged model, its own links
+        only. Every chosen joint's parent body must be chosen too (or be the base).
+
+        The frames on the chosen bodies and on the base are kept, or only `frames`,
+        a `{new name: frame}` mapping; `names` renames the joints. (Two legs renamed
+        alike have one structure: their models stack into one batch, vmapped over.)"""
+        idx = [self.joint_names.index(j) if j in self.joint_names else None for j in joints]
+        if None in idx:
+            unknown = [j for j, i in zip(joints, idx) if i is None]
+            raise ValueError(f"subtree: no joint(s) {unknown}; joints: {self.joint_names}.")
+        new = {old: k for k, old in enumerate(idx)}
+        for old in idx:
+            parent = self.parents[old]
+            if parent >= 0 and parent not in new:
+                raise ValueError(
+                    f"subtree: {self.joint_names[old]!r} hangs on "
+                    f"{self.joint_names[parent]!r}, which is not chosen."
+                )
+        if frames is None:
+            kept = [k for k, b in enumerate(self.frame_parents) if b < 0 or b in new]
+            frame_names = [self.frame_names[k] for k in kept]
+        else:
+            kept = [self._frame_index(f) for f in frames.values()]
+            frame_names = list(frames)
+            off = [f for f, k in zip(frames.values(), kept) if self.frame_parents[k] not in new]
+            if any(self.frame_parents[self._frame_index(f)] >= 0 for f in off):
+                raise ValueError(f"subtree: frame(s) {off} are not on the chosen joints' bodies.")
+        joint_names = list(self.joint_names[i] for i in idx) if names is None else list(names)
+        if len(joint_names) != len(idx):
+            raise ValueError(f"subtree: {len(joint_names)} names for {len(idx)} joints.")
+        frames = kept
+        pick = jnp.asarray(idx)
+        fpick = jnp.asarray(frames, int)
+        return URDFModel(
+            placement_translation=self.placement_translation[pick],
+            masses=self.masses[pick],
+            coms=self.coms[pick],
+            inertias=self.inertias[pick],
+            gravity_vector=self.gravity_vector,
+            lower=self.lower[pick],
+            upper=self.upper[pick],
+            velocity_limit=self.velocity_limit[pick],
+            effort_limit=self.effort_limit[pick],
+            frame_rotation=self.frame_rotation[fpick],
+            frame_translation=self.frame_translation[fpick],
+            placement_rotation=tuple(self.placement_rotation[i] for i in idx),
+            axes=tuple(self.axes[i] for i in idx),
+            parents=tuple(new.get(self.parents[i], -1) for i in idx),
+            kinds=tuple(self.kinds[i] for i in idx),
+            joint_names=tuple(joint_names),
+            frame_names=tuple(frame_names),
+            frame_parents=tuple(new.get(self.frame_parents[k], -1) for k in frames),
+        )
+
     # -- frames and inverse kinematics ------------------------------------------
     def _frame_index(self, frame: str) -> int:
         if frame not in self.frame_names:
@@ -241,8 +299,16 @@ class URDFModel(AbstractRobotModel):
     def frame_pose(self, q: Config, frame: str) -> tuple[Array, Array]:
         """World (base-frame) rotation `(3, 3)` and position `(3,)` (m) of a named link
         frame (a foot, a sole) at configuration `q`."""
-        k = self._frame_index(frame)
+        return self._pose_on(*self.kinematics(q), frame)
+
+    def frames_and_coms(self, q: Config, frames) -> tuple[tuple, Array]:
+        """The poses of several frames and every body's centre of mass (as
+        [`frame_pose`][] and [`com_positions`][]), from one forward kinematics."""
         R, P = self.kinematics(q)
+        return tuple(self._pose_on(R, P, f) for f in frames), self._coms_on(R, P)
+
+    def _pose_on(self, R: Array, P: Array, frame: str) -> tuple[Array, Array]:
+        k = self._frame_index(frame)
         b = self.frame_parents[k]
         if b < 0:
             return self.frame_rotation[k], self.frame_translation[k]

@@ -2,30 +2,11 @@
 
 import numpy as np
 
+from .._plotting import pyplot as _plt
+from .._plotting import save as _save
 from ..gait import LIPM_SEGMENTS
 from .optimality import PLANNERS
 from .planners import CUBIC_R2R, GEODESIC
-
-
-def _plt():
-    try:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-    except ImportError as e:  # pragma: no cover - depends on the environment
-        raise ImportError(
-            "Plotting needs matplotlib: pip install 'gaitgeo[plot]' (or matplotlib)."
-        ) from e
-    return plt
-
-
-def _save(fig, path):
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    import matplotlib.pyplot as plt
-
-    plt.close(fig)
 
 
 def lipm_segments(cycle, paths):

@@ -1,0 +1,376 @@
+"""`walk`: a whole-body walk of a humanoid's legs, from footsteps to joint torques.
+
+The stages, each its own function, one jitted program:
+
+1. the zero-moment-point reference of the footsteps and the COM that realises it
+   (preview control, [`preview_com`][gaitgeo.preview_com]), at a constant height;
+2. the key states: the whole body at each lift-off and touch-down, both feet down
+   (inverse kinematics with velocities and accelerations, `ik.solve_pose`);
+3. the swings between them, on each leg's fixed-base chain (`swing.plan_swing`);
+4. the whole motion, pelvis and stance leg by inverse kinematics along time
+   (`ik.follow`), the swing leg on its plan;
+5. the dynamics: the floating-base inverse dynamics under the contact wrenches (the
+   net wrench the motion needs, split between the feet in double support), joint
+   torques, motor currents and the zero-moment point.
+"""
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+
+from .._custom_types import Array
+from ..models.floating import BasePose, BodyAcceleration, BodyState, Contact, Wrench, zmp_of
+from .footsteps import Footsteps
+from .ik import BodyMotion, BodyTargets, follow, solve_pose
+from .preview import preview_com
+from .robot import Walker, walker
+from .swing import SWINGS, KeyState, plan_swing, swing_samples
+
+COM_PLANS = ("preview",)
+
+
+class WalkingMotion(eqx.Module):
+    """A planned walk, sampled every `dt` s.
+
+    **Fields** (`N` samples; the pelvis stays upright and faces +x):
+
+    - `t` `(N,)`; `base_position`, `base_velocity`, `base_acceleration` `(N, 3)` (world);
+    - `q`, `qd`, `qdd` `(N, 12)`: the joints, left leg first;
+    - `feet` `(N, 2, 3)`: the left and right sole frames' world positions; `contact`
+      `(N, 2)`: whether each foot is down;
+    - `com` `(N, 3)`, `zmp` `(N, 2)` (from the full floating-base dynamics),
+      `zmp_reference` `(N, 2)` (the footsteps'), `cart_zmp` `(N, 2)` (the cart-table
+      model's, which the COM plan tracks);
+    - `torque`, `current` `(N, 12)`; `contact_wrenches` `(N, 2, 6)`: the ground's
+      wrench on each sole (force then torque, in the sole frame about its origin);
+    - `ik_residual` `(N,)`: the whole-body inverse kinematics' residual norm;
+    - `swing_result` `(steps,)`: each swing planner's `RESULTS` code (0: solved);
+    - `footsteps`, and the static `robot`, `swing` planner and `com_plan` names.
+    """
+
+    t: Array
+    base_position: Array
+    base_velocity: Array
+    base_acceleration: Array
+    q: Array
+    qd: Array
+    qdd: Array
+    feet: Array
+    contact: Array
+    com: Array
+    zmp: Array
+    zmp_reference: Array
+    cart_zmp: Array
+    torque: Array
+    current: Array
+    contact_wrenches: Array
+    ik_residual: Array
+    swing_result: Array
+    footsteps: Footsteps
+    robot: str = eqx.field(static=True)
+    swing: str = eqx.field(static=True)
+    com_plan: str = eqx.field(static=True)
+
+    @property
+    def distance(self) -> Array:
+        """How far the walk goes (m): between the feet's midpoints at its start and end."""
+        p = self.footsteps.positions
+        return jnp.linalg.norm(0.5 * (p[-1] + p[-2]) - 0.5 * (p[0] + p[1]))
+
+
+class _Timing(eqx.Module):
+    """The grid indices of each step's lift-off and touch-down, and its side."""
+
+    lift: tuple[int, ...] = eqx.field(static=True)
+    land: tuple[int, ...] = eqx.field(static=True)
+    left: tuple[bool, ...] = eqx.field(static=True)
+    samples: int = eqx.field(static=True)
+
+
+def _timing(steps: Footsteps, dt: float) -> _Timing:
+    """Grid indices of the events; the durations must be multiples of `dt`."""
+    for name in ("step_duration", "double_support", "standing"):
+        ratio = getattr(steps, name) / dt
+        if abs(ratio - round(ratio)) > 1e-9:
+            raise ValueError(
+                f"walk: {name} = {getattr(steps, name)} s is not a multiple of dt = {dt} s."
+            )
+    per, ds = round(steps.step_duration / dt), round(steps.double_support / dt)
+    if (per - ds) % 2:
+        raise ValueError(
+            f"walk: the swing ({steps.step_duration - steps.double_support:g} s) must be an "
+            f"even number of dt = {dt} s steps (its middle is a sample)."
+        )
+    stand = round(steps.standing / dt)
+    lift = tuple(stand + i * per + ds for i in range(steps.steps))
+    land = tuple(stand + (i + 1) * per for i in range(steps.steps))
+    samples = round(steps.duration / dt) + 1
+    return _Timing(lift, land, tuple(steps.left[2:]), samples)
+
+
+def _placements(steps: Footsteps, timing: _Timing, walker_: Walker):
+    """Each sole frame's world target over the grid `(N, 2, 3)` (the latest place its
+    foot stood), whether each foot is down `(N, 2)`, and the targets before and after
+    each step (`(steps, 2, 3)` each)."""
+    k = jnp.arange(timing.samples)
+    now = [None, None]
+    for j in (0, 1):
+        now[0 if steps.left[j] else 1] = walker_.frame_target(steps.positions[j])
+    feet = jnp.broadcast_to(jnp.stack(now), (timing.samples, 2, 3))
+    contact = jnp.ones((timing.samples, 2), bool)
+    before, after = [], []
+    for i, (lo, td, left) in enumerate(zip(timing.lift, timing.land, timing.left)):
+        s = 0 if left else 1
+        before.append(jnp.stack(now))
+        now[s] = walker_.frame_target(steps.positions[i + 2])
+        after.append(jnp.stack(now))
+        feet = feet.at[:, s].set(jnp.where((k >= td)[:, None], now[s], feet[:, s]))
+        contact = contact.at[:, s].set(contact[:, s] & ~((k > lo) & (k < td)))
+    return feet, contact, jnp.stack(before), jnp.stack(after)
+
+
+def _com_plan(steps: Footsteps, timing: _Timing, dt: float, height):
+    t = dt * jnp.arange(timing.samples, dtype=steps.positions.dtype)
+    ref = steps.zmp_reference(t)
+    plan = preview_com(ref, dt, height)
+    z = jnp.full((timing.samples, 1), height, ref.dtype)
+    zero = jnp.zeros_like(z)
+    com = jnp.concatenate([plan.com, z], axis=1)
+    vel = jnp.concatenate([plan.com_velocity, zero], axis=1)
+    acc = jnp.concatenate([plan.com_acceleration, zero], axis=1)
+    return t, ref, plan.zmp, com, vel, acc
+
+
+def _key_targets(walker_, com, vel, acc, index, feet) -> BodyTargets:
+    """Both feet down at the grid samples `index` `(m,)`, feet `(m, 2, 3)`."""
+    idx = jnp.asarray(index)
+    m, n = idx.shape[0], walker_.n_joints
+    zeros = jnp.zeros((m, n), com.dtype)
+    swing = jnp.zeros((m, 2), bool)
+    return BodyTargets(feet, swing, com[idx], vel[idx], acc[idx], zeros, zeros, zeros)
+
+
+def _sides(timing: _Timing) -> tuple[tuple[int, ...], tuple[int, ...]]:
+    """The steps of the left leg and of the right."""
+    left = tuple(i for i, x in enumerate(timing.left) if x)
+    return left, tuple(i for i, x in enumerate(timing.left) if not x)
+
+
+def _keys(walker_, timing, motion: BodyMotion) -> KeyState:
+    """Each step's swing leg at the key instants of `motion` `(steps, ...)`."""
+    rows = []
+    for i, left in enumerate(timing.left):
+        joints = walker_.leg_joints[0 if left else 1]
+        rows.append(KeyState(*(a[i, 3:][joints] for a in (motion.x, motion.xd, motion.xdd))))
+    return jax.tree.map(lambda *a: jnp.stack(a), *rows)
+
+
+def _swing(walker_, side, planner: str, keys, bases, T, clearance):
+    """One step's swing of leg `side` (traced), planned on its chain from its lift-off,
+    mid-swing and touch-down states. The geodesic's floor is put at the pelvis's
+    higher key height below it (so both key states touch or clear it), and its
+    mid-swing height raised by the pelvis's dip at mid-swing (the whole-body COM
+    plan lowers the pelvis as the swing leg rises), so that the sole clears the
+    world's floor by `clearance` there."""
+    a, mid, b = keys
+    base_a, base_mid, base_b = bases
+    top = jnp.maximum(base_a[2], base_b[2])
+    height = clearance + (top - base_mid[2])
+    corners = _corners(walker_)
+    chain = walker_.chain(side)
+    return plan_swing(planner, chain, "sole", corners, a, b, mid.q, T, -top, 0.0, height)
+
+
+def _swings(walker_, planner, timing, keys: tuple[BodyMotion, ...], dt, clearance):
+    """Every step's swing, one vmapped batch over the steps, from the whole body at
+    lift-off, mid-swing and touch-down."""
+    T = dt * (timing.land[0] - timing.lift[0])
+    side = jnp.asarray([0 if left else 1 for left in timing.left])
+
+    def one(side, legs, bases):
+        return _swing(walker_, side, planner, legs, bases, T, clearance)
+
+    legs = tuple(_keys(walker_, timing, k) for k in keys)
+    return jax.vmap(one)(side, legs, tuple(k.x[:, :3] for k in keys))
+
+
+def _corners(walker_) -> Array:
+    length, width, x, y, z = walker_.sole
+    a, b = 0.5 * length, 0.5 * width
+    return jnp.asarray([[x + a, y + b, z], [x + a, y - b, z], [x - a, y + b, z], [x - a, y - b, z]])
+
+
+def _mid_feet(timing: _Timing, before: Array, after: Array, clearance) -> Array:
+    """The sole frames' targets at mid-swing `(steps, 2, 3)`: the stance foot where it
+    stands, the swing foot flat midway between its footsteps, `clearance` up."""
+    lift = jnp.stack([jnp.zeros((), before.dtype), jnp.zeros((), before.dtype), clearance])
+    rows = []
+    for i, left in enumerate(timing.left):
+        s = 0 if left else 1
+        rows.append(before[i].at[s].set(0.5 * (before[i, s] + after[i, s]) + lift))
+    return jnp.stack(rows)
+
+
+def _joint_plan(walker_, timing, swings, dt, dtype):
+    """The joints' plan over the grid `(N, 12)` ×3 and which leg swings `(N, 2)`."""
+    n, samples = walker_.n_joints, timing.samples
+    k = jnp.arange(samples)
+    lo, td = jnp.asarray(timing.lift), jnp.asarray(timing.land)
+    inside = (k[None] > lo[:, None]) & (k[None] < td[:, None])  # (steps, N)
+    t = dt * (k[None] - lo[:, None]).astype(dtype)
+    values = jax.vmap(swing_samples)(swings, t)  # 3 × (steps, N, 6)
+    plan = [jnp.zeros((samples, n), dtype) for _ in range(3)]
+    swing = jnp.zeros((samples, 2), bool)
+    for side, steps in enumerate(_sides(timing)):
+        if not steps:
+            continue
+        rows = jnp.asarray(steps)
+        mask = inside[rows]
+        joints = walker_.leg_joints[side]
+        for j, v in enumerate(values):
+            v = jnp.sum(jnp.where(mask[..., None], v[rows], 0.0), axis=0)
+            plan[j] = plan[j].at[:, joints].set(v)
+        swing = swing.at[:, side].set(jnp.any(mask, axis=0))
+    return (*plan, swing)
+
+
+def _body_state(x, xd, xdd):
+    dtype = x.dtype
+    base = BasePose(x[:3], jnp.eye(3, dtype=dtype))
+    zero = jnp.zeros(3, dtype)
+    state = BodyState(base, x[3:], jnp.concatenate([xd[:3], zero]), xd[3:])
+    return state, BodyAcceleration(jnp.concatenate([xdd[:3], zero]), xdd[3:])
+
+
+def _contact_share(walker_, poses, zmp, contact):
+    """The left foot's share of the ground wrench: 1 or 0 in single support, and in
+    double support the zero-moment point's place between the soles' centres."""
+    centres = [walker_.sole_centre(*pose)[:2] for pose in poses]
+    d = centres[0] - centres[1]
+    between = jnp.clip(jnp.dot(zmp - centres[1], d) / jnp.dot(d, d), 0.0, 1.0)
+    both = contact[0] & contact[1]
+    return jnp.where(both, between, jnp.where(contact[0], 1.0, 0.0))
+
+
+def _dynamics(walker_, x, xd, xdd, contact):
+    """Torques, currents, contact wrenches and the zero-moment point at one sample."""
+    body = walker_.body
+    state, accel = _body_state(x, xd, xdd)
+    total = body.contact_wrench(state, accel)
+    zmp = zmp_of(total)
+    poses, _ = body.frames_and_com(state.base, state.q, walker_.feet)
+    share = _contact_share(walker_, poses, zmp, contact)
+    contacts, wrenches, feet = [], [], []
+    for f, alpha, (rot, pos) in zip(walker_.feet, (share, 1.0 - share), poses):
+        feet.append(pos)
+        force = alpha * total.force
+        torque = alpha * total.torque - jnp.cross(pos, force)
+        local = Wrench(rot.T @ force, rot.T @ torque)
+        contacts.append(Contact(f, local))
+        wrenches.append(local.as_array())
+    _, tau = body.inverse_dynamics(state, accel, tuple(contacts))
+    return tau, walker_.motor.current(tau), jnp.stack(wrenches), zmp, jnp.stack(feet)
+
+
+@eqx.filter_jit
+def _walk(walker_: Walker, steps: Footsteps, height, clearance, planner: str, dt: float):
+    timing = _timing(steps, dt)
+    t, ref, cart_zmp, com, vel, acc = _com_plan(steps, timing, dt, height)
+    feet, contact, before, after = _placements(steps, timing, walker_)
+    mid = tuple((a + b) // 2 for a, b in zip(timing.lift, timing.land))
+    index = timing.lift + mid + timing.land
+    feet_at = jnp.concatenate([before, _mid_feet(timing, before, after, clearance), after])
+    targets = _key_targets(walker_, com, vel, acc, index, feet_at)
+    solved = jax.vmap(solve_pose, in_axes=(None, 0))(walker_, targets)
+    k = len(timing.lift)
+    keys = tuple(jax.tree.map(lambda a, j=j: a[j * k : (j + 1) * k], solved) for j in range(3))
+    swings = _swings(walker_, planner, timing, keys, dt, clearance)
+    q, qd, qdd, swing = _joint_plan(walker_, timing, swings, dt, t.dtype)
+    targets = BodyTargets(feet, swing, com, vel, acc, q, qd, qdd)
+    start = jnp.concatenate([com[0] - walker_.body.com_in_base(walker_.bent), walker_.bent])
+    motion = follow(walker_, targets, start, dt)
+    tau, current, wrenches, zmp, world_feet = jax.vmap(_dynamics, in_axes=(None, 0, 0, 0, 0))(
+        walker_, motion.x, motion.xd, motion.xdd, contact
+    )
+    return WalkingMotion(
+        t=t,
+        base_position=motion.x[:, :3],
+        base_velocity=motion.xd[:, :3],
+        base_acceleration=motion.xdd[:, :3],
+        q=motion.x[:, 3:],
+        qd=motion.xd[:, 3:],
+        qdd=motion.xdd[:, 3:],
+        feet=world_feet,
+        contact=contact,
+        com=com,
+        zmp=zmp,
+        zmp_reference=ref,
+        cart_zmp=cart_zmp,
+        torque=tau,
+        current=current,
+        contact_wrenches=wrenches,
+        ik_residual=motion.residual,
+        swing_result=swings.result,
+        footsteps=steps,
+        robot=walker_.name,
+        swing=planner,
+        com_plan="preview",
+    )
+
+
+def walk(
+    robot: str | Walker,
+    footsteps: Footsteps | None = None,
+    *,
+    steps: int = 6,
+    step_length=0.2,
+    step_width=None,
+    step_duration: float = 0.8,
+    double_support: float = 0.2,
+    com_height=None,
+    clearance=0.05,
+    swing: str = "geodesic",
+    com: str = "preview",
+    dt: float = 0.01,
+) -> WalkingMotion:
+    """Plan a humanoid's walk.
+
+    **Arguments:**
+
+    - `robot`: `"talos"` or `"g1"` (`WALKERS`), or a [`Walker`][gaitgeo.gait.Walker].
+    - `footsteps`: a [`Footsteps`][gaitgeo.Footsteps] plan; by default a straight walk
+        of `steps` steps of `step_length` (m), feet `step_width` apart (default: the
+        robot's straight-legged stance), `step_duration` (s) each, the first
+        `double_support` (s) of each with both feet down.
+    - `com_height` (m): the COM's constant height (default: the robot's).
+    - `clearance` (m): the sole's least height above the floor at mid-swing.
+    - `swing`: `"geodesic"` (the swing leg's kinetic-energy geodesic, keeping the
+        sole above the floor and `clearance` above it at mid-swing), `"cubic"` or
+        `"minimum-jerk"` (through the sole's mid-swing pose `clearance` up).
+    - `com`: `"preview"`, preview control of the zero-moment point (Kajita 2003).
+    - `dt` (s): the sampling step; the durations must be multiples of it.
+
+    Returns a [`WalkingMotion`][gaitgeo.gait.WalkingMotion]. Compiled once per robot,
+    planner, step count, timing and `dt`; the footsteps, COM height and clearance
+    are traced (a new step length reuses the program).
+    """
+    walker_ = walker(robot) if isinstance(robot, str) else robot
+    if swing not in SWINGS:
+        raise ValueError(f"walk: swing must be one of {SWINGS}; got {swing!r}.")
+    if com not in COM_PLANS:
+        raise ValueError(f"walk: com must be one of {COM_PLANS}; got {com!r}.")
+    if not dt > 0:
+        raise ValueError(f"walk: dt must be positive; got {dt}.")
+    if footsteps is None:
+        width = walker_.straight_width() if step_width is None else step_width
+        footsteps = Footsteps.straight(
+            steps,
+            step_length,
+            width,
+            step_duration=step_duration,
+            double_support=double_support,
+        )
+    f = walker_.bent.dtype
+    height = jnp.asarray(walker_.com_height if com_height is None else com_height, f)
+    clearance = jnp.asarray(clearance, f)
+    return _walk(walker_, footsteps, height, clearance, swing, float(dt))
