@@ -6,12 +6,12 @@ them together and is checked by Pinocchio's full dynamics (`check_walk`)."""
 from .check import WalkCheck as WalkCheck
 from .check import check_walk as check_walk
 from .footsteps import Footsteps as Footsteps
+from .planner import COM_PLANS as COM_PLANS
+from .planner import WalkingMotion as WalkingMotion
+from .planner import walk as walk
 from .preview import PreviewCOM as PreviewCOM
 from .preview import preview_com as preview_com
 from .robot import WALKERS as WALKERS
 from .robot import Walker as Walker
 from .robot import walker as walker
 from .swing import SWINGS as SWINGS
-from .walk import COM_PLANS as COM_PLANS
-from .walk import WalkingMotion as WalkingMotion
-from .walk import walk as walk

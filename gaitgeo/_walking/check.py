@@ -13,8 +13,8 @@ import numpy as np
 
 from ..models.presets import ROBOT_PRESETS, example_robots_dir
 from ..models.urdf import GRAVITY, _import_pinocchio
+from .planner import WalkingMotion
 from .robot import WALKERS, Walker
-from .walk import WalkingMotion
 
 #: The stance foot may move this far (m) and still count as fixed.
 SLIP_TOL = 1e-6
@@ -149,13 +149,13 @@ def _hull(points: np.ndarray) -> np.ndarray:
     """The convex hull `(h, 2)`, counter-clockwise (Andrew's monotone chain)."""
     pts = sorted(map(tuple, points))
 
+    def turn(o, a, b) -> float:  # the z of (a − o) × (b − o)
+        return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+
     def half(seq):
         out = []
         for p in seq:
-            while (
-                len(out) >= 2
-                and np.cross(np.subtract(out[-1], out[-2]), np.subtract(p, out[-2])) <= 0
-            ):
+            while len(out) >= 2 and turn(out[-2], out[-1], p) <= 0:
                 out.pop()
             out.append(p)
         return out

@@ -11,8 +11,8 @@ import numpy as np
 from .._plotting import pyplot as _plt
 from .._plotting import save as _save
 from .check import WalkCheck, _hull
+from .planner import WalkingMotion
 from .robot import Walker
-from .walk import WalkingMotion
 
 #: Frames per second of the GIF (every `1 / (fps · dt)`-th sample).
 GIF_FPS = 20

@@ -8,8 +8,8 @@ import numpy as np
 from .._io import atomic_savez, atomic_write
 from .._motion.columns import write_columns_csv
 from .check import LANDING_TOL, LEG_RADIUS, SLIP_TOL, WalkCheck
+from .planner import WalkingMotion
 from .robot import Walker
-from .walk import WalkingMotion
 
 #: The per-step and whole-walk measures: `name: (unit, description)`.
 WALK_MEASURES = {

@@ -7,8 +7,8 @@ spline or a minimum-jerk motion through a mid-swing via point. The pelvis moves,
 lift-off and touch-down a foot at rest in the world has joint velocities and
 accelerations of its own (the inverse kinematics' `ẋ`, `ẍ` with both feet down). The
 same correction is added to every planner: on each half of the swing, the quintic `h(t)`
-that is zero with zero velocity and acceleration at mid-swing and has the key state's
-velocity and acceleration at its end, so the leg's motion is twice continuously
+that is zero with zero velocity and acceleration at mid-swing and makes up the key
+state's velocity and acceleration at its end, so the leg's motion is twice continuously
 differentiable across lift-off and touch-down, its mid-swing pose is the planner's, and
 the planners differ only in their paths."""
 
@@ -101,9 +101,13 @@ def plan_swing(
         path = MinimumJerkVia(lift.q, via, land.q, duration)
     else:
         raise ValueError(f"Unknown swing planner {planner!r}; valid: {', '.join(SWINGS)}.")
+    # What the path leaves to the correction at each end (a cubic spline ends at rest
+    # with an acceleration of its own; the others end with none).
+    _, v0, a0, _ = path.derivatives(0.0 * duration)
+    _, v1, a1, _ = path.derivatives(duration)
     zero, half = jnp.zeros_like(lift.q), 0.5 * duration
-    first = MinimumJerk(zero, zero, half, va=lift.qd, aa=lift.qdd)
-    second = MinimumJerk(zero, zero, half, vb=land.qd, ab=land.qdd)
+    first = MinimumJerk(zero, zero, half, va=lift.qd - v0, aa=lift.qdd - a0)
+    second = MinimumJerk(zero, zero, half, vb=land.qd - v1, ab=land.qdd - a1)
     return Swing(path, first, second, result)
 
 

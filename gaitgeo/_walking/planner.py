@@ -38,7 +38,8 @@ class WalkingMotion(eqx.Module):
     - `q`, `qd`, `qdd` `(N, 12)`: the joints, left leg first;
     - `feet` `(N, 2, 3)`: the left and right sole frames' world positions; `contact`
       `(N, 2)`: whether each foot is down;
-    - `com` `(N, 3)`, `zmp` `(N, 2)` (from the full floating-base dynamics),
+    - `com`, `com_velocity`, `com_acceleration` `(N, 3)` (the plan, which the
+      motion's whole-body COM follows), `zmp` `(N, 2)` (from the full floating-base dynamics),
       `zmp_reference` `(N, 2)` (the footsteps'), `cart_zmp` `(N, 2)` (the cart-table
       model's, which the COM plan tracks);
     - `torque`, `current` `(N, 12)`; `contact_wrenches` `(N, 2, 6)`: the ground's
@@ -58,6 +59,8 @@ class WalkingMotion(eqx.Module):
     feet: Array
     contact: Array
     com: Array
+    com_velocity: Array
+    com_acceleration: Array
     zmp: Array
     zmp_reference: Array
     cart_zmp: Array
@@ -303,6 +306,8 @@ def _walk(walker_: Walker, steps: Footsteps, height, clearance, planner: str, dt
         feet=world_feet,
         contact=contact,
         com=com,
+        com_velocity=vel,
+        com_acceleration=acc,
         zmp=zmp,
         zmp_reference=ref,
         cart_zmp=cart_zmp,
