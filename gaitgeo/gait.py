@@ -19,6 +19,7 @@ from ._walking import Walker as Walker
 from ._walking import WalkingMotion as WalkingMotion
 from ._walking import check_walk as check_walk
 from ._walking import walk as walk
+from ._walking import walk_batch as walk_batch
 from ._walking import walker as walker
 from .models.lipm import LIPM2D
 

@@ -9,6 +9,7 @@ from .footsteps import Footsteps as Footsteps
 from .planner import COM_PLANS as COM_PLANS
 from .planner import WalkingMotion as WalkingMotion
 from .planner import walk as walk
+from .planner import walk_batch as walk_batch
 from .preview import PreviewCOM as PreviewCOM
 from .preview import preview_com as preview_com
 from .robot import WALKERS as WALKERS

@@ -15,7 +15,7 @@ from .planner import WalkingMotion
 from .robot import Walker
 
 #: Frames per second of the GIF (every `1 / (fps · dt)`-th sample).
-GIF_FPS = 20
+GIF_FPS = 12
 
 
 def skeleton(walker: Walker, motion: WalkingMotion, every: int = 1) -> np.ndarray:

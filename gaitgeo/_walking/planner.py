@@ -17,8 +17,10 @@ The stages, each its own function, one jitted program:
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from .._custom_types import Array
+from .._sharding import row_sharding
 from ..models.floating import BasePose, BodyAcceleration, BodyState, Contact, Wrench, zmp_of
 from .footsteps import Footsteps
 from .ik import BodyMotion, BodyTargets, follow, solve_pose
@@ -379,3 +381,70 @@ def walk(
     height = jnp.asarray(walker_.com_height if com_height is None else com_height, f)
     clearance = jnp.asarray(clearance, f)
     return _walk(walker_, footsteps, height, clearance, swing, float(dt))
+
+
+@eqx.filter_jit
+def _walk_rows(walker_, lengths, heights, width, clearance, timing: Footsteps, planner, dt):
+    """A vmapped batch of straight walks (`timing` gives the static step count and
+    durations; its positions are not used)."""
+
+    def one(length, height):
+        steps = Footsteps.straight(
+            timing.steps,
+            length,
+            width,
+            first_left=timing.left[2],
+            step_duration=timing.step_duration,
+            double_support=timing.double_support,
+            standing=timing.standing,
+        )
+        return _walk(walker_, steps, height, clearance, planner, dt)
+
+    return jax.vmap(one)(lengths, heights)
+
+
+def walk_batch(
+    robot: str | Walker,
+    step_lengths,
+    com_heights=None,
+    *,
+    steps: int = 6,
+    step_width=None,
+    step_duration: float = 0.8,
+    double_support: float = 0.2,
+    clearance=0.05,
+    swing: str = "geodesic",
+    dt: float = 0.01,
+    devices=None,
+) -> WalkingMotion:
+    """Many straight walks at once: one per step length (m, `(B,)`) and COM height
+    (`(B,)`, default the robot's), the other arguments as [`walk`][]'s and shared (the
+    step count and timing set the sampling grid, so a batch has one). The rows are
+    split over `devices` (default every local device: `use_cpu_devices` makes one per
+    core) and vmapped on each; one program per batch size. Returns a batched
+    `WalkingMotion` (leading axis `B`; `footsteps` batched too)."""
+    walker_ = walker(robot) if isinstance(robot, str) else robot
+    if swing not in SWINGS:
+        raise ValueError(f"walk_batch: swing must be one of {SWINGS}; got {swing!r}.")
+    f = walker_.bent.dtype
+    lengths = jnp.atleast_1d(jnp.asarray(step_lengths, f))
+    if lengths.ndim != 1:
+        raise ValueError(f"walk_batch: step_lengths must be (B,); got shape {lengths.shape}.")
+    rows = lengths.shape[0]
+    h = walker_.com_height if com_heights is None else com_heights
+    heights = jnp.broadcast_to(jnp.asarray(h, f), (rows,))
+    width = jnp.asarray(walker_.straight_width() if step_width is None else step_width, f)
+    template = Footsteps.straight(
+        steps, 0.0, 1.0, step_duration=step_duration, double_support=double_support
+    )
+    _timing(template, dt)  # trace-time errors for a grid that does not fit
+    devices = jax.local_devices() if devices is None else list(devices)
+    count = len(devices) if rows >= len(devices) else 1
+    pad = -rows % count
+    index = np.minimum(np.arange(rows + pad), rows - 1)
+    where = row_sharding(devices[:count])
+    lengths, heights = (jax.device_put(a[index], where) for a in (lengths, heights))
+    out = _walk_rows(
+        walker_, lengths, heights, width, jnp.asarray(clearance, f), template, swing, float(dt)
+    )
+    return jax.tree.map(lambda a: a[:rows], out)
