@@ -231,11 +231,7 @@ def check_walk(walker: Walker, motion: WalkingMotion) -> WalkCheck:
     soles = np.zeros((n, 2, 4, 3))
     frames = np.zeros((n, 2, 3))
     leg_distance = np.inf
-    length, width, x, y, z = walker.sole
-    a2, b2 = 0.5 * length, 0.5 * width
-    local = np.array(
-        [[x + a2, y + b2, z], [x + a2, y - b2, z], [x - a2, y - b2, z], [x - a2, y + b2, z]]
-    )
+    local = walker.sole_corners
     for i in range(n):
         q, v, a = _configuration(ref, motion, i)
         free = pin.rnea(model, data, q, v, a)  # the base wrench the ground must supply

@@ -181,7 +181,7 @@ def _swing(walker_, side, planner: str, keys, bases, T, clearance):
     base_a, base_mid, base_b = bases
     top = jnp.maximum(base_a[2], base_b[2])
     height = clearance + (top - base_mid[2])
-    corners = _corners(walker_)
+    corners = jnp.asarray(walker_.sole_corners, a.q.dtype)
     chain = walker_.chain(side)
     return plan_swing(planner, chain, "sole", corners, a, b, mid.q, T, -top, 0.0, height)
 
@@ -197,12 +197,6 @@ def _swings(walker_, planner, timing, keys: tuple[BodyMotion, ...], dt, clearanc
 
     legs = tuple(_keys(walker_, timing, k) for k in keys)
     return jax.vmap(one)(side, legs, tuple(k.x[:, :3] for k in keys))
-
-
-def _corners(walker_) -> Array:
-    length, width, x, y, z = walker_.sole
-    a, b = 0.5 * length, 0.5 * width
-    return jnp.asarray([[x + a, y + b, z], [x + a, y - b, z], [x - a, y + b, z], [x - a, y - b, z]])
 
 
 def _mid_feet(timing: _Timing, before: Array, after: Array, clearance) -> Array:
@@ -422,7 +416,12 @@ def walk_batch(
     step count and timing set the sampling grid, so a batch has one). The rows are
     split over `devices` (default every local device: `use_cpu_devices` makes one per
     core) and vmapped on each; one program per batch size. Returns a batched
-    `WalkingMotion` (leading axis `B`; `footsteps` batched too)."""
+    `WalkingMotion` (leading axis `B`; `footsteps` batched too).
+
+    With spline swings a batch is fast (256 G1 walks at 17 walks/s on two cores). With
+    geodesic swings every row's constrained solve runs in lockstep, as many iterations
+    as the slowest swing needs (16 G1 walks: 0.15 walks/s, against 1.3/s walking them
+    one by one): loop over `walk` for those until rows stop on their own."""
     walker_ = walker(robot) if isinstance(robot, str) else robot
     if swing not in SWINGS:
         raise ValueError(f"walk_batch: swing must be one of {SWINGS}; got {swing!r}.")

@@ -6,6 +6,7 @@ from typing import NamedTuple
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from .._custom_types import Array
 from ..models._motor import MotorModel
@@ -100,15 +101,18 @@ class Walker(eqx.Module):
         _, _, x, y, z = self.sole
         return jnp.stack([footstep[0] - x, footstep[1] - y, -z + 0.0 * footstep[0]])
 
-    def sole_corners_world(self, rotation: Array, position: Array) -> Array:
-        """The sole's four corners `(4, 3)` in the world."""
+    @property
+    def sole_corners(self) -> np.ndarray:
+        """The sole's four corners `(4, 3)` in the sole frame (m), in order around it."""
         length, width, x, y, z = self.sole
         a, b = 0.5 * length, 0.5 * width
-        local = jnp.asarray(
-            [[x + a, y + b, z], [x + a, y - b, z], [x - a, y - b, z], [x - a, y + b, z]],
-            position.dtype,
+        return np.asarray(
+            [[x + a, y + b, z], [x + a, y - b, z], [x - a, y - b, z], [x - a, y + b, z]]
         )
-        return position + local @ rotation.T
+
+    def sole_corners_world(self, rotation: Array, position: Array) -> Array:
+        """The sole's four corners `(4, 3)` in the world."""
+        return position + jnp.asarray(self.sole_corners, position.dtype) @ rotation.T
 
     def feet_poses(self, base: BasePose, q: Array) -> tuple[tuple[Array, Array], ...]:
         """The two sole frames' `(rotation, position)` in the world."""
