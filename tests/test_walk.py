@@ -16,6 +16,7 @@ import pytest
 from PIL import Image
 
 import gaitgeo
+from gaitgeo._trace import TRACES
 from gaitgeo._walking.check import pinocchio_free_flyer
 from gaitgeo._walking.swing import KeyState, plan_swing
 from gaitgeo.cli.main import main
@@ -30,6 +31,9 @@ CLEARANCE = 0.05
 @pytest.fixture(scope="module")
 def g1():
     return walker("g1")
+
+
+TRACES_BEFORE = dict(TRACES)
 
 
 @pytest.fixture(scope="module")
@@ -150,6 +154,14 @@ def test_a_walk_in_place_keeps_the_com_over_the_feet(g1, planned):
     sole_half_width = g1.sole[1] / 2
     assert np.all(np.abs(check.zmp[single, 1] - feet_y) < sole_half_width)
     assert check.failures() == []
+
+
+def test_the_walk_traced_once(planned, g1):
+    # The command line's walk, the library's, the walk in place and a new COM height
+    # and clearance (traced): one trace of the walk's program in this module.
+    with jax.numpy_dtype_promotion("strict"):
+        walk(g1, steps=STEPS, com_height=0.64, clearance=0.04).t.block_until_ready()
+    assert TRACES["walk"] - TRACES_BEFORE.get("walk", 0) == 1
 
 
 @pytest.mark.parametrize(

@@ -77,19 +77,26 @@ def _newton(walker, x, target: BodyTargets, steps):
     walk's short warm-started solves share one program)."""
 
     def step(_, x):
-        r = residual(walker, x, target.feet, target.swing, target.com, target.q)
-        J = jax.jacfwd(residual, argnums=1)(
-            walker, x, target.feet, target.swing, target.com, target.q
-        )
+        J, r = _jacobian(walker, x, target)
         return x - jnp.linalg.solve(J, r)
 
     return jax.lax.fori_loop(0, jnp.asarray(steps), step, x)
 
 
+def _jacobian(walker, x, target: BodyTargets) -> tuple[Array, Array]:
+    """The residual's Jacobian in `x` and the residual itself, from one forward pass."""
+
+    def r(x):
+        value = residual(walker, x, target.feet, target.swing, target.com, target.q)
+        return value, value
+
+    return jax.jacfwd(r, has_aux=True)(x)
+
+
 def _derivatives(walker, x, target: BodyTargets) -> BodyMotion:
     """`ẋ` and `ẍ` at a solution `x` by the implicit function theorem."""
     feet, swing = target.feet, target.swing
-    J = jax.jacfwd(residual, argnums=1)(walker, x, feet, swing, target.com, target.q)
+    J, r = _jacobian(walker, x, target)
 
     def along(xd):
         def g(s):
@@ -111,7 +118,6 @@ def _derivatives(walker, x, target: BodyTargets) -> BodyMotion:
     g = along(xd)
     _, d2r = jax.jvp(lambda s: jax.jvp(g, (s,), (one,))[1], (zero,), (one,))
     xdd = -jnp.linalg.solve(J, d2r)
-    r = residual(walker, x, feet, swing, target.com, target.q)
     return BodyMotion(x, xd, xdd, jnp.linalg.norm(r))
 
 

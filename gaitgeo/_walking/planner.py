@@ -21,6 +21,7 @@ import numpy as np
 
 from .._custom_types import Array
 from .._sharding import row_sharding
+from .._trace import count_trace
 from ..models.floating import BasePose, BodyAcceleration, BodyState, Contact, Wrench, zmp_of
 from .footsteps import Footsteps
 from .ik import BodyMotion, BodyTargets, follow, solve_pose
@@ -273,6 +274,7 @@ def _dynamics(walker_, x, xd, xdd, contact):
 
 @eqx.filter_jit
 def _walk(walker_: Walker, steps: Footsteps, height, clearance, planner: str, dt: float):
+    count_trace("walk")
     timing = _timing(steps, dt)
     t, ref, cart_zmp, com, vel, acc = _com_plan(steps, timing, dt, height)
     feet, contact, before, after = _placements(steps, timing, walker_)
