@@ -6,7 +6,7 @@ STAMP := $(VENV)/.installed
 # Package downloads resume and retry: a dropped connection to the index is not a failed build.
 PIP_NET := --retries 10 --timeout 60 --resume-retries 20
 
-.PHONY: demo test lint docs bench bench-quick clean
+.PHONY: demo test test-slow lint docs bench bench-quick clean
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -29,10 +29,15 @@ lint: $(STAMP)
 docs: $(STAMP)
 	NO_MKDOCS_2_WARNING=1 $(VENV)/bin/mkdocs build --strict --quiet
 
-# One pytest invocation: the tests and the notebooks (01-06 in one kernel), two workers;
+# One pytest invocation: the tests and the notebooks (01-07 in one kernel), two workers;
 # files in collection order, which conftest.py starts with the longest (the notebooks).
 test: $(STAMP) lint docs
-	$(PY) -m pytest -q -n 2 --dist loadfile --no-loadscope-reorder --durations=20
+	$(PY) -m pytest -q -n 2 --dist loadfile --no-loadscope-reorder --durations=20 -m "not slow"
+
+# The slow tests (minutes each, a walk program of their own): the walk's design gradient
+# against finite differences and its mirror symmetry.
+test-slow: $(STAMP)
+	$(PY) -m pytest -q -n 2 --dist loadfile -m slow
 
 bench: $(STAMP)
 	$(PY) benchmarks/bvp_throughput.py

@@ -23,7 +23,7 @@ import numpy as np  # noqa: E402
 from _floor import three_link_floor  # noqa: E402
 
 import gaitgeo  # noqa: E402
-from gaitgeo._walking.report import walk_table  # noqa: E402
+from gaitgeo._walking.report import walk_summary  # noqa: E402
 from gaitgeo.gait import SWINGS, check_walk, walk, walk_batch, walker  # noqa: E402
 
 gaitgeo.use_cpu_devices()  # one CPU device per core: the benchmark owns its process
@@ -74,7 +74,6 @@ def planners(robot: str) -> list[dict]:
         t = time.perf_counter()
         check = check_walk(w, motion)
         checking = time.perf_counter() - t
-        whole = walk_table(w, motion, check)[-1]
         rows.append(
             dict(
                 robot=robot,
@@ -82,15 +81,7 @@ def planners(robot: str) -> list[dict]:
                 first_in_process_s=compiled,
                 after_compile_s=after,
                 check_s=checking,
-                copper_loss_per_m=whole["copper_loss_per_m"],
-                torque_sq_per_m=whole["torque_sq_per_m"],
-                work_per_m=whole["work_per_m"],
-                peak_torque=whole["peak_torque"],
-                torque_ratio=whole["torque_ratio"],
-                zmp_margin=float(check.zmp_margin.min()),
-                mid_swing=float(check.mid_swing.min()),
-                least_sole_height=float(check.clearance.min()),
-                failures=check.failures(),
+                **walk_summary(w, motion, check),
             )
         )
         print(json.dumps(rows[-1]), flush=True)

@@ -68,8 +68,10 @@ from ._solver import midpoint_guess as midpoint_guess
 from ._sweep import SweepCheckpointError as SweepCheckpointError
 from ._sweep import SweepResult as SweepResult
 from ._sweep import sweep as sweep
+from ._walking import COMPlan as COMPlan
 from ._walking import Footsteps as Footsteps
-from ._walking import PreviewCOM as PreviewCOM
+from ._walking import lipm_geodesic_com as lipm_geodesic_com
+from ._walking import lipm_geodesic_sagittal as lipm_geodesic_sagittal
 from ._walking import preview_com as preview_com
 from .models import AbstractRobotModel as AbstractRobotModel
 from .models import MotorModel as MotorModel

@@ -15,11 +15,13 @@ from ._walking import COM_PLANS as COM_PLANS
 from ._walking import SWINGS as SWINGS
 from ._walking import WALKERS as WALKERS
 from ._walking import WalkCheck as WalkCheck
+from ._walking import WalkEffort as WalkEffort
 from ._walking import Walker as Walker
 from ._walking import WalkingMotion as WalkingMotion
 from ._walking import check_walk as check_walk
 from ._walking import walk as walk
 from ._walking import walk_batch as walk_batch
+from ._walking import walk_effort as walk_effort
 from ._walking import walker as walker
 from .models.lipm import LIPM2D
 

@@ -65,6 +65,14 @@ def _free_programs_between_modules():
 
 
 def pytest_collection_modifyitems(config, items):
-    """The notebooks' test, the longest, first: a pytest-xdist worker starts it at once
-    while the other takes the rest, instead of it starting last and running alone."""
-    items.sort(key=lambda item: 0 if item.nodeid.startswith("tests/test_notebooks.py") else 1)
+    """The two longest files first, the notebooks' test and the walk's: the two
+    pytest-xdist workers start one each at once and share the rest, instead of one of
+    them starting last and running alone (the walk's file, last in name order, ran its
+    two minutes alone at the end)."""
+    first = ("tests/test_notebooks.py", "tests/test_walk.py")
+
+    def order(item):
+        name = item.nodeid.split("::")[0]
+        return first.index(name) if name in first else len(first)
+
+    items.sort(key=order)

@@ -1,4 +1,4 @@
-"""The notebooks run top to bottom, 01 to 06 back to back in one kernel, as a user's long
+"""The notebooks run top to bottom, 01 to 07 back to back in one kernel, as a user's long
 session does (their own asserts check their numbers)."""
 
 import os
@@ -13,7 +13,7 @@ NOTEBOOKS = sorted((pathlib.Path(__file__).parent.parent / "notebooks").glob("*.
 
 
 def test_there_are_notebooks():
-    assert [p.name[:2] for p in NOTEBOOKS] == ["01", "02", "03", "04", "05", "06"]
+    assert [p.name[:2] for p in NOTEBOOKS] == ["01", "02", "03", "04", "05", "06", "07"]
 
 
 # The kernel uses the test run's compilation cache (conftest.py): programs that the tests

@@ -14,13 +14,14 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 from PIL import Image
+from scipy.integrate import simpson
 
 import gaitgeo
 from gaitgeo._trace import TRACES
 from gaitgeo._walking.check import pinocchio_free_flyer
 from gaitgeo._walking.swing import KeyState, plan_swing
 from gaitgeo.cli.main import main
-from gaitgeo.gait import check_walk, walk, walker
+from gaitgeo.gait import check_walk, walk, walk_effort, walker
 
 pin = pytest.importorskip("pinocchio")
 
@@ -217,3 +218,28 @@ def test_subtree_is_the_legs_own_chain():
         np.testing.assert_allclose(u, v, atol=1e-14)
     with pytest.raises(ValueError, match="not chosen"):
         legs.subtree(leg.joint_names[1:])
+
+
+def test_walk_effort_integrates_the_walks_own_currents(g1, planned):
+    """`walk_effort` (JAX, differentiable) against SciPy's Simpson rule on the walk's
+    samples, over the whole walk and over its steady steps."""
+    motion, _ = planned
+    t = np.asarray(motion.t)
+    power = np.sum(np.asarray(g1.motor.resistance) * np.asarray(motion.current) ** 2, axis=1)
+    whole = walk_effort(g1, motion)
+    assert float(whole.copper_loss) == pytest.approx(simpson(power, x=t), rel=1e-12)
+    assert float(whole.distance) == pytest.approx(0.2 * (STEPS - 1), rel=1e-12)
+    # Steady: step 1 of 3, from its start to step 2's.
+    steps = motion.footsteps
+    a, b = (round(steps.step_start(i) / 0.01) for i in (1, 2))
+    steady = walk_effort(g1, motion, steady=True)
+    assert float(steady.copper_loss) == pytest.approx(
+        simpson(power[a : b + 1], x=t[a : b + 1]), rel=1e-12
+    )
+    com = np.asarray(motion.com)[:, 0]
+    assert float(steady.distance) == pytest.approx(com[b] - com[a], rel=1e-12)
+    assert float(steady.per_metre("copper_loss")) == pytest.approx(
+        float(steady.copper_loss / steady.distance)
+    )
+    with pytest.raises(ValueError, match="no measure"):
+        steady.per_metre("heat")

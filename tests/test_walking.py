@@ -111,3 +111,42 @@ def test_a_new_height_or_footstep_plan_reuses_the_compiled_rollout():
     for r, height in ((ref, 0.65), (wider, 0.8)):
         gaitgeo.preview_com(r, DT, height)
     assert _preview_com._cache_size() == compiled
+
+
+def test_the_papers_com_is_the_lipm_geodesic_over_each_stance_foot():
+    """Sagittally the paper's COM moves at one speed, step length over step duration,
+    over each stance foot at mid-stance; it starts and stops at rest, its velocity and
+    acceleration are its position's derivatives (blended changes of speed: C²)."""
+    steps = gaitgeo.Footsteps.straight(6, 0.2, 0.2)
+    t = jnp.arange(0.0, steps.duration + DT / 2, DT)
+    x, xd, xdd = gaitgeo.lipm_geodesic_sagittal(steps, t)
+    T, ds = steps.step_duration, steps.double_support
+    mid = np.array([steps.step_start(i) + ds + (T - ds) / 2 for i in range(6)])
+    # Outside the blends (one step about the first and the last mid-stance) the speed is
+    # exactly 0.2 / 0.8 m/s and the COM passes over steps 1 to 4's stance feet.
+    cruise = (t > mid[0] + T / 2) & (t < mid[-1] - T / 2)
+    np.testing.assert_allclose(xd[cruise], 0.25, atol=1e-12)
+    np.testing.assert_allclose(xdd[cruise], 0.0, atol=1e-12)
+    stance = np.array([steps.stance_during(i)[0] for i in range(1, 5)])
+    np.testing.assert_allclose(jnp.interp(mid[1:5], t, x), stance, atol=1e-12)
+    ends = (t < mid[0] - T / 2) | (t > mid[-1] + T / 2)
+    np.testing.assert_allclose(xd[ends], 0.0, atol=1e-12)
+    np.testing.assert_allclose(x[-1], steps.positions[-1, 0], atol=1e-12)
+    np.testing.assert_allclose(np.gradient(x, DT), xd, atol=2e-4)
+    np.testing.assert_allclose(np.gradient(xd, DT), xdd, atol=2e-3)
+    # No jump in acceleration: a sample's change is at most the blend's peak jerk
+    # times dt (the smooth step's second derivative peaks at 10/√3).
+    jerk = 0.25 * (10 / np.sqrt(3)) / T**2
+    assert float(jnp.max(jnp.abs(jnp.diff(xdd)))) <= 1.001 * jerk * DT
+    # The whole plan: lateral sway from preview control, the cart-table ZMP of both.
+    ref = steps.zmp_reference(t)
+    preview = gaitgeo.preview_com(ref, DT, 0.7)
+    paper = gaitgeo.lipm_geodesic_com(steps, preview, t, 0.7)
+    np.testing.assert_array_equal(paper.com[:, 1], preview.com[:, 1])
+    cart = paper.com - 0.7 / gaitgeo.models.GRAVITY * paper.com_acceleration
+    np.testing.assert_allclose(paper.zmp, cart)
+
+
+def test_walk_names_an_unknown_com_plan():
+    with pytest.raises(ValueError, match="com must be one of .*lipm-geodesic"):
+        gaitgeo.gait.walk("talos", com="zmp")

@@ -4,10 +4,13 @@ torques, a stick figure from the side and the front, and an animated GIF."""
 
 import os
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._custom_types import Array
+from .._io import atomic_write
 from .._plotting import pyplot as _plt
 from .._plotting import save as _save
 from .check import WalkCheck, _hull
@@ -20,10 +23,17 @@ GIF_FPS = 12
 
 def skeleton(walker: Walker, motion: WalkingMotion, every: int = 1) -> np.ndarray:
     """The robot as points `(M, 2, 5, 3)` (world, m) every `every` samples: per leg, the
-    pelvis, the hip, knee and ankle joints and the sole frame."""
+    pelvis, the hip, knee and ankle joints and the sole frame. One compiled program
+    per walk length (every sample, sliced after), so the stick figure and the GIF
+    share it."""
+    x = jnp.concatenate([motion.base_position, motion.q], axis=1)
+    return np.asarray(_skeleton(walker, x))[::every]
+
+
+@eqx.filter_jit
+def _skeleton(walker: Walker, x: Array) -> Array:
     legs = walker.body.legs
     n = walker.n_joints // 2
-    x = jnp.concatenate([motion.base_position, motion.q], axis=1)[::every]
 
     def points(x):
         _, origins = legs.kinematics(x[3:])
@@ -31,10 +41,10 @@ def skeleton(walker: Walker, motion: WalkingMotion, every: int = 1) -> np.ndarra
         rows = []
         for s, sole in ((0, left), (1, right)):
             joints = origins[s * n + jnp.asarray([0, 3, 4])]
-            rows.append(jnp.concatenate([jnp.zeros((1, 3)), joints, sole[None]]) + x[:3])
+            rows.append(jnp.concatenate([jnp.zeros((1, 3), x.dtype), joints, sole[None]]) + x[:3])
         return jnp.stack(rows)
 
-    return np.asarray(jax.vmap(points)(x))
+    return jax.vmap(points)(x)
 
 
 def _support(walker: Walker, motion: WalkingMotion, i: int) -> np.ndarray:
@@ -123,9 +133,13 @@ def plot_stick(walker: Walker, motion: WalkingMotion, path: str, snapshots: int 
 
 
 def write_gif(walker: Walker, motion: WalkingMotion, path: str) -> None:
-    """The walk animated (side and front views), `GIF_FPS` frames per second."""
+    """The walk animated (side and front views), `GIF_FPS` frames per second.
+
+    The axes are drawn once; each frame restores them and draws only the legs and the
+    title (blitting), and every frame takes the first one's palette: 15 ms a frame,
+    against 270 ms through matplotlib's `PillowWriter`."""
     plt = _plt()
-    from matplotlib.animation import FuncAnimation, PillowWriter
+    from PIL import Image  # matplotlib's own dependency, optional like it
 
     dt = float(motion.t[1] - motion.t[0])
     every = max(1, round(1.0 / (GIF_FPS * dt)))
@@ -142,20 +156,38 @@ def write_gif(walker: Walker, motion: WalkingMotion, path: str) -> None:
         ax.set_aspect("equal")
         ax.axhline(0.0, color="k", lw=0.8)
         lines.append([ax.plot([], [], color=c, lw=2, marker="o", ms=3)[0] for c in colours])
-    title = side.set_title("")
-
-    def draw(k):
+    title = side.set_title(f"{walker.name}, t = 0.00 s")
+    fig.tight_layout()
+    canvas = fig.canvas
+    title.set_visible(False)
+    canvas.draw()
+    background = canvas.copy_from_bbox(fig.bbox)
+    title.set_visible(True)
+    frames = []
+    for k in range(pts.shape[0]):
+        canvas.restore_region(background)
         for s in (0, 1):
             lines[0][s].set_data(pts[k, s, :, 0], pts[k, s, :, 2])
             lines[1][s].set_data(pts[k, s, :, 1], pts[k, s, :, 2])
         title.set_text(f"{walker.name}, t = {k * every * dt:.2f} s")
-        return [*lines[0], *lines[1], title]
-
-    anim = FuncAnimation(fig, draw, frames=pts.shape[0], blit=False)
-    tmp = path + ".tmp.gif"
-    anim.save(tmp, writer=PillowWriter(fps=GIF_FPS))
-    os.replace(tmp, path)
+        for artist in (*lines[0], *lines[1], title):
+            artist.axes.draw_artist(artist)
+        frames.append(Image.fromarray(np.asarray(canvas.buffer_rgba())[..., :3].copy()))
     plt.close(fig)
+    palette = frames[0].quantize(colors=255)
+    frames = [f.quantize(palette=palette, dither=Image.Dither.NONE) for f in frames]
+
+    def write(tmp):
+        frames[0].save(
+            tmp,
+            format="GIF",
+            save_all=True,
+            append_images=frames[1:],
+            duration=round(1000 / GIF_FPS),
+            loop=0,
+        )
+
+    atomic_write(path, write)
 
 
 def write_figures(out: str, walker: Walker, motion: WalkingMotion, check: WalkCheck, gif=True):

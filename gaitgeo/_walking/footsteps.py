@@ -112,7 +112,7 @@ class Footsteps(eqx.Module):
         # The stance (support) point before step i and during its single support.
         stance = [0.5 * (self.positions[0] + self.positions[1])]
         for i in range(k):
-            stance.append(self._stance_during(i))
+            stance.append(self.stance_during(i))
         stance.append(0.5 * (self.positions[-1] + self.positions[-2]))
         stance = jnp.stack(stance)  # (k + 2, 2)
         # Knots: the double support of step i moves from stance[i] to stance[i + 1].
@@ -128,7 +128,7 @@ class Footsteps(eqx.Module):
         points = jnp.stack(points)
         return jnp.stack([jnp.interp(t, times, points[:, j]) for j in range(2)], axis=-1)
 
-    def _stance_during(self, i: int) -> Array:
+    def stance_during(self, i: int) -> Array:
         """The standing foot while step `i`'s foot swings: the latest placement of the
         other side before step `i`."""
         mover = self.left[i + 2]

@@ -19,6 +19,9 @@ from .._custom_types import Array
 from ..models.floating import BasePose
 from .robot import Walker
 
+#: The residual (m, rad) above which the legs do not reach a plan (a step too long or a
+#: COM too high): the command line's bad input, a design study's infeasible point.
+REACH_TOL = 1e-8
 #: Newton iterations per sample along the walk, from the previous sample's second-order
 #: prediction (the residual is then at rounding level: `WalkingMotion.ik_residual`).
 NEWTON_STEPS = 3

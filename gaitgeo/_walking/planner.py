@@ -23,13 +23,16 @@ from .._custom_types import Array
 from .._sharding import row_sharding
 from .._trace import count_trace
 from ..models.floating import BasePose, BodyAcceleration, BodyState, Contact, Wrench, zmp_of
+from .com import lipm_geodesic_com
 from .footsteps import Footsteps
 from .ik import BodyMotion, BodyTargets, follow, solve_pose
 from .preview import preview_com
 from .robot import Walker, walker
 from .swing import SWINGS, KeyState, plan_swing, swing_samples
 
-COM_PLANS = ("preview",)
+#: The COM plans: preview control of the zero-moment point (dynamically consistent),
+#: and the paper's sagittal LIPM geodesic (`com.lipm_geodesic_com`).
+COM_PLANS = ("preview", "lipm-geodesic")
 
 
 class WalkingMotion(eqx.Module):
@@ -135,16 +138,18 @@ def _placements(steps: Footsteps, timing: _Timing, walker_: Walker):
     return feet, contact, jnp.stack(before), jnp.stack(after)
 
 
-def _com_plan(steps: Footsteps, timing: _Timing, dt: float, height):
+def _com_plan(steps: Footsteps, timing: _Timing, dt: float, height, plan: str):
     t = dt * jnp.arange(timing.samples, dtype=steps.positions.dtype)
     ref = steps.zmp_reference(t)
-    plan = preview_com(ref, dt, height)
+    com = preview_com(ref, dt, height)
+    if plan == "lipm-geodesic":
+        com = lipm_geodesic_com(steps, com, t, height)
     z = jnp.full((timing.samples, 1), height, ref.dtype)
     zero = jnp.zeros_like(z)
-    com = jnp.concatenate([plan.com, z], axis=1)
-    vel = jnp.concatenate([plan.com_velocity, zero], axis=1)
-    acc = jnp.concatenate([plan.com_acceleration, zero], axis=1)
-    return t, ref, plan.zmp, com, vel, acc
+    position = jnp.concatenate([com.com, z], axis=1)
+    vel = jnp.concatenate([com.com_velocity, zero], axis=1)
+    acc = jnp.concatenate([com.com_acceleration, zero], axis=1)
+    return t, ref, com.zmp, position, vel, acc
 
 
 def _key_targets(walker_, com, vel, acc, index, feet) -> BodyTargets:
@@ -273,10 +278,10 @@ def _dynamics(walker_, x, xd, xdd, contact):
 
 
 @eqx.filter_jit
-def _walk(walker_: Walker, steps: Footsteps, height, clearance, planner: str, dt: float):
+def _walk(walker_: Walker, steps: Footsteps, height, clearance, planner: str, plan: str, dt):
     count_trace("walk")
     timing = _timing(steps, dt)
-    t, ref, cart_zmp, com, vel, acc = _com_plan(steps, timing, dt, height)
+    t, ref, cart_zmp, com, vel, acc = _com_plan(steps, timing, dt, height, plan)
     feet, contact, before, after = _placements(steps, timing, walker_)
     mid = tuple((a + b) // 2 for a, b in zip(timing.lift, timing.land))
     index = timing.lift + mid + timing.land
@@ -317,7 +322,7 @@ def _walk(walker_: Walker, steps: Footsteps, height, clearance, planner: str, dt
         footsteps=steps,
         robot=walker_.name,
         swing=planner,
-        com_plan="preview",
+        com_plan=plan,
     )
 
 
@@ -350,7 +355,10 @@ def walk(
     - `swing`: `"geodesic"` (the swing leg's kinetic-energy geodesic, keeping the
         sole above the floor and `clearance` above it at mid-swing), `"cubic"` or
         `"minimum-jerk"` (through the sole's mid-swing pose `clearance` up).
-    - `com`: `"preview"`, preview control of the zero-moment point (Kajita 2003).
+    - `com`: `"preview"`, preview control of the zero-moment point (Kajita 2003,
+        dynamically consistent), or `"lipm-geodesic"`, the paper's: sagittally the
+        2-D inverted pendulum's geodesic, constant speed over each stance foot
+        (`gaitgeo.lipm_geodesic_com`), laterally the preview plan's.
     - `dt` (s): the sampling step; the durations must be multiples of it.
 
     Returns a [`WalkingMotion`][gaitgeo.gait.WalkingMotion]. Compiled once per robot,
@@ -376,11 +384,11 @@ def walk(
     f = walker_.bent.dtype
     height = jnp.asarray(walker_.com_height if com_height is None else com_height, f)
     clearance = jnp.asarray(clearance, f)
-    return _walk(walker_, footsteps, height, clearance, swing, float(dt))
+    return _walk(walker_, footsteps, height, clearance, swing, com, float(dt))
 
 
 @eqx.filter_jit
-def _walk_rows(walker_, lengths, heights, width, clearance, timing: Footsteps, planner, dt):
+def _walk_rows(walker_, lengths, heights, width, clearance, timing: Footsteps, planner, plan, dt):
     """A vmapped batch of straight walks (`timing` gives the static step count and
     durations; its positions are not used)."""
 
@@ -394,7 +402,7 @@ def _walk_rows(walker_, lengths, heights, width, clearance, timing: Footsteps, p
             double_support=timing.double_support,
             standing=timing.standing,
         )
-        return _walk(walker_, steps, height, clearance, planner, dt)
+        return _walk(walker_, steps, height, clearance, planner, plan, dt)
 
     return jax.vmap(one)(lengths, heights)
 
@@ -410,6 +418,7 @@ def walk_batch(
     double_support: float = 0.2,
     clearance=0.05,
     swing: str = "geodesic",
+    com: str = "preview",
     dt: float = 0.01,
     devices=None,
 ) -> WalkingMotion:
@@ -427,6 +436,8 @@ def walk_batch(
     walker_ = walker(robot) if isinstance(robot, str) else robot
     if swing not in SWINGS:
         raise ValueError(f"walk_batch: swing must be one of {SWINGS}; got {swing!r}.")
+    if com not in COM_PLANS:
+        raise ValueError(f"walk_batch: com must be one of {COM_PLANS}; got {com!r}.")
     f = walker_.bent.dtype
     lengths = jnp.atleast_1d(jnp.asarray(step_lengths, f))
     if lengths.ndim != 1:
@@ -446,6 +457,6 @@ def walk_batch(
     where = row_sharding(devices[:count])
     lengths, heights = (jax.device_put(a[index], where) for a in (lengths, heights))
     out = _walk_rows(
-        walker_, lengths, heights, width, jnp.asarray(clearance, f), template, swing, float(dt)
+        walker_, lengths, heights, width, jnp.asarray(clearance, f), template, swing, com, float(dt)
     )
     return jax.tree.map(lambda a: a[:rows], out)

@@ -11,32 +11,17 @@ differentiable in the reference, the height and the weights."""
 
 import functools
 
-import equinox as eqx
 import jax
 import jax.numpy as jnp
 
 from .._custom_types import Array
 from ..models._base import GRAVITY
+from .com import COMPlan
 
 #: Riccati iterations: the recursion contracts by the closed loop's spectral radius
 #: squared each step (about 0.97 at 5 ms, so 1e-9 after ~700); the test checks the fixed
 #: point's residual.
 _RICCATI_STEPS = 3000
-
-
-class PreviewCOM(eqx.Module):
-    """The centre of mass from preview control: `t` `(N,)`, `com` `(N, 2)` (m, x and
-    y), `com_velocity`, `com_acceleration`, and `zmp` `(N, 2)`, the cart-table
-    zero-moment point `com − (z_c/g) com_acceleration` the COM realises, beside
-    `zmp_reference`."""
-
-    t: Array
-    com: Array
-    com_velocity: Array
-    com_acceleration: Array
-    zmp: Array
-    zmp_reference: Array
-    height: Array
 
 
 def _system(dt: float, height, gravity, dtype):
@@ -83,7 +68,7 @@ def preview_com(
     qe: float = 1.0,
     r: float = 1e-6,
     start: Array | None = None,
-) -> PreviewCOM:
+) -> COMPlan:
     """The COM whose cart-table zero-moment point tracks `zmp_reference` `(N, 2)`
     (sampled every `dt` s) at COM height `height` (m), by preview control looking
     `preview` s ahead (Kajita 2003: 1.6 s, `Q_e = 1`, `R = 1e-6`). The reference is held
@@ -104,7 +89,7 @@ def preview_com(
 
 
 @functools.partial(jax.jit, static_argnames=("dt", "steps"))
-def _preview_com(ref, x0, height, gravity, qe, r, *, dt: float, steps: int) -> PreviewCOM:
+def _preview_com(ref, x0, height, gravity, qe, r, *, dt: float, steps: int) -> COMPlan:
     """The rollout, compiled once per sampling step, preview length and reference
     length: the height, gravity, weights and the reference itself are traced (a new
     COM height or footstep plan reuses the program)."""
@@ -127,4 +112,4 @@ def _preview_com(ref, x0, height, gravity, qe, r, *, dt: float, steps: int) -> P
 
     _, (states, zmp) = jax.lax.scan(step, (state0, jnp.zeros(2, dtype)), jnp.arange(n))
     t = dt * jnp.arange(n, dtype=dtype)
-    return PreviewCOM(t, states[:, 0], states[:, 1], states[:, 2], zmp, ref, height)
+    return COMPlan(t, states[:, 0], states[:, 1], states[:, 2], zmp, ref, height)

@@ -81,6 +81,23 @@ def walk_table(walker: Walker, motion: WalkingMotion, check: WalkCheck) -> list[
     return table
 
 
+def walk_summary(walker: Walker, motion: WalkingMotion, check: WalkCheck) -> dict:
+    """The whole walk's measures per metre, its checks' margins and what it breaks,
+    as one flat row of plain numbers (what the benchmarks record)."""
+    whole = walk_table(walker, motion, check)[-1]
+    return dict(
+        copper_loss_per_m=whole["copper_loss_per_m"],
+        torque_sq_per_m=whole["torque_sq_per_m"],
+        work_per_m=whole["work_per_m"],
+        peak_torque=whole["peak_torque"],
+        torque_ratio=whole["torque_ratio"],
+        zmp_margin=float(check.zmp_margin.min()),
+        mid_swing=float(check.mid_swing.min()),
+        least_sole_height=float(check.clearance.min()),
+        failures=check.failures(),
+    )
+
+
 def motion_columns(walker: Walker, motion: WalkingMotion) -> list[tuple[str, str, np.ndarray]]:
     """The motion as `(name, unit, values)` columns: time, base, joints, torques,
     currents, feet, COM and ZMP."""
@@ -153,6 +170,12 @@ def _cell(x) -> str:
     return repr(float(x)) if isinstance(x, (float, np.floating)) else str(x)
 
 
+def _cart_stray(motion: WalkingMotion) -> float:
+    """How far the COM plan's cart-table ZMP strays from the footsteps' reference (m)."""
+    gap = np.asarray(motion.cart_zmp) - np.asarray(motion.zmp_reference)
+    return float(np.linalg.norm(gap, axis=1).max())
+
+
 def _markdown(walker, motion, check, table, failures) -> str:
     steps = motion.footsteps
     whole = table[-1]
@@ -162,7 +185,9 @@ def _markdown(walker, motion, check, table, failures) -> str:
         "",
         f"Swing planner: **{motion.swing}**; COM: **{motion.com_plan}** "
         f"(height {float(motion.com[0, 2]):.3f} m); sampled every "
-        f"{float(motion.t[1] - motion.t[0]):g} s.",
+        f"{float(motion.t[1] - motion.t[0]):g} s. The COM plan's cart-table zero-moment "
+        f"point strays {100 * _cart_stray(motion):.2f} cm at most from the footsteps' "
+        "reference; the full dynamics' margin is below.",
         "",
         "**Verdict: "
         + ("passes every check.**" if not failures else "FAILS:** " + "; ".join(failures)),

@@ -8,20 +8,19 @@ import time
 import numpy as np
 
 from .._solution import RESULTS
-from .._walking import SWINGS, WALKERS, check_walk, walk, walker
+from .._walking import COM_PLANS, SWINGS, WALKERS, check_walk, walk, walker
 from .._walking.figures import write_figures
+from .._walking.ik import REACH_TOL
 from .._walking.report import write_motion, write_summary
 from .common import UsageError
-
-#: The inverse kinematics' residual (m, rad) above which the legs do not reach.
-REACH_TOL = 1e-8
 
 
 def add_parser(sub) -> None:
     p = sub.add_parser(
         "walk",
         help="plan a humanoid's walk (Talos, G1): whole body, geodesic swings, checked",
-        description="Plan a straight walk of a humanoid's legs: a preview-control COM, "
+        description="Plan a straight walk of a humanoid's legs: a COM plan (preview control, "
+        "or the paper's LIPM geodesic), "
         "whole-body inverse kinematics for the pelvis and stance leg, and the swing leg "
         "on its kinetic-energy geodesic (or a spline) between lift-off and touch-down; "
         "then check it by Pinocchio's full floating-base dynamics. Exit status 0: the "
@@ -46,6 +45,12 @@ def add_parser(sub) -> None:
         "--clearance", type=float, default=0.05, help="sole height at mid-swing, m (0.05)"
     )
     p.add_argument("--swing", choices=SWINGS, default="geodesic", help="swing planner")
+    p.add_argument(
+        "--com",
+        choices=COM_PLANS,
+        default="preview",
+        help="COM plan: preview control (default) or the paper's LIPM geodesic",
+    )
     p.add_argument("--dt", type=float, default=0.01, help="sampling step, s (default 0.01)")
     p.add_argument("--zmp-margin", type=float, default=0.01, help="required ZMP margin, m (0.01)")
     p.add_argument("--out", default="walk", help="output folder (default walk/)")
@@ -107,6 +112,7 @@ def run(args) -> int:
             com_height=args.com_height,
             clearance=args.clearance,
             swing=args.swing,
+            com=args.com,
             dt=args.dt,
         )
         motion.t.block_until_ready()
@@ -123,7 +129,7 @@ def run(args) -> int:
     took = float(motion.t[-1])
     print(
         f"{args.robot}: {args.steps} steps, {whole['advance']:.3f} m in {took:.2f} s, "
-        f"{args.swing} swings, planned in {planned:.1f} s"
+        f"{args.swing} swings, {args.com} COM, planned in {planned:.1f} s"
     )
     print(
         f"  copper loss {whole['copper_loss_per_m']:.1f} J/m, ∫τᵀτ dt "

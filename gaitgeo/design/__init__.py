@@ -9,6 +9,9 @@
 - [`SwingLegDesign`][], [`LIPMStepDesign`][]: the paper's two models as design
   parametrisations; [`URDFLegDesign`][]: a URDF robot's leg (the Unitree G1's by
   default) with its motors.
+- [`WalkDesign`][] ([`walk_design`][]): the effort per metre of a humanoid's whole
+  walk, in its step length and COM height, differentiated in forward mode through
+  `gait.walk`.
 """
 
 from ..models.presets import G1_LEG_MOTORS as G1_LEG_MOTORS
@@ -29,3 +32,6 @@ from ._spec import load_spec as load_spec
 from ._studies import LIPMStepDesign as LIPMStepDesign
 from ._studies import SwingLegDesign as SwingLegDesign
 from ._studies import URDFLegDesign as URDFLegDesign
+from ._walk import WALK_VARIABLES as WALK_VARIABLES
+from ._walk import WalkDesign as WalkDesign
+from ._walk import walk_design as walk_design

@@ -1,0 +1,74 @@
+"""The walk's slow properties (`make test-slow`; each compiles a walk program of its
+own, three minutes in all on two cores, so `make test` leaves them out): the design
+gradient through a whole walk against finite differences, and a symmetric gait's
+mirror symmetry.
+
+Both plan with cubic swings: the geodesic swing's derivatives and symmetry are the
+swing solver's own tests' (`test_constraints.py`); what is tested here is the walk
+around it (COM plan, key states, whole-body inverse kinematics, dynamics)."""
+
+import equinox as eqx
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from gaitgeo import Footsteps
+from gaitgeo.design import walk_design
+from gaitgeo.gait import walk, walker
+
+pytestmark = pytest.mark.slow
+
+
+def test_copper_loss_per_metre_differentiates_in_step_length_and_com_height():
+    # The design objective's forward-mode gradient through the whole walk.
+    design = walk_design(walker("g1"), steps=3)
+    params = {"step_length": jnp.asarray(0.2), "com_height": jnp.asarray(0.62)}
+    value, grad = design.value_and_grad(params)
+    assert float(value) == pytest.approx(float(design.value(params)), rel=1e-12)
+    h = 1e-5
+    for name in params:
+        up = {**params, name: params[name] + h}
+        down = {**params, name: params[name] - h}
+        fd = (design.value(up) - design.value(down)) / (2 * h)
+        assert float(grad[name]) == pytest.approx(float(fd), rel=1e-6)
+        assert abs(float(grad[name])) > 1e3  # J/m per m: both matter
+
+
+def _mirror_symmetric(w):
+    """The walker made exactly mirror-symmetric: its lumped torso and arms, and the
+    right leg's link inertias the left's reflected (the URDFs' are not quite: the G1's
+    base COM is 0.14 mm off the sagittal plane and its legs' products of inertia
+    differ by up to 9e-5 kg m² from each other's mirror image)."""
+    inertia = w.body.base_inertia
+    for i, j in ((0, 1), (1, 0), (1, 2), (2, 1)):
+        inertia = inertia.at[i, j].set(0.0)
+    legs = w.body.legs
+    n = w.n_joints // 2
+    mirror = jnp.diag(jnp.asarray([1.0, -1.0, 1.0]))
+    links = legs.inertias.at[n:].set(mirror @ legs.inertias[:n] @ mirror)
+    body = eqx.tree_at(
+        lambda b: (b.base_com, b.base_inertia, b.legs.inertias),
+        w.body,
+        (w.body.base_com.at[1].set(0.0), inertia, links),
+    )
+    return eqx.tree_at(lambda w: w.body, w, body)
+
+
+def test_a_symmetric_gait_gives_mirror_symmetric_joint_trajectories():
+    g1 = _mirror_symmetric(walker("g1"))
+    motions = [
+        walk(g1, Footsteps.straight(3, 0.2, g1.straight_width(), first_left=left), swing="cubic")
+        for left in (True, False)
+    ]
+    a, b = motions
+    # Reflected in the sagittal plane: roll and yaw joints (about x and z) change sign,
+    # pitch joints (about y) do not; the legs swap.
+    axes = g1.chains.tree.axes
+    sign = np.asarray([1.0 if axis == (0.0, 1.0, 0.0) else -1.0 for axis in axes])
+    n = len(sign)
+    swapped = np.concatenate([np.asarray(b.q)[:, n:], np.asarray(b.q)[:, :n]], axis=1)
+    np.testing.assert_allclose(np.asarray(a.q), swapped * np.tile(sign, 2), atol=1e-9)
+    np.testing.assert_allclose(a.base_position[:, 0], b.base_position[:, 0], atol=1e-9)
+    np.testing.assert_allclose(a.base_position[:, 1], -b.base_position[:, 1], atol=1e-9)
+    np.testing.assert_allclose(a.zmp[:, 1], -b.zmp[:, 1], atol=1e-9)
+    assert float(jnp.max(jnp.abs(a.q[:, 1]))) > 1e-3  # the hips do roll
