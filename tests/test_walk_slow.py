@@ -1,5 +1,5 @@
 """The walk's slow properties (`make test-slow`; each compiles a walk program of its
-own, three minutes in all on two cores, so `make test` leaves them out): the design
+own, minutes each on two cores, so `make test` leaves them out): the design
 gradient through a whole walk against finite differences, and a symmetric gait's
 mirror symmetry.
 
