@@ -10,6 +10,9 @@ from .._motion.measures import integrate
 from .planner import WalkingMotion
 from .robot import Walker
 
+#: The integrated efforts of a walk, each also per metre.
+EFFORTS = ("torque_sq", "copper_loss", "work")
+
 
 class WalkEffort(eqx.Module):
     """A walk's whole effort: `torque_sq` `∫ τᵀτ dt` (N² m² s), `copper_loss`
@@ -22,8 +25,8 @@ class WalkEffort(eqx.Module):
     distance: Array
 
     def per_metre(self, name: str) -> Array:
-        if name not in ("torque_sq", "copper_loss", "work"):
-            raise ValueError(f"WalkEffort: no measure {name!r} (torque_sq, copper_loss, work).")
+        if name not in EFFORTS:
+            raise ValueError(f"WalkEffort: no measure {name!r} ({', '.join(EFFORTS)}).")
         return getattr(self, name) / self.distance
 
 

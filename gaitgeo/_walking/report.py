@@ -8,6 +8,7 @@ import numpy as np
 from .._io import atomic_savez, atomic_write
 from .._motion.columns import write_columns_csv
 from .check import LANDING_TOL, LEG_RADIUS, SLIP_TOL, WalkCheck
+from .effort import EFFORTS
 from .planner import WalkingMotion
 from .robot import Walker
 
@@ -76,7 +77,7 @@ def walk_table(walker: Walker, motion: WalkingMotion, check: WalkCheck) -> list[
     whole["landing"] = float(check.landing.max())
     table.append(whole)
     for row in table:
-        for name in ("torque_sq", "copper_loss", "work"):
+        for name in EFFORTS:
             row[f"{name}_per_m"] = row[name] / row["advance"] if row["advance"] > 1e-9 else np.nan
     return table
 
@@ -143,7 +144,7 @@ def write_motion(out: str, walker: Walker, motion: WalkingMotion, check: WalkChe
 
 
 _COLUMNS = ("step", "foot", "start", "end", "advance", *WALK_MEASURES) + tuple(
-    f"{m}_per_m" for m in ("torque_sq", "copper_loss", "work")
+    f"{m}_per_m" for m in EFFORTS
 )
 
 

@@ -7,6 +7,7 @@ from jax.flatten_util import ravel_pytree
 
 from .._custom_types import Array
 from .._walking import Walker, WalkingMotion, walk, walk_effort
+from .._walking.effort import EFFORTS
 from .._walking.ik import REACH_TOL
 
 #: The walk's design variables (traced by `walk`, so one compiled program serves them).
@@ -85,10 +86,8 @@ def walk_design(
     penalty: float = 1e5,
 ) -> WalkDesign:
     """A [`WalkDesign`][] objective; see there."""
-    if measure not in ("copper_loss", "torque_sq", "work"):
-        raise ValueError(
-            f"walk_design: measure must be copper_loss, torque_sq or work; got {measure!r}."
-        )
+    if measure not in EFFORTS:
+        raise ValueError(f"walk_design: measure must be one of {EFFORTS}; got {measure!r}.")
     if steps < 3:
         raise ValueError(f"walk_design: a steady gait needs at least 3 steps; got {steps}.")
     f = walker.bent.dtype
