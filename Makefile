@@ -6,7 +6,7 @@ STAMP := $(VENV)/.installed
 # Package downloads resume and retry: a dropped connection to the index is not a failed build.
 PIP_NET := --retries 10 --timeout 60 --resume-retries 20
 
-.PHONY: demo test test-slow lint docs bench bench-quick clean
+.PHONY: demo test test-slow lint docs notebooks-run bench bench-quick clean
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -38,6 +38,12 @@ test: $(STAMP) lint docs
 # against finite differences and its mirror symmetry.
 test-slow: $(STAMP)
 	$(PY) -m pytest -q -n 2 --dist loadfile -m slow
+
+# The notebooks' stored computations done again (`make test` reads them): 03's two design
+# studies and 04's Talos swing (a minute each), 06's and 07's studies (benchmarks/
+# clearance_study.py and walking_study.py, 15-20 minutes each on two cores).
+notebooks-run: $(STAMP)
+	cd notebooks && GAITGEO_NOTEBOOK_RUN=1 MPLBACKEND=Agg ../$(VENV)/bin/jupyter-execute *.ipynb
 
 bench: $(STAMP)
 	$(PY) benchmarks/bvp_throughput.py
