@@ -30,6 +30,8 @@ import numpy as np  # noqa: E402
 
 import gaitgeo  # noqa: E402
 from gaitgeo._solution import result_code  # noqa: E402
+from gaitgeo.cli.constraints import OUTLINE_SAG, OUTLINE_SPACING  # noqa: E402
+from gaitgeo.cli.plan import RISE  # noqa: E402
 from gaitgeo.models import ROBOT_PRESETS  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).parent))
@@ -54,6 +56,7 @@ class Swing:
         self.name = name
         self.leg = gaitgeo.models.robot_preset(name)
         preset = ROBOT_PRESETS[name]
+        self.preset = preset
         self.foot = preset.foot
         self.sole = gaitgeo.sole_corners(*preset.sole)
         self.outline = gaitgeo.sole_edges(*preset.sole)
@@ -147,17 +150,18 @@ def study_box(out: dict) -> None:
     swing = Swing("g1-left-leg", 0.4)
     x, y = float(swing.base[0]), float(swing.base[1])
     box = gaitgeo.Box.on_ground(x, y, (0.06, 0.4, 0.10), swing.floor)
-    avoid = gaitgeo.Avoid(swing.leg, [box], [(swing.foot, swing.outline, 0.0)], margin=0.01)
-    c = swing.clearance(0.02)
     # The sole's outline, not its corners: the 6 cm box passes between the corners of the
     # 20 cm sole (with the corners, the solved path cut 3.7 mm into the box between them).
-    # The outline needs a first path over the box: from the straight line, which runs
-    # through it, the box's signed distance pushes the straddling sole sideways, and the
-    # solve ends 15 mm inside after 400 outer iterations (7 mm after the default 30).
-    # Through the foot 3 cm above the box at mid-swing (the leg's IK), it solves, in
-    # more outer iterations than the default.
-    over = swing.ik(jnp.array([0.0, 0.0, 0.10 + 0.03]))
-    method = gaitgeo.ConstrainedEnergy([c, avoid, swing.limits], guess=over, outer_steps=400)
+    # Points along it 2 cm apart (`sole_outline`), 1 mm further out than the margin so
+    # that the edges between them keep it (checked below): the augmented Lagrangian
+    # stalls on the edges' own margins, whose nearest point jumps along them. The solve
+    # is a continuation in which the box rises from the floor under the path
+    # (`rise`, as `gaitgeo plan --obstacle` does): from the straight line, which runs
+    # through the box, its signed distance would push the straddling sole sideways.
+    points = gaitgeo.sole_outline(*swing.preset.sole, spacing=OUTLINE_SPACING)
+    avoid = gaitgeo.Avoid(swing.leg, [box], [(swing.foot, points, 0.0)], margin=0.01 + OUTLINE_SAG)
+    c = swing.clearance(0.02)
+    method = gaitgeo.ConstrainedEnergy([c, avoid, swing.limits], rise=RISE)
     geo = gaitgeo.solve_geodesic(swing.leg, swing.qa, swing.qb, method, throw=False)
     traj = gaitgeo.GeodesicTrajectory(geo, DURATION, "rest-to-rest")
     samples = traj.sample(SAMPLES)

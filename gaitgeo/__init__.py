@@ -29,6 +29,7 @@ from ._constraints import Sphere as Sphere
 from ._constraints import capsule_points as capsule_points
 from ._constraints import sole_corners as sole_corners
 from ._constraints import sole_edges as sole_edges
+from ._constraints import sole_outline as sole_outline
 from ._flow import exp_map as exp_map
 from ._geometry import Metric as Metric
 from ._geometry import christoffel as christoffel

@@ -6,6 +6,7 @@ the floor on a URDF leg, and bad input."""
 
 import csv
 import math
+import tempfile
 
 import jax
 import jax.numpy as jnp
@@ -324,37 +325,97 @@ def _cli(capsys, *argv):
     return rc, out.out, out.err
 
 
-def test_command_line_first_path_lifts_a_sole_over_the_obstacles():
-    # `gaitgeo plan --obstacle` with a sole: the first path passes through a state whose
-    # sole is LIFT above the highest obstacle (and the margin), between the footholds;
-    # none for a point foot or without obstacles.
-    leg = gaitgeo.models.robot_preset("g1-left-leg")
-    sole = gaitgeo.sole_corners(*gaitgeo.models.ROBOT_PRESETS["g1-left-leg"].sole)
-    foot = "left_ankle_roll_link"
-    bent = jnp.array([-0.3, 0.0, 0.0, 0.6, -0.3, 0.0])
-    rot, p = leg.frame_pose(jnp.zeros(6), foot)  # as notebook 06: 6 cm above the straight leg
-    p = p + jnp.array([0.0, 0.0, 0.06])
-    qa = leg.inverse_kinematics(foot, p + jnp.array([-0.2, 0.0, 0.0]), rot, q0=bent)
-    qb = leg.inverse_kinematics(foot, p + jnp.array([0.2, 0.0, 0.0]), rot, q0=bent)
-    floor = float(p[2]) - 0.03
-    lift = cli.constraints.LIFT
+def test_shifted_obstacles_and_their_rise_from_the_floor():
+    # Each primitive translated: its signed distance at p + offset is the original's at p.
+    offset = jnp.array([0.1, -0.2, 0.3])
+    points = jax.random.normal(jax.random.PRNGKey(3), (20, 3))
+    for o in (
+        gaitgeo.Sphere([0.0, 0.1, 0.2], 0.3),
+        gaitgeo.Box([0.1, 0.0, -0.1], [0.2, 0.3, 0.1]),
+        gaitgeo.Capsule([0.0, 0.0, 0.0], [0.3, 0.1, 0.2], 0.05),
+        gaitgeo.HeightField(jnp.array([[0.0, 0.1], [0.3, 0.2]]), spacing=(0.5, 0.5)),
+    ):
+        moved = o.shifted(offset)
+        np.testing.assert_allclose(
+            jax.vmap(moved.signed_distance)(points + offset),
+            jax.vmap(o.signed_distance)(points),
+            atol=1e-12,
+        )
+        assert float(moved.top) == pytest.approx(float(o.top) + 0.3, abs=1e-12)
 
-    def lowest_corner(height):
-        boxes = [
-            gaitgeo.Box.on_ground(float(p[0]), float(p[1]), (0.06, 0.4, height), floor),
-            gaitgeo.Box.on_ground(float(p[0]) + 0.05, float(p[1]), (0.02, 0.4, 0.04), floor),
-        ]
-        mid = cli.constraints.first_path_over(leg, foot, boxes, sole, 0.01, qa, qb)
-        corners = _world(leg, foot, sole, mid)
-        assert float(jnp.mean(corners[:, 0])) == pytest.approx(float(p[0]) + 0.03, abs=1e-6)
-        return float(jnp.min(corners[:, 2])) - floor, boxes
+    # Avoid.rising: the obstacles lowered by (1 - t) of their height above the links'
+    # lowest point over the key states; itself at t = 1; other constraints unchanged.
+    leg = gaitgeo.models.robot_preset("solo12-front-left-leg")
+    qa, qb = jnp.array([0.0, 0.9, -1.6]), jnp.array([0.0, 0.5, -1.4])
+    floor = min(float(leg.frame_pose(q, "FL_FOOT")[1][2]) for q in (qa, qb))
+    box = gaitgeo.Box.on_ground(0.0, 0.0, (0.03, 0.1, 0.04), floor - 0.01)
+    ball = gaitgeo.Sphere([0.1, 0.0, floor + 0.1], 0.02)
+    avoid = gaitgeo.Avoid(leg, [box, ball], [("FL_FOOT", None, 0.01)])
+    half = avoid.rising(jnp.asarray(0.5), qa, qb)
+    lowest = floor - 0.01  # the foot's point, less its radius
+    assert float(avoid.lowest(qa)) == pytest.approx(
+        float(leg.frame_pose(qa, "FL_FOOT")[1][2]) - 0.01
+    )
+    for before, after in zip(avoid.obstacles, half.obstacles):
+        assert float(after.top) == pytest.approx(
+            float(before.top) - 0.5 * (float(before.top) - lowest), abs=1e-12
+        )
+    assert float(avoid.rising(jnp.asarray(0.0), qa, qb).obstacles[1].top) == pytest.approx(lowest)
+    q = jnp.array([0.1, 0.7, -1.5])
+    whole = avoid.rising(jnp.asarray(1.0), qa, qb)
+    assert bool(jnp.all(whole(q, 0.3) == avoid(q, 0.3)))
+    limits = gaitgeo.JointLimits(leg)
+    assert limits.rising(jnp.asarray(0.5), qa, qb) is limits
 
-    assert lowest_corner(0.08)[0] == pytest.approx(0.08 + 0.01 + lift, abs=1e-6)
-    # Out of the leg's reach with the whole lift: a third of it.
-    low, boxes = lowest_corner(0.10)
-    assert low == pytest.approx(0.10 + 0.01 + lift / 3, abs=1e-6)
-    assert cli.constraints.first_path_over(leg, foot, boxes, sole[:1], 0.01, qa, qb) is None
-    assert cli.constraints.first_path_over(leg, foot, [], sole, 0.01, qa, qb) is None
+
+def test_sole_outline_points_go_round_the_sole_at_most_spacing_apart():
+    length, width, x, y, z = 0.21, 0.138, -0.005, 0.01, 0.02
+    pts = np.asarray(gaitgeo.sole_outline(length, width, x, y, z, spacing=0.03))
+    # ceil(0.21 / 0.03) = 7 pieces along each long edge, ceil(0.138 / 0.03) = 5 across.
+    assert pts.shape == (2 * 7 + 2 * 5, 3)
+    np.testing.assert_allclose(pts[:, 2], z)
+    u, v = np.abs(pts[:, 0] - x) / (length / 2), np.abs(pts[:, 1] - y) / (width / 2)
+    assert np.all(np.isclose(np.maximum(u, v), 1.0))  # on the rectangle's boundary
+    corners = np.asarray(gaitgeo.sole_corners(length, width, x, y, z))
+    for c in corners:
+        assert np.min(np.linalg.norm(pts - c, axis=1)) < 1e-12
+    gaps = np.linalg.norm(pts - np.roll(pts, -1, axis=0), axis=1)  # round the outline
+    assert gaps.max() <= 0.03 + 1e-12
+    with pytest.raises(ValueError, match="sole_outline"):
+        gaitgeo.sole_outline(0.2, 0.1, spacing=0.0)
+
+
+def test_command_line_steps_a_talos_sole_over_a_box():
+    # The docs' example: the Talos left sole from 0.2 m behind the hip to 0.2 m ahead, flat,
+    # 5 cm clearance, over a 10 cm box 6 cm deep across its path. Checked independently of
+    # the solver's margins: the sole's four edges, 101 points each, against the box's
+    # closed-form distance, on every sample of the written plan.
+    z0 = -0.9
+    box = (0.0, 0.085, z0 + 0.05, 0.06, 0.3, 0.1)
+    out = tempfile.mkdtemp()
+    path = f"{out}/over.csv"
+    argv = ["plan", "talos-left-leg", f"--start-pose=-0.2,0.085,{z0},0,0,0"]
+    argv += [f"--end-pose=0.2,0.085,{z0},0,0,0", "--clearance", "0.05", "--nodes", "17"]
+    argv += ["--obstacle", "box:" + ",".join(map(str, box)), "--out", path, "--samples", "401"]
+    assert cli.main(argv) == 0
+    with open(path) as f:
+        rows = list(csv.DictReader(f))
+    leg = gaitgeo.models.robot_preset("talos-left-leg")
+    preset = gaitgeo.models.ROBOT_PRESETS["talos-left-leg"]
+    assert float(np.min([float(r["clearance [m]"]) for r in rows])) >= -1e-6
+    q = jnp.array([[float(r[f"{n} [rad]"]) for n in leg.joint_names] for r in rows])
+    edges = gaitgeo.sole_edges(*preset.sole)
+    t = jnp.linspace(0.0, 1.0, 101)[:, None]
+    local = jnp.concatenate([e[0] + t * (e[1] - e[0]) for e in edges])  # (404, 3)
+    world = np.asarray(jax.vmap(lambda x: _world(leg, preset.foot, local, x))(q))
+    centre, half = np.array(box[:3]), 0.5 * np.array(box[3:])
+    d = np.abs(world - centre) - half
+    outside = np.linalg.norm(np.maximum(d, 0.0), axis=-1)
+    distance = np.where(d.max(-1) > 0, outside, d.max(-1))
+    assert distance.min() >= -1e-6, distance.min()
+    # Over the top: the sole is higher than the box while above it.
+    over = (np.abs(world[..., 0] - box[0]) < half[0]).any(-1)
+    assert over.any() and world[over][..., 2].max() > z0 + 0.1
 
 
 def test_command_line_steps_over_a_box_and_names_bad_constraints(tmp_path, capsys):

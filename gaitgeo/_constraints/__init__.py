@@ -12,6 +12,7 @@ from .clearance import Clearance as Clearance
 from .clearance import capsule_points as capsule_points
 from .clearance import sole_corners as sole_corners
 from .clearance import sole_edges as sole_edges
+from .clearance import sole_outline as sole_outline
 from .limits import JointLimits as JointLimits
 from .obstacles import AbstractObstacle as AbstractObstacle
 from .obstacles import Box as Box

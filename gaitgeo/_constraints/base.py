@@ -23,6 +23,14 @@ class AbstractConstraint(eqx.Module):
     def __call__(self, q: Config, s: Scalar) -> Array:
         """The margins at configuration `q` and path parameter `s`, shape `(k,)`."""
 
+    def rising(self, t: Scalar, qa: Config, qb: Config) -> "AbstractConstraint":
+        """This constraint at stage `t` in `(0, 1]` of the continuation of
+        `ConstrainedEnergy(rise=...)`, between the key states `qa` and `qb`: at `t = 1`
+        the constraint itself (its margins exactly). The default is itself at every
+        stage; [`gaitgeo.Avoid`][] raises its obstacles from the floor."""
+        del t, qa, qb
+        return self
+
 
 class Constraint(AbstractConstraint):
     """A constraint from a function: `Constraint(fn, params)` has margins

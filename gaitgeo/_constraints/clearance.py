@@ -148,11 +148,52 @@ def sole_edges(length: float, width: float, x: float = 0.0, y: float = 0.0, z: f
     """The four edges (m, `(4, 2, 3)`) of a `length × width` sole centred at `(x, y)`
     in its frame, at height `z`: the segments of an [`Avoid`][] that keep a flat
     foot's outline out of an obstacle narrower than the sole (a 6 cm box passes
-    between the corners of a 20 cm sole; it cannot pass its edges)."""
+    between the corners of a 20 cm sole; it cannot pass its edges). Exact, so the
+    check of a plan; to plan with, give the solver [`sole_outline`][]'s points (an
+    edge's margin has kinks that stall the augmented Lagrangian)."""
     c = sole_corners(length, width, x, y, z)  # front-left, front-right, back-left, back-right
     return jnp.stack(
         [c[jnp.array([0, 1])], c[jnp.array([1, 3])], c[jnp.array([3, 2])], c[jnp.array([2, 0])]]
     )
+
+
+def sole_outline(
+    length: float,
+    width: float,
+    x: float = 0.0,
+    y: float = 0.0,
+    z: float = 0.0,
+    *,
+    spacing: float = 0.03,
+):
+    """Points (m, `(k, 3)`) around the outline of a `length × width` sole centred at
+    `(x, y)` in its frame, at height `z`: its four corners and points along each edge
+    at most `spacing` apart. The `points` of an [`Avoid`][] that keeps a flat foot out
+    of obstacles wider than `spacing`.
+
+    Points, not the edges themselves ([`sole_edges`][]), are what the constrained
+    solver should be given: a point's margin is a smooth function of the joints,
+    while an edge's (the least along it) has kinks wherever its nearest point jumps
+    along it, and the augmented Lagrangian stalls on them (a Talos sole over a 10 cm
+    box: 300 outer iterations without converging on the edges, 14 with 7 points an
+    edge). Between two points an edge can dip into an obstacle's rounded or sharp
+    top by a fraction of a millimetre (0.17 mm at 3.5 cm spacing, measured on the
+    exact edges): keep a margin, and check the result on the edges."""
+    if length <= 0 or width <= 0 or spacing <= 0:
+        raise ValueError(
+            f"sole_outline: length, width and spacing must be positive; got {length}, {width}, "
+            f"{spacing}."
+        )
+    corners = sole_corners(length, width, x, y, z)
+    # front-left, front-right, back-right, back-left: round the outline
+    ring = corners[jnp.array([0, 1, 3, 2])]
+    points = []
+    for k in range(4):
+        a, b = ring[k], ring[(k + 1) % 4]
+        pieces = max(1, int(-(-float(jnp.linalg.norm(b - a)) // spacing)))
+        t = jnp.arange(pieces)[:, None] / pieces
+        points.append(a + t * (b - a))
+    return jnp.concatenate(points)
 
 
 def capsule_points(a, b, count: int = 5):
@@ -222,6 +263,29 @@ class Avoid(AbstractConstraint):
         self.points = tuple(points)
         self.radii = tuple(radii)
         self.margin = jnp.asarray(margin, f)
+
+    def lowest(self, q: Config) -> Scalar:
+        """The height (m, base frame) of the lowest point of the links' geometry at `q`
+        (a segment's lower end, less its radius)."""
+        low = []
+        for frame, pts, radius in zip(self.frames, self.points, self.radii):
+            world = _world_points(self.model, frame, pts.astype(q.dtype), q)
+            low.append(jnp.min(world[..., 2]) - radius)
+        return jnp.min(jnp.stack(low))
+
+    def rising(self, t: Scalar, qa: Config, qb: Config) -> "Avoid":
+        """The obstacles lowered by `(1 − t)` of their height above the floor, the links'
+        lowest point over the two key states (which stand on it): at `t = 0` each
+        top is on the floor, and as `t` grows the obstacles rise into place under a
+        path that passes over them. From a path through an obstacle, its signed
+        distance pushes a sole towards the nearest face, sideways for a low box; a
+        rising obstacle meets the path at its top and lifts it."""
+        floor = jnp.minimum(self.lowest(qa), self.lowest(qb))
+        down = [(1.0 - t) * jnp.maximum(o.top - floor, 0.0) for o in self.obstacles]
+        moved = tuple(
+            o.shifted(jnp.stack([0.0 * d, 0.0 * d, -d])) for o, d in zip(self.obstacles, down)
+        )
+        return eqx.tree_at(lambda a: a.obstacles, self, moved)
 
     def __call__(self, q: Config, s: Scalar) -> Array:
         del s

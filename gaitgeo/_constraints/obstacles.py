@@ -77,6 +77,10 @@ class AbstractObstacle(eqx.Module):
     def top(self) -> Scalar:
         """The height (m) of its highest point: how high a foot passing over it goes."""
 
+    @abc.abstractmethod
+    def shifted(self, offset: Array) -> "AbstractObstacle":
+        """The same solid translated by `offset` (m, `(3,)`; traced or not)."""
+
     def segment_distance(self, a: Array, b: Array) -> Scalar:
         """The least signed distance (m) along the segment from `a` to `b` (each `(3,)`):
         a capsule's (less its radius), a sole edge's. Exact for a convex solid (a
@@ -104,6 +108,9 @@ class Sphere(AbstractObstacle):
     @property
     def top(self) -> Scalar:
         return self.center[2] + self.radius
+
+    def shifted(self, offset: Array) -> "Sphere":
+        return eqx.tree_at(lambda o: o.center, self, self.center + offset)
 
     def signed_distance(self, p: Array) -> Scalar:
         return _norm(p - self.center) - self.radius
@@ -148,6 +155,9 @@ class Box(AbstractObstacle):
     def top(self) -> Scalar:
         return self.center[2] + self.half_size[2]
 
+    def shifted(self, offset: Array) -> "Box":
+        return eqx.tree_at(lambda o: o.center, self, self.center + offset)
+
     def signed_distance(self, p: Array) -> Scalar:
         d = jnp.abs(p - self.center) - self.half_size
         out = jnp.max(d) > 0
@@ -172,6 +182,9 @@ class Capsule(AbstractObstacle):
     @property
     def top(self) -> Scalar:
         return jnp.maximum(self.a[2], self.b[2]) + self.radius
+
+    def shifted(self, offset: Array) -> "Capsule":
+        return eqx.tree_at(lambda o: (o.a, o.b), self, (self.a + offset, self.b + offset))
 
     def signed_distance(self, p: Array) -> Scalar:
         ab = self.b - self.a
@@ -205,6 +218,14 @@ class HeightField(AbstractObstacle):
     @property
     def top(self) -> Scalar:
         return jnp.max(self.heights)
+
+    def shifted(self, offset: Array) -> "HeightField":
+        offset = jnp.asarray(offset, self.heights.dtype)
+        return eqx.tree_at(
+            lambda o: (o.origin, o.heights),
+            self,
+            (self.origin + offset[:2], self.heights + offset[2]),
+        )
 
     def height(self, x: Scalar, y: Scalar) -> Scalar:
         """The ground's height (m) at `(x, y)`."""

@@ -336,6 +336,25 @@ def _augmented_lagrangian(method, metric, constraints, z0, free, s, active) -> A
     return ALResult(g.z, g.state, g.outer, g.newton, g.done)
 
 
+def _rising(method, metric, constraints, z0, free, s, active, qa, qb) -> ALResult:
+    """`_augmented_lagrangian` over the stages `t = 1/K, 2/K, ..., 1` of a continuation
+    (`K = method.rise`): the constraints at each stage are `c.rising(t, qa, qb)`
+    (obstacles rising from the floor), each stage starts from the path the one before
+    ended on, and the last is the problem itself. One `scan`, so the loop is traced
+    once; the Newton iterations are the stages' sum."""
+    stages = jnp.arange(1, method.rise + 1, dtype=z0.dtype) / method.rise
+
+    def stage(carry, t):
+        z, newton = carry
+        staged = tuple(c.rising(t, qa, qb) for c in constraints)
+        found = _augmented_lagrangian(method, metric, staged, z, free, s, active)
+        return (found.z, newton + found.newton), found
+
+    (_, newton), found = jax.lax.scan(stage, (z0, jnp.array(0)), stages)
+    last = jtu.tree_map(lambda x: x[-1], found)
+    return ALResult(last.z, last.state, last.outer, newton, last.converged)
+
+
 # -- the implicit function theorem on the KKT point -------------------------------------
 
 
@@ -460,6 +479,14 @@ class ConstrainedEnergy(AbstractGeodesicSolver):
         a low box is sideways, and from there the path cannot climb out (a G1 sole
         over a 5 cm box: `constraint_infeasible`; through a lifted mid-swing state,
         solved). A traced array: vmapped and swept over like the constraints.
+    - `rise`: stages of a continuation in which the obstacles rise from the floor
+        (`AbstractConstraint.rising`; default 0, none). Each stage solves with the
+        obstacles lowered by `1 − k/rise` of their height and starts from the path the
+        one before ended on; the last solves the problem itself. A path that starts
+        through a low box is then lifted by its top face as it rises, instead of
+        pushed sideways by the nearest face from inside (the Talos sole's outline
+        points over a 10 cm box: 919 Newton iterations with `rise=4`, 4,647 without).
+        Each stage may take `outer_steps` outer iterations.
 
     `v_guess` is not used.
     """
@@ -474,6 +501,7 @@ class ConstrainedEnergy(AbstractGeodesicSolver):
     samples: int = eqx.field(static=True, default=32)
     refine: bool = eqx.field(static=True, default=True)
     hessian: str = eqx.field(static=True, default="exact")
+    rise: int = eqx.field(static=True, default=0)
     guess: Array | None = None
 
     def __init__(
@@ -489,6 +517,7 @@ class ConstrainedEnergy(AbstractGeodesicSolver):
         samples: int = 32,
         refine: bool = True,
         hessian: str = "exact",
+        rise: int = 0,
         guess=None,
     ):
         constraints = as_constraints(constraints, "ConstrainedEnergy")
@@ -508,6 +537,8 @@ class ConstrainedEnergy(AbstractGeodesicSolver):
             raise ValueError(f"ConstrainedEnergy(hessian=...) must be one of {HESSIANS}.")
         if max_steps < 1 or outer_steps < 1:
             raise ValueError("ConstrainedEnergy(max_steps, outer_steps) must be positive.")
+        if rise < 0:
+            raise ValueError(f"ConstrainedEnergy(rise=...) must be 0 (none) or more; got {rise}.")
         self.constraints = constraints
         self.nodes = int(nodes)
         self.tol = tol
@@ -518,6 +549,7 @@ class ConstrainedEnergy(AbstractGeodesicSolver):
         self.samples = int(samples)
         self.refine = bool(refine)
         self.hessian = hessian
+        self.rise = int(rise)
         self.guess = guess
 
     def tolerance(self, dtype) -> float:
@@ -551,8 +583,11 @@ class ConstrainedEnergy(AbstractGeodesicSolver):
         ends = _values(self.constraints, jnp.stack([qa, qb]), jnp.stack([s[0], s[-1]]))
         ends_ok = jnp.all(ends >= -ctol)
 
-        fixed = _no_gradient((metric, self.constraints, z0))
-        found = _augmented_lagrangian(self, fixed[0], fixed[1], fixed[2], free, s, active & ends_ok)
+        fixed = _no_gradient((metric, self.constraints, z0, qa, qb))
+        if self.rise:
+            found = _rising(self, *fixed[:3], free, s, active & ends_ok, *fixed[3:])
+        else:
+            found = _augmented_lagrangian(self, *fixed[:3], free, s, active & ends_ok)
         state = _no_gradient(found.state)
         pinned = jax.lax.stop_gradient(found.z) * free + z0 * (1.0 - free)
         z = _kkt_point(self, metric, self.constraints, pinned, free, s, state)

@@ -11,7 +11,7 @@ import numpy as np
 from .._custom_types import Array
 from ..models._motor import MotorModel
 from ..models.floating import BasePose, FloatingBaseModel
-from ..models.presets import G1_LEG_MOTORS, G1_MOTORS, robot_preset
+from ..models.presets import G1_BENT_LEG, G1_LEG_MOTORS, G1_MOTORS, TALOS_BENT_LEG, robot_preset
 from ..models.urdf import URDFModel
 
 
@@ -35,7 +35,7 @@ WALKERS = {
         "talos-legs",
         ("left_sole_link", "right_sole_link"),
         (0.21, 0.138, -0.005, 0.0, 0.0),
-        (0.0, 0.0, -0.35, 0.7, -0.35, 0.0),
+        TALOS_BENT_LEG,
         # 6 cm below the straight-legged 0.93 m: PAL's walking height for Talos.
         0.87,
         None,
@@ -44,7 +44,7 @@ WALKERS = {
         "g1-legs",
         ("left_ankle_roll_link", "right_ankle_roll_link"),
         (0.20, 0.08, 0.03, 0.0, -0.03),
-        (-0.35, 0.0, 0.0, 0.7, -0.35, 0.0),
+        G1_BENT_LEG,
         # 4 cm below the straight-legged 0.70 m.
         0.66,
         tuple(G1_MOTORS[m] for m in G1_LEG_MOTORS),

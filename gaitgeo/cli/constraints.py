@@ -13,7 +13,6 @@ import gaitgeo
 
 from .._constraints.base import constraint_values
 from .._constraints.clearance import _world_points
-from .._custom_types import Array
 from .common import UsageError, parse_number
 
 #: `--obstacle KIND:values`: the values each kind takes, and how they build it.
@@ -113,26 +112,34 @@ def sole_size(text: str | None, preset) -> tuple | None:
 
 
 class PlanConstraints(NamedTuple):
-    """What the constraint options build: the constraints, and the first path's
-    mid-swing state (`None`: the straight line)."""
+    """What the constraint options build: the constraints the solver keeps, and the
+    ones the plan is checked on (the sole's exact edges in place of the points along
+    them, at the user's margin)."""
 
     constraints: list
-    guess: Array | None
+    checked: list
 
 
-#: How far (m) above the highest obstacle the first path lifts the foot's sole.
-LIFT = 0.03
+#: Most distance (m) between the points along the sole's outline that the solver keeps
+#: out of obstacles (`sole_outline`): an obstacle narrower than this could pass
+#: between them.
+OUTLINE_SPACING = 0.02
+#: What (m) the outline's points keep beyond `--margin`, so that the exact edges
+#: between them keep it (an edge dips 0.2-0.4 mm between points 2-3.5 cm apart).
+OUTLINE_SAG = 1e-3
 
 
 def build_constraints(args, model, frame: str, preset, qa, qb) -> PlanConstraints:
     """The constraints the options ask for, checked against the key states (each one
-    they break is named: a UsageError, exit status 2), and with obstacles a first path
-    over them (`first_path_over`)."""
+    they break is named: a UsageError, exit status 2)."""
     sole = sole_size(args.sole, preset)
     # The corners keep a flat foot above the ground; its outline keeps it out of an
-    # obstacle narrower than the sole, which could pass between the corners.
+    # obstacle narrower than the sole, which could pass between the corners: points
+    # along it for the solver, its edges for the check.
     points = jnp.zeros((1, 3)) if sole is None else gaitgeo.sole_corners(*sole)
-    outline = points if sole is None else gaitgeo.sole_edges(*sole)
+    outline = points if sole is None else gaitgeo.sole_outline(*sole, spacing=OUTLINE_SPACING)
+    sag = 0.0 if sole is None else OUTLINE_SAG
+    edges = points if sole is None else gaitgeo.sole_edges(*sole)
     ends = jnp.stack([qa, qb])
     heights = jax.vmap(lambda q: _world_points(model, frame, points, q)[:, 2])(ends)
     ground = float(jnp.min(heights)) if args.ground is None else args.ground
@@ -144,8 +151,7 @@ def build_constraints(args, model, frame: str, preset, qa, qb) -> PlanConstraint
         margin=args.margin,
         height=0.0 if args.clearance is None else args.clearance,
     )
-    constraints = [clearance]
-    obstacles = []
+    constraints, checked = [clearance], [clearance]
     low = float(jnp.min(heights)) - ground - args.margin
     if low < -1e-6:
         raise UsageError(
@@ -154,16 +160,17 @@ def build_constraints(args, model, frame: str, preset, qa, qb) -> PlanConstraint
         )
     for i, text in enumerate(args.obstacle or []):
         obstacle = parse_obstacle(text, i, ground)
-        obstacles.append(obstacle)
-        avoid = gaitgeo.Avoid(model, [obstacle], [(frame, outline, 0.0)], margin=args.margin)
+        avoid = gaitgeo.Avoid(model, [obstacle], [(frame, outline, 0.0)], margin=args.margin + sag)
+        check = gaitgeo.Avoid(model, [obstacle], [(frame, edges, 0.0)], margin=args.margin)
         for name, q in (("start", qa), ("end", qb)):
-            inside = float(jnp.min(avoid(q, jnp.zeros(()))))
+            inside = float(jnp.min(check(q, jnp.zeros(()))))
             if inside < 0:
                 raise UsageError(
                     f"--obstacle {i + 1} ({text!r}): the {name} state's sole is inside it "
                     f"({-inside:.4g} m deep, margin included)."
                 )
         constraints.append(avoid)
+        checked.append(check)
     if model.position_limits is not None:
         limits = gaitgeo.JointLimits(model)
         for name, q in (("start", qa), ("end", qb)):
@@ -172,31 +179,8 @@ def build_constraints(args, model, frame: str, preset, qa, qb) -> PlanConstraint
                 joints = ", ".join(model.joint_names[j] for j in sorted(set(out)))
                 raise UsageError(f"the {name} state is outside the joint limits of {joints}.")
         constraints.append(limits)
-    guess = first_path_over(model, frame, obstacles, points, args.margin, qa, qb)
-    return PlanConstraints(constraints, guess)
-
-
-def first_path_over(model, frame, obstacles, points, margin, qa, qb) -> Array | None:
-    """A mid-swing state with the sole `LIFT` above the highest obstacle (and the
-    margin), halfway between the key states' feet, by the leg's IK: the first path of
-    `ConstrainedEnergy(guess=...)`. From the straight line, which runs through a
-    low obstacle between the footholds, a sole straddling it is pushed sideways and
-    the solve ends inside. Lifted less where the leg cannot reach (a G1 sole reaches 3
-    cm over a 0.10 m box with its 1 cm margin, not 4); `None` without obstacles, for
-    a point foot (which does not straddle), or where the IK cannot reach over them."""
-    if not obstacles or points.shape[0] < 2:
-        return None
-    (ra, pa), (_, pb) = model.frame_pose(qa, frame), model.frame_pose(qb, frame)
-    below = -float(jnp.min(points[:, 2]))  # the frame's height above its lowest point
-    top = max(float(o.top) for o in obstacles)
-    middle = 0.5 * (pa + pb)
-    for lift in (LIFT, LIFT / 3, 0.0):  # lower where the leg cannot reach (joint limits)
-        z = max(float(middle[2]), top + margin + lift + below)
-        try:
-            return model.inverse_kinematics(frame, middle.at[2].set(z), ra, q0=0.5 * (qa + qb))
-        except ValueError:
-            continue
-    return None
+        checked.append(limits)
+    return PlanConstraints(constraints, checked)
 
 
 def sample_margins(constraints, q, s):

@@ -182,7 +182,9 @@ def _plan_states(args, model):
                 f"{args.model!r} takes joint values (--start/--end)."
             )
         frame = _foot_frame(args, model)
-        qa = _foot_state(model, frame, args.start_pose, "--start-pose", None)
+        preset = gaitgeo.models.ROBOT_PRESETS.get(args.model)
+        bent = None if preset is None or preset.bent is None else jnp.asarray(preset.bent)
+        qa = _foot_state(model, frame, args.start_pose, "--start-pose", bent)
         qb = _foot_state(model, frame, args.end_pose, "--end-pose", qa)
         return [float(x) for x in qa], [float(x) for x in qb]
     if args.start is None or args.end is None:
@@ -255,37 +257,52 @@ def _run_constrained(args, model, qa, qb, ext, built: PlanConstraints) -> int:
     """`--clearance`/`--obstacle`: the constrained geodesic, its least margin, and the
     trajectory with a `clearance` column (the least margin at each sample).
 
-    Over obstacles the first path passes above them (`first_path_over`) and the
-    augmented Lagrangian may take `OUTER_OVER` outer iterations (the G1's sole over a
-    0.10 m box took 1,680 Newton iterations over more than the default 30)."""
-    constraints = built.constraints
-    over = {} if built.guess is None else {"guess": built.guess, "outer_steps": OUTER_OVER}
+    Over obstacles the solve is a continuation (`ConstrainedEnergy(rise=RISE)`): the
+    obstacles rise from the floor under the path. The plan is then checked on
+    `CHECK_SAMPLES` samples against the sole's exact edges at the user's margin
+    (`PlanConstraints.checked`): its least margin is that check's, and it fails
+    (exit status 1) below `-CHECK_TOL`."""
+    rise = {"rise": RISE} if args.obstacle else {}
     try:
-        method = gaitgeo.ConstrainedEnergy(constraints, nodes=args.nodes, **over)
+        method = gaitgeo.ConstrainedEnergy(built.constraints, nodes=args.nodes, **rise)
     except ValueError as e:  # e.g. --nodes below the method's 5
         raise UsageError(str(e)) from None
     geo = gaitgeo.solve_geodesic(model, qa, qb, method, throw=False)
+    s = jnp.linspace(0.0, 1.0, CHECK_SAMPLES, dtype=qa.dtype)
+    margins = sample_margins(built.checked, geo.evaluate(s), s)
+    least = int(np.argmin(margins))
+    held = bool(margins[least] >= -CHECK_TOL)
     _print_states(args, model, qa, qb)
     print_geodesic(geo)
-    print(f"  least margin  {float(geo.clearance):.4g} m at s = {float(geo.clearance_s):.4g}")
+    print(
+        f"  least margin  {float(margins[least]):.4g} m at s = {float(s[least]):.4g} "
+        f"({CHECK_SAMPLES} samples; the solver's own {float(geo.clearance):.4g} m)"
+    )
     touching = np.flatnonzero(np.asarray(geo.active))
     print(f"  touching      {touching.size} of {args.nodes} nodes")
+    if not held:
+        print(f"  check failed  the plan is {-float(margins[least]):.4g} m inside a constraint")
     if args.out:
         traj = gaitgeo.GeodesicTrajectory(geo, args.duration, timing=args.timing)
         extra = {
             "length": float(geo.length),
             "energy": float(geo.energy),
-            "least_margin": float(geo.clearance),
-            "success": bool(geo.success),
+            "least_margin": float(margins[least]),
+            "success": bool(geo.success) and held,
             "result": str(gaitgeo.RESULTS[geo.result]),
         }
-        _write(args, ext, model, traj, extra, path_parameter=True, constraints=constraints)
+        _write(args, ext, model, traj, extra, path_parameter=True, constraints=built.checked)
         print(f"wrote {args.out} ({args.samples} samples, with the clearance column)")
-    return 0 if bool(geo.success) else 1
+    return 0 if bool(geo.success) and held else 1
 
 
-#: Outer iterations of the augmented Lagrangian over obstacles.
-OUTER_OVER = 400
+#: Stages of the continuation over obstacles (`ConstrainedEnergy(rise=...)`): a Talos
+#: sole over a 10 cm box took 919 Newton iterations in 4 stages, 4,647 without.
+RISE = 4
+#: Samples of the plan checked against the exact constraints, and how far (m or rad)
+#: a margin may be negative there.
+CHECK_SAMPLES = 1001
+CHECK_TOL = 1e-6
 
 
 def _run_least_effort(args, model, qa, qb, ext) -> int:

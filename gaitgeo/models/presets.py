@@ -12,17 +12,25 @@ class RobotPreset(NamedTuple):
     `robots/` folder), the joints, the foot frame for poses (`None`: several feet), and
     the foot's sole as `(length, width, x, y, z)` (m) in that frame (a rectangle centred
     at `(x, y)`, at height `z`: the corners a `Clearance` keeps above the ground;
-    `None` where the foot is a point)."""
+    `None` where the foot is a point), and a bent leg (joint values, knee forward)
+    that foot-pose inverse kinematics starts from (`None`: the middle of the joints'
+    ranges). From a straight leg, whose knee is singular, a flat-foot pose is not
+    reached (G1) or reached on a twisted branch."""
 
     path: str
     joints: tuple[str, ...]
     foot: str | None
     sole: tuple[float, float, float, float, float] | None = None
+    bent: tuple[float, ...] | None = None
 
 
 _G1 = "g1_description/urdf/g1_29dof_rev_1_0.urdf"
 _TALOS = "talos_data/robots/talos_reduced.urdf"
 _G1_LEG = ("hip_pitch", "hip_roll", "hip_yaw", "knee", "ankle_pitch", "ankle_roll")
+#: Bent legs, knee forward, in each preset's joint order (Talos: hip yaw, roll, pitch,
+#: knee, ankle pitch, roll; G1: hip pitch, roll, yaw, knee, ankle pitch, roll).
+TALOS_BENT_LEG = (0.0, 0.0, -0.35, 0.7, -0.35, 0.0)
+G1_BENT_LEG = (-0.35, 0.0, 0.0, 0.7, -0.35, 0.0)
 
 #: Named sub-chains of the humanoids, bipeds and quadrupeds that `example-robot-data`
 #: ships: `{name: RobotPreset(path, joints, foot)}`.
@@ -34,6 +42,7 @@ ROBOT_PRESETS = {
         # TSID's and Crocoddyl's Talos contact: 0.10 m ahead of the sole frame, 0.11 behind,
         # 0.069 to each side, in the sole's plane.
         (0.21, 0.138, -0.005, 0.0, 0.0),
+        TALOS_BENT_LEG,
     ),
     "g1-left-leg": RobotPreset(
         _G1,
@@ -42,6 +51,7 @@ ROBOT_PRESETS = {
         # Assumed (the URDF's collision spheres are not read): a 0.20 x 0.08 m sole 3 cm
         # below the ankle-roll frame, 3 cm ahead of it.
         (0.20, 0.08, 0.03, 0.0, -0.03),
+        G1_BENT_LEG,
     ),
     "g1-legs": RobotPreset(
         _G1, tuple(f"{side}_{j}_joint" for side in ("left", "right") for j in _G1_LEG), None
