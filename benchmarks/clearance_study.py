@@ -13,7 +13,7 @@ the leg's foot-pose IK, the sole flat on the floor), in 0.6 s:
   generators place it), with their own least margin against the same constraint;
 
 copper loss and ∫τᵀτ dt of each, and the sole's height along each swing. On the G1, the
-step over a 0.10 m box (`Box.on_ground`) between footholds 0.4 m apart. Writes
+step over a 0.10 m box (`Box.on_ground`) between footholds 0.4 m apart, on both legs. Writes
 `benchmarks/results/clearance_study.npz` (notebook 06 reads it) and prints a table.
 """
 
@@ -145,9 +145,9 @@ def study_leg(name: str, out: dict) -> None:
         print(f"{planner:>14} {h:7.3f} {cu:9.3f} {tq:9.2f} {m * 1e3:10.2f}")
 
 
-def study_box(out: dict) -> None:
-    """The G1 stepping over a 0.10 m box between footholds 0.4 m apart."""
-    swing = Swing("g1-left-leg", 0.4)
+def study_box(name: str, out: dict) -> None:
+    """The leg `name` stepping over a 0.10 m box between footholds 0.4 m apart."""
+    swing = Swing(name, 0.4)
     x, y = float(swing.base[0]), float(swing.base[1])
     box = gaitgeo.Box.on_ground(x, y, (0.06, 0.4, 0.10), swing.floor)
     # The sole's outline, not its corners: the 6 cm box passes between the corners of the
@@ -165,27 +165,30 @@ def study_box(out: dict) -> None:
     geo = gaitgeo.solve_geodesic(swing.leg, swing.qa, swing.qb, method, throw=False)
     traj = gaitgeo.GeodesicTrajectory(geo, DURATION, "rest-to-rest")
     samples = traj.sample(SAMPLES)
-    out["box/xz"] = swing.sole_xz(samples.q)
-    out["box/height"] = swing.sole_height(samples.q)
-    out["box/box"] = np.array([x, 0.06, 0.10])  # centre x, length, height
+    out[f"box/{name}/xz"] = swing.sole_xz(samples.q)
+    out[f"box/{name}/height"] = swing.sole_height(samples.q)
+    out[f"box/{name}/box"] = np.array([x, 0.06, 0.10])  # centre x, length, height
     rot, pos = jax.vmap(lambda x: swing.leg.frame_pose(x, swing.foot))(samples.q)
     corners = pos[:, None, :] + jnp.einsum("sij,kj->ski", rot, swing.sole)
-    out["box/corners_xz"] = np.asarray(corners[..., [0, 2]] - jnp.array([0.0, swing.floor]))
+    out[f"box/{name}/corners_xz"] = np.asarray(corners[..., [0, 2]] - jnp.array([0.0, swing.floor]))
     # An independent check of the outline: 101 points along each sole edge at every sample,
     # their signed distance to the box (the solve's golden-section minimum not used).
     t = jnp.linspace(0.0, 1.0, 101)[:, None]
     along = swing.outline[:, None, 0] + t * (swing.outline[:, None, 1] - swing.outline[:, None, 0])
     edge_pts = pos[:, None, :] + jnp.einsum("sij,kj->ski", rot, along.reshape(-1, 3))
-    out["box/edge_distance"] = float(jnp.min(jax.vmap(jax.vmap(box.signed_distance))(edge_pts)))
-    out["box/success"] = bool(geo.success)
-    out["box/result"] = str(gaitgeo.RESULTS[geo.result])
-    out["box/code"] = int(result_code(geo.result))
-    out["box/clearance"] = float(geo.clearance)
+    out[f"box/{name}/edge_distance"] = float(
+        jnp.min(jax.vmap(jax.vmap(box.signed_distance))(edge_pts))
+    )
+    out[f"box/{name}/success"] = bool(geo.success)
+    out[f"box/{name}/result"] = str(gaitgeo.RESULTS[geo.result])
+    out[f"box/{name}/code"] = int(result_code(geo.result))
+    out[f"box/{name}/clearance"] = float(geo.clearance)
+    out[f"box/{name}/newton"] = int(geo.iterations)
     print(
-        f"\nG1 over a 0.10 m box: {out['box/result'] or 'successful'}, least margin "
+        f"\n{name} over a 0.10 m box: {out[f'box/{name}/result'] or 'successful'}, least margin "
         f"{float(geo.clearance) * 1e3:.3f} mm, top of the sole path "
-        f"{float(np.max(out['box/height'])) * 1e3:.0f} mm, sole edges at least "
-        f"{out['box/edge_distance'] * 1e3:.3f} mm from the box (margin 10 mm), "
+        f"{float(np.max(out[f'box/{name}/height'])) * 1e3:.0f} mm, sole edges at least "
+        f"{out[f'box/{name}/edge_distance'] * 1e3:.3f} mm from the box (margin 10 mm), "
         f"{int(geo.iterations)} Newton iterations"
     )
 
@@ -195,13 +198,15 @@ def main():
     floor = three_link_floor()
     print(f"3-link floor (one batched 8-step integration, batch 4096): {floor:.0f}/s")
     if "--box-only" in sys.argv[1:]:
-        out = dict(np.load(RESULTS))
+        with np.load(RESULTS) as saved:
+            out = {k: saved[k] for k in saved.files if not k.startswith("box/")}
         out["box_floor_rate"] = floor
     else:
         out = {"heights": HEIGHTS, "duration": DURATION, "floor_rate": floor}
         for name in LEGS:
             study_leg(name, out)
-    study_box(out)
+    for name in LEGS:
+        study_box(name, out)
     RESULTS.parent.mkdir(exist_ok=True)
     np.savez(RESULTS, **out)
     print(f"wrote {RESULTS}")

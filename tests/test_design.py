@@ -14,7 +14,8 @@ import pytest
 import gaitgeo
 from gaitgeo import cli, design
 from gaitgeo._trace import TRACES
-from gaitgeo.design import _optimise, load_spec, read_history
+from gaitgeo.design import SpecError, WalkDesign, _optimise, load_spec, read_history
+from gaitgeo.design._spec import parse_spec
 
 LIPM_SPEC = design.example_specs()["lipm_step"]
 
@@ -400,3 +401,32 @@ def test_bad_specs_exit_2_naming_the_key_and_write_nothing(tmp_path, capsys, edi
     assert _design(spec, out) == 2
     assert expect in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_walk_spec_builds_the_walk_objective_and_names_bad_keys():
+    # The shipped walking study: the G1's step length and COM height, its objective the
+    # walk's own WalkDesign (the end-to-end run is in test_walk_slow.py).
+    spec = load_spec("walk_g1")
+    objective = spec.objective()
+    assert isinstance(objective, WalkDesign)
+    assert (objective.steps, objective.swing, objective.com) == (6, "cubic", "preview")
+    assert objective.measure == "copper_loss"
+    assert {k: float(v) for k, v in spec.params0.items()} == {
+        "step_length": 0.2,
+        "com_height": pytest.approx(0.66),
+    }
+    assert spec.units == {"step_length": "m", "com_height": "m"}
+    good = {
+        "study": {"name": "walk", "robot": "g1"},
+        "variables": {"step_length": {"lower": 0.1}},
+    }
+    for edit, expect in [
+        ({"study": {"name": "walk", "robot": "h1"}}, "robot: expected one of talos, g1"),
+        ({"study": {"name": "walk", "robot": "g1", "steps": 2}}, "at least 3"),
+        ({"study": {"name": "walk", "robot": "g1", "swing": "s"}}, "swing: expected one of"),
+        ({"variables": {"knee": {}}}, "variables.knee: unknown design variable"),
+        ({"objective": {"planner": "cubic"}}, "unknown key 'planner'"),
+        ({"objective": {"measure": "peak_torque"}}, "minimises one of"),
+    ]:
+        with pytest.raises(SpecError, match=expect):
+            parse_spec({**good, **edit})

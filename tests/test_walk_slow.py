@@ -7,13 +7,17 @@ Both plan with cubic swings: the geodesic swing's derivatives and symmetry are t
 swing solver's own tests' (`test_constraints.py`); what is tested here is the walk
 around it (COM plan, key states, whole-body inverse kinematics, dynamics)."""
 
+import dataclasses
+import json
+
 import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
 from gaitgeo import Footsteps
-from gaitgeo.design import walk_design
+from gaitgeo.design import load_spec, run_spec, walk_design
+from gaitgeo.design._walk import walk_study
 from gaitgeo.gait import walk, walker
 
 pytestmark = pytest.mark.slow
@@ -72,3 +76,31 @@ def test_a_symmetric_gait_gives_mirror_symmetric_joint_trajectories():
     np.testing.assert_allclose(a.base_position[:, 1], -b.base_position[:, 1], atol=1e-9)
     np.testing.assert_allclose(a.zmp[:, 1], -b.zmp[:, 1], atol=1e-9)
     assert float(jnp.max(jnp.abs(a.q[:, 1]))) > 1e-3  # the hips do roll
+
+
+def test_walk_spec_runs_to_a_report_checked_by_pinocchio(tmp_path):
+    # `gaitgeo design walk_g1`'s run, shortened (3 steps, 2 optimiser steps): the
+    # before/after table holds the walk's own rows, each design checked by Pinocchio.
+    spec = dataclasses.replace(load_spec("walk_g1"), study=walk_study("g1", steps=3), steps=2)
+    result, table = run_spec(spec, str(tmp_path), progress=False)
+    rows = {r["measure"]: r for r in table}
+    assert set(rows) >= {
+        "copper_loss per metre",
+        "least ZMP margin",
+        "largest torque / limit",
+        "legs reach the plan",
+        "objective (as optimised)",
+    }
+    assert rows["legs reach the plan"]["initial"] == rows["legs reach the plan"]["optimised"] == 1
+    assert (
+        rows["objective (as optimised)"]["optimised"] <= rows["objective (as optimised)"]["initial"]
+    )
+    # With no torque over its limit, the objective is the copper loss per metre.
+    if rows["largest torque / limit"]["initial"] < 1:
+        assert rows["copper_loss per metre"]["initial"] == pytest.approx(
+            rows["objective (as optimised)"]["initial"], rel=1e-9
+        )
+    assert np.isfinite(rows["least ZMP margin"]["optimised"])
+    best = json.loads((tmp_path / "best.json").read_text())
+    assert best["study"] == "walk" and set(best["params"]) == {"step_length", "com_height"}
+    assert "checked by Pinocchio" in (tmp_path / "before_after.md").read_text()

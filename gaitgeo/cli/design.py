@@ -10,14 +10,15 @@ from .common import UsageError
 HELP = """\
 Run a gradient-based design study: optimise robot and gait parameters through the
 geodesic solves, from a TOML spec, or a shipped study by name: swing_leg, lipm_step,
-g1_gears (the Unitree G1 leg's gear ratios; ~5 minutes, most of it compiling)
+g1_gears (the Unitree G1 leg's gear ratios; ~5 minutes, most of it compiling),
+walk_g1 (the G1's step length and COM height through a whole walk; ~10 minutes)
 (gaitgeo/design/specs/).
 
 DIR receives history.csv (one row per iteration, rewritten after every step, with a
 checkpoint beside it), and when the optimiser stops: best.json (the parameters),
 before_after.md and before_after.csv (every effort measure of the initial and the
-optimised design, re-solved with an independent tight-tolerance solver) and
-convergence.png. Ctrl-C or a kill keeps the history; --resume continues from the
+optimised design, re-solved with an independent tight-tolerance solver; a walk
+study's: both walks checked by Pinocchio) and convergence.png. Ctrl-C or a kill keeps the history; --resume continues from the
 last completed step. A bad spec exits with status 2, names the key and the reason,
 and writes nothing.
 """
@@ -43,7 +44,7 @@ def add_parser(sub):
     p.add_argument(
         "spec",
         metavar="SPEC.toml",
-        help="the design spec, or swing_leg / lipm_step / g1_gears (shipped)",
+        help="the design spec, or swing_leg / lipm_step / g1_gears / walk_g1 (shipped)",
     )
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument("--resume", action="store_true", help="continue an interrupted run in --out")

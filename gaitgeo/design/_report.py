@@ -13,6 +13,7 @@ from .._motion.measures import MEASURES
 from ..paper.plots import design_convergence
 from ._optimise import DesignResult, _layout, _names
 from ._spec import DesignSpec
+from ._walk import WalkStudy
 
 
 def flat_names(params) -> list[str]:
@@ -45,7 +46,11 @@ def before_after(spec: DesignSpec, params0, params, values=None) -> list[dict]:
     """Every effort measure (mean over the scenarios, as the objective) for two designs,
     re-solved with an independent tight-tolerance solver and 401 samples, beside the
     objective as the study computed it (`values`: those two numbers if known, e.g.
-    from the optimiser's history; computed otherwise)."""
+    from the optimiser's history; computed otherwise). A walk study's rows are its own
+    (`WalkStudy.before_after`: Pinocchio's check of both walks)."""
+    if isinstance(spec.study, WalkStudy):
+        rows = spec.study.before_after(spec.measure, params0, params)
+        return rows + [_as_optimised(spec, params0, params, values)]
     tight = spec.objective(tight=True)
     rows = []
     ev0, ev1 = tight.evaluate(params0), tight.evaluate(params)
@@ -72,20 +77,7 @@ def before_after(spec: DesignSpec, params0, params, values=None) -> list[dict]:
             "description": "the study's objective, re-solved at tight tolerance",
         }
     )
-    if values is None:
-        study_obj = spec.objective()
-        values = (study_obj(params0), study_obj(params))
-    v0, v1 = float(values[0]), float(values[1])
-    rows.append(
-        {
-            "measure": "objective (as optimised)",
-            "unit": "",
-            "initial": v0,
-            "optimised": v1,
-            "ratio": v1 / v0,
-            "description": "the objective with the study's own solver",
-        }
-    )
+    rows.append(_as_optimised(spec, params0, params, values))
     rows.append(
         {
             "measure": "all scenarios solved",
@@ -97,6 +89,22 @@ def before_after(spec: DesignSpec, params0, params, values=None) -> list[dict]:
         }
     )
     return rows
+
+
+def _as_optimised(spec: DesignSpec, params0, params, values) -> dict:
+    """The objective of both designs as the study computed it (`values`, or evaluated)."""
+    if values is None:
+        study_obj = spec.objective()
+        values = (study_obj(params0), study_obj(params))
+    v0, v1 = float(values[0]), float(values[1])
+    return {
+        "measure": "objective (as optimised)",
+        "unit": "",
+        "initial": v0,
+        "optimised": v1,
+        "ratio": v1 / v0,
+        "description": "the objective with the study's own solver",
+    }
 
 
 def write_report(out, spec, result: DesignResult, table, names):
@@ -151,8 +159,13 @@ def before_after_markdown(spec, result: DesignResult, table) -> str:
         lines.append(f"| {k} | {_fmt(spec.params0[k])} | {_fmt(v)} | {spec.units.get(k, '')} |")
     lines += [
         "",
-        "Effort measures, mean over the scenarios, re-solved with an independent "
-        "tight-tolerance solver (adaptive diffrax shooting, tol 1e-10, 401 samples):",
+        (
+            "The steady steps' effort per metre, and both walks checked by Pinocchio's "
+            "full dynamics:"
+            if isinstance(spec.study, WalkStudy)
+            else "Effort measures, mean over the scenarios, re-solved with an independent "
+            "tight-tolerance solver (adaptive diffrax shooting, tol 1e-10, 401 samples):"
+        ),
         "",
         "| measure | unit | initial | optimised | optimised / initial |",
         "|---|---|---|---|---|",

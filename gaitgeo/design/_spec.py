@@ -23,8 +23,10 @@ import optax
 from .._motion.measures import MEASURES
 from .._motion.trajectory import TIMINGS
 from .._solver import EnergyMinimisation, Shooting
+from .._walking.effort import EFFORTS
 from ._objective import PLANNERS, gait_effort
 from ._studies import SWING_LEG_UNITS, URDF_LEG_UNITS, LIPMStepDesign, SwingLegDesign, URDFLegDesign
+from ._walk import WALK_UNITS, WalkStudy, walk_study
 
 
 class SpecError(ValueError):
@@ -72,6 +74,11 @@ _STUDIES = {
         },
         URDF_LEG_UNITS,
     ),
+    "walk": (
+        walk_study,
+        {"robot": str, "steps": float, "swing": str, "com": str},
+        WALK_UNITS,
+    ),
 }
 _SECTIONS = ("study", "variables", "constraints", "objective", "optimiser")
 _OBJECTIVE_KEYS = ("measure", "planner", "method", "timing", "samples")
@@ -82,7 +89,9 @@ _METHODS = ("default", "shooting", "energy")
 
 @dataclass
 class DesignSpec:
-    """A parsed, validated spec (see the module docs)."""
+    """A parsed, validated spec (see the module docs). A walk study (`WalkStudy`) takes
+    only `measure` from `[objective]`; its `planner` is the walk's swing planner and
+    `method_name`, `timing` and `samples` are unused."""
 
     study_name: str
     study: Any
@@ -115,6 +124,8 @@ class DesignSpec:
         }[self.method_name]
 
     def objective(self, *, tight: bool = False):
+        if isinstance(self.study, WalkStudy):  # checked by Pinocchio, not re-solved
+            return self.study.objective(self.measure)
         samples = 401 if tight else self.samples
         return gait_effort(
             self.study,
@@ -148,7 +159,7 @@ SPECS_DIR = os.path.join(os.path.dirname(__file__), "specs")
 
 def example_specs() -> dict[str, str]:
     """The design specs that ship with gaitgeo: `{name: path}` (`swing_leg`, `lipm_step`,
-    `g1_gears`)."""
+    `g1_gears`, `walk_g1`)."""
     return {
         os.path.splitext(f)[0]: os.path.join(SPECS_DIR, f)
         for f in sorted(os.listdir(SPECS_DIR))
@@ -190,7 +201,7 @@ def parse_spec(raw: dict) -> DesignSpec:
         lower=lower,
         upper=upper,
         fixed_sum=_parse_constraints(raw, params0),
-        **_parse_objective(raw),
+        **_parse_objective(raw, study),
         **_parse_optimiser(raw),
         units=units,
         source=raw,
@@ -305,9 +316,29 @@ def _parse_constraints(raw: dict, params0) -> list[tuple[str, ...]]:
     return fixed_sum
 
 
-def _parse_objective(raw: dict) -> dict:
+def _parse_walk_objective(obj: dict, study: WalkStudy) -> dict:
+    """A walk study's `[objective]`: its `measure`, one of `EFFORTS` (per metre)."""
+    _check_keys("[objective] (a walk study)", obj, ("measure",))
+    measure = obj.get("measure", "copper_loss")
+    if measure not in EFFORTS:
+        raise SpecError(
+            f"objective.measure: a walk study minimises one of {', '.join(EFFORTS)} per "
+            f"metre; got {measure!r}."
+        )
+    return {
+        "measure": measure,
+        "planner": study.swing,
+        "method_name": "default",
+        "timing": "uniform",
+        "samples": 101,
+    }
+
+
+def _parse_objective(raw: dict, study) -> dict:
     """`[objective]`: measure, planner, method, timing and samples (`DesignSpec` fields)."""
     obj = dict(raw.get("objective", {}))
+    if isinstance(study, WalkStudy):
+        return _parse_walk_objective(obj, study)
     _check_keys("[objective]", obj, _OBJECTIVE_KEYS)
     measure = obj.get("measure", "copper_loss")
     names = (
@@ -390,7 +421,11 @@ def _parse_optimiser(raw: dict) -> dict:
 
 
 def _check_reachable(spec: DesignSpec) -> None:
-    """The starting key states must exist (inverse kinematics in reach)."""
+    """The starting key states must exist (inverse kinematics in reach). A walk study's
+    are not solved here (a walk compiles in tens of seconds): its objective is
+    infinite where the legs cannot reach, and the optimiser steps back from it."""
+    if isinstance(spec.study, WalkStudy):
+        return
     _, scen = spec.study(spec.params0)
     ok = np.all(np.isfinite(np.asarray(scen.qa)), axis=1) & np.all(
         np.isfinite(np.asarray(scen.qb)), axis=1

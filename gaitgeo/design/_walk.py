@@ -3,15 +3,28 @@
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jax.flatten_util import ravel_pytree
 
 from .._custom_types import Array
-from .._walking import Walker, WalkingMotion, walk, walk_effort
+from .._walking import (
+    COM_PLANS,
+    SWINGS,
+    WALKERS,
+    Walker,
+    WalkingMotion,
+    check_walk,
+    walk,
+    walk_effort,
+    walker,
+)
 from .._walking.effort import EFFORTS
 from .._walking.ik import REACH_TOL
 
 #: The walk's design variables (traced by `walk`, so one compiled program serves them).
 WALK_VARIABLES = ("step_length", "com_height")
+#: Their units.
+WALK_UNITS = {"step_length": "m", "com_height": "m"}
 
 
 class WalkDesign(eqx.Module):
@@ -92,3 +105,91 @@ def walk_design(
         raise ValueError(f"walk_design: a steady gait needs at least 3 steps; got {steps}.")
     f = walker.bent.dtype
     return WalkDesign(walker, jnp.asarray(penalty, f), steps, swing, com, measure)
+
+
+class WalkStudy(eqx.Module):
+    """A spec's study of a whole walk (`[study] name = "walk"`): a straight walk of
+    `steps` steps of a robot `gaitgeo walk` knows, with `swing` and `com` plans (as
+    `walk`'s), its design variables `WALK_VARIABLES`. `objective(measure)` is its
+    [`WalkDesign`][]; `before_after` checks two designs by Pinocchio's full dynamics
+    (`check_walk`) instead of re-solving them at tight tolerance."""
+
+    walker: Walker
+    steps: int = eqx.field(static=True, default=6)
+    swing: str = eqx.field(static=True, default="cubic")
+    com: str = eqx.field(static=True, default="preview")
+
+    variables = WALK_VARIABLES
+
+    @property
+    def defaults(self) -> dict[str, float]:
+        """The start of each variable: 0.2 m steps at the robot's own COM height."""
+        return {"step_length": 0.2, "com_height": float(self.walker.com_height)}
+
+    def objective(self, measure: str) -> WalkDesign:
+        return walk_design(
+            self.walker, steps=self.steps, swing=self.swing, com=self.com, measure=measure
+        )
+
+    def before_after(self, measure: str, params0, params) -> list[dict]:
+        """Rows (`measure`, `unit`, `initial`, `optimised`, `ratio`, `description`): each
+        effort per metre of the steady steps, the least ZMP margin and the largest
+        torque over its limit by Pinocchio, and whether every check of the walk holds."""
+        design = self.objective(measure)
+        walks = [design.motion(p) for p in (params0, params)]
+        efforts = [walk_effort(self.walker, m, steady=True) for m in walks]
+        checks = [check_walk(self.walker, m) for m in walks]
+        rows = [
+            _row(f"{name} per metre", unit, [float(e.per_metre(name)) for e in efforts], desc)
+            for name, unit, desc in (
+                ("copper_loss", "J/m", "∫ Σ R iᵢ² dt of the steady steps per metre"),
+                ("torque_sq", "N² m² s/m", "∫ τᵀτ dt of the steady steps per metre"),
+                ("work", "J/m", "∫ Σ|τᵢ q̇ᵢ| dt of the steady steps per metre"),
+            )
+        ]
+        rows.append(
+            _row(
+                "least ZMP margin",
+                "m",
+                [float(np.min(c.zmp_margin)) for c in checks],
+                "Pinocchio's ZMP inside the support polygon, least over the walk",
+            )
+        )
+        rows.append(
+            _row(
+                "largest torque / limit",
+                "",
+                [float(np.max(c.torque_ratio)) for c in checks],
+                "Pinocchio's joint torques over the URDF's effort limits",
+            )
+        )
+        reached = [float(np.max(np.asarray(m.ik_residual)) <= REACH_TOL) for m in walks]
+        rows.append(
+            _row("legs reach the plan", "", reached, "1 if the IK residual is in tolerance")
+        )
+        return rows
+
+
+def _row(measure: str, unit: str, values, description: str) -> dict:
+    a, b = values
+    return {
+        "measure": measure,
+        "unit": unit,
+        "initial": a,
+        "optimised": b,
+        "ratio": b / a if a != 0 else float("nan"),
+        "description": description,
+    }
+
+
+def walk_study(robot: str, steps: float = 6, swing: str = "cubic", com: str = "preview"):
+    """The [`WalkStudy`][] of a spec's `[study]` table (each argument checked)."""
+    if robot not in WALKERS:
+        raise ValueError(f"robot: expected one of {', '.join(WALKERS)}, got {robot!r}.")
+    if steps != int(steps) or steps < 3:
+        raise ValueError(f"steps: a steady gait needs a whole number of at least 3; got {steps}.")
+    if swing not in SWINGS:
+        raise ValueError(f"swing: expected one of {', '.join(SWINGS)}, got {swing!r}.")
+    if com not in COM_PLANS:
+        raise ValueError(f"com: expected one of {', '.join(COM_PLANS)}, got {com!r}.")
+    return WalkStudy(walker(robot), int(steps), swing, com)
