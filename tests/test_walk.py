@@ -18,7 +18,7 @@ from scipy.integrate import simpson
 
 import gaitgeo
 from gaitgeo._trace import TRACES
-from gaitgeo._walking.check import pinocchio_free_flyer
+from gaitgeo._walking.check import FRICTION, pinocchio_free_flyer
 from gaitgeo._walking.swing import KeyState, plan_swing
 from gaitgeo.cli.main import main
 from gaitgeo.gait import check_walk, walk, walk_effort, walker
@@ -103,6 +103,23 @@ def test_walk_is_checked_by_pinocchio(planned):
     assert check.failures() == []
     assert np.all(np.asarray(motion.swing_result) == 0)
     assert float(motion.ik_residual.max()) < 1e-12
+    # Each foot's centre of pressure (from the walk's split of the ground wrench) is
+    # inside its own sole, the feet push and the friction they need is realistic. In
+    # single support the stance foot's is the zero-moment point, whose margin inside
+    # that sole Pinocchio's check measured; in double support both are inside.
+    contact = np.asarray(motion.contact)
+    loaded = np.isfinite(check.cop_margin)
+    assert not np.any(loaded & ~contact)
+    assert check.cop_margin.min() > 0.0
+    assert check.normal_force >= 0.0
+    assert check.friction.max() < FRICTION
+    single = contact.sum(axis=1) == 1
+    stance = np.where(single, contact[:, 0], False)
+    on_left = check.cop_margin[single & stance, 0]
+    on_right = check.cop_margin[single & ~stance, 1]
+    np.testing.assert_allclose(on_left, check.zmp_margin[single & stance], atol=1e-8)
+    np.testing.assert_allclose(on_right, check.zmp_margin[single & ~stance], atol=1e-8)
+    assert np.any(loaded.sum(axis=1) == 2)  # double support, both feet loaded, too
 
 
 def test_velocities_and_accelerations_are_the_motions_derivatives(g1, planned):

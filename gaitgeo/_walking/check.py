@@ -22,6 +22,9 @@ SLIP_TOL = 1e-6
 LANDING_TOL = 1e-4
 #: The legs' links as capsules of this radius (m) for their least distance.
 LEG_RADIUS = 0.05
+#: The friction coefficient the soles may use: rubber on a hard floor is 0.7-1.0, and
+#: the lower end is what a walk should not need more than.
+FRICTION = 0.7
 
 
 class WalkCheck(eqx.Module):
@@ -47,7 +50,13 @@ class WalkCheck(eqx.Module):
       `torque_ratio` `(12,)`: the largest speed and torque over the URDF's limits;
     - `leg_distance` (m): the least distance between the two legs' links (segments
       hip–knee–ankle–sole), and `leg_clearance` = that minus two `LEG_RADIUS`
-      capsule radii.
+      capsule radii;
+    - per foot, from the walk's contact wrenches (its split of the ground's wrench
+      between the feet): `cop_margin` `(N, 2)`, the centre of pressure's distance
+      inside its sole (m; `inf` where the foot carries nothing: up, or down and
+      unloaded), `friction` `(N, 2)`, the friction coefficient it needs
+      (`|f_t| / f_n`; 0 where it carries nothing), and `normal_force` (N), the least
+      normal force of a foot that is down (a foot cannot pull; 0 is unloaded).
     """
 
     zmp: np.ndarray
@@ -66,6 +75,9 @@ class WalkCheck(eqx.Module):
     torque_ratio: np.ndarray
     leg_distance: float
     leg_clearance: float
+    cop_margin: np.ndarray
+    friction: np.ndarray
+    normal_force: float
 
     def failures(self, zmp_margin: float = 0.01) -> list[str]:
         """What the walk breaks, in words (empty when it passes): a zero-moment point
@@ -93,6 +105,14 @@ class WalkCheck(eqx.Module):
                 out.append(f"joint {int(ratio.argmax())} at {ratio.max():.2f}× its {name} limit")
         if self.leg_clearance < 0:
             out.append(f"the legs' links come {self.leg_distance * 100:.1f} cm apart")
+        for side, name in enumerate(("left", "right")):
+            cop = float(self.cop_margin[:, side].min())
+            if cop < 0:
+                out.append(f"the {name} sole's centre of pressure {-cop * 100:.1f} cm outside it")
+        if self.normal_force < -1e-6:
+            out.append(f"a foot pulls on the floor ({self.normal_force:.1f} N)")
+        if self.friction.max() > FRICTION:
+            out.append(f"a foot needs a friction coefficient of {self.friction.max():.2f}")
         return out
 
 
@@ -277,6 +297,7 @@ def check_walk(walker: Walker, motion: WalkingMotion) -> WalkCheck:
         landing.append(float(np.linalg.norm(frames[touch, s] - placed[k + 2])))
         clearance.append(float(soles[run, s, :, 2].min()))
         mid_swing.append(float(soles[run[len(run) // 2], s, :, 2].min()))
+    cop_margin, friction, normal = _foot_pressure(walker, wrenches, contact)
     lower = model.lowerPositionLimit[ref.iq]
     upper = model.upperPositionLimit[ref.iq]
     qs = np.asarray(motion.q)
@@ -300,4 +321,31 @@ def check_walk(walker: Walker, motion: WalkingMotion) -> WalkCheck:
         torque_ratio=torque_ratio,
         leg_distance=float(leg_distance),
         leg_clearance=float(leg_distance - 2 * LEG_RADIUS),
+        cop_margin=cop_margin,
+        friction=friction,
+        normal_force=normal,
     )
+
+
+def _foot_pressure(walker: Walker, wrenches: np.ndarray, contact: np.ndarray):
+    """Each foot's centre-of-pressure margin inside its sole `(N, 2)` (m), the friction
+    coefficient it needs `(N, 2)`, and the least normal force of a foot that is down
+    (N), from the ground's wrenches on the soles `(N, 2, 6)` (force then torque, in the
+    sole frame about its origin). The centre of pressure is where that wrench's
+    moment about the sole's plane `z = z0` has no horizontal part:
+    `p = ((z0 f_x − τ_y) / f_z, (τ_x + z0 f_y) / f_z)`."""
+    length, width, cx, cy, z0 = walker.sole
+    f, tau = wrenches[..., :3], wrenches[..., 3:]
+    # A foot down but unloaded (the other carries the whole wrench: at lift-off and
+    # touch-down, or a zero-moment point past a sole's centre) has no centre of
+    # pressure and needs no friction.
+    scale = np.max(np.abs(f[..., 2]))
+    loaded = contact & (f[..., 2] > 1e-9 * scale)
+    fz = np.where(loaded, f[..., 2], 1.0)
+    px = (z0 * f[..., 0] - tau[..., 1]) / fz
+    py = (tau[..., 0] + z0 * f[..., 1]) / fz
+    inside = np.minimum(0.5 * length - np.abs(px - cx), 0.5 * width - np.abs(py - cy))
+    cop_margin = np.where(loaded, inside, np.inf)
+    friction = np.where(loaded, np.hypot(f[..., 0], f[..., 1]) / fz, 0.0)
+    normal = float(np.min(np.where(contact, f[..., 2], np.inf)))
+    return cop_margin, friction, normal

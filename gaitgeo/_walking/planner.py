@@ -247,14 +247,36 @@ def _body_state(x, xd, xdd):
     return state, BodyAcceleration(jnp.concatenate([xdd[:3], zero]), xdd[3:])
 
 
-def _contact_share(walker_, poses, zmp, contact):
+def _contact_share(centres, zmp, contact):
     """The left foot's share of the ground wrench: 1 or 0 in single support, and in
     double support the zero-moment point's place between the soles' centres."""
-    centres = [walker_.sole_centre(*pose)[:2] for pose in poses]
     d = centres[0] - centres[1]
     between = jnp.clip(jnp.dot(zmp - centres[1], d) / jnp.dot(d, d), 0.0, 1.0)
     both = contact[0] & contact[1]
     return jnp.where(both, between, jnp.where(contact[0], 1.0, 0.0))
+
+
+def _split(total: Wrench, zmp, centres, share) -> tuple[tuple[Array, Array], ...]:
+    """The ground wrench (world, about the origin) split between the feet: each foot
+    carries its share `α` of the force, with its own centre of pressure on the floor
+    `c + (p − ᾱc)`, its sole's centre `c` moved by the zero-moment point `p`'s offset
+    from the shares' mean `ᾱc = α c_L + (1 − α) c_R` (zero along the line between the
+    centres), and its share of the free yaw moment. The feet's centres of pressure
+    average to `p`, so the two wrenches sum to the total; in single support the foot's
+    is `p`. (Each foot's share of the whole wrench instead would put both feet's
+    centres of pressure at `p`, between the soles in double support: outside both.)
+    Returns each foot's `(force, torque)` about the world origin."""
+    zero = jnp.zeros((1,), zmp.dtype)
+    ground = jnp.concatenate([zmp, zero])
+    free = (total.torque - jnp.cross(ground, total.force))[2]  # the yaw moment at p
+    mean = share * centres[0] + (1.0 - share) * centres[1]
+    out = []
+    for centre, alpha in zip(centres, (share, 1.0 - share)):
+        cop = jnp.concatenate([centre + zmp - mean, zero])
+        force = alpha * total.force
+        torque = jnp.cross(cop, force) + jnp.stack([0.0 * free, 0.0 * free, alpha * free])
+        out.append((force, torque))
+    return tuple(out)
 
 
 def _dynamics(walker_, x, xd, xdd, contact):
@@ -264,13 +286,14 @@ def _dynamics(walker_, x, xd, xdd, contact):
     total = body.contact_wrench(state, accel)
     zmp = zmp_of(total)
     poses, _ = body.frames_and_com(state.base, state.q, walker_.feet)
-    share = _contact_share(walker_, poses, zmp, contact)
+    centres = [walker_.sole_centre(*pose)[:2] for pose in poses]
+    share = _contact_share(centres, zmp, contact)
     contacts, wrenches, feet = [], [], []
-    for f, alpha, (rot, pos) in zip(walker_.feet, (share, 1.0 - share), poses):
+    for f, (force, moment), (rot, pos) in zip(
+        walker_.feet, _split(total, zmp, centres, share), poses
+    ):
         feet.append(pos)
-        force = alpha * total.force
-        torque = alpha * total.torque - jnp.cross(pos, force)
-        local = Wrench(rot.T @ force, rot.T @ torque)
+        local = Wrench(rot.T @ force, rot.T @ (moment - jnp.cross(pos, force)))
         contacts.append(Contact(f, local))
         wrenches.append(local.as_array())
     _, tau = body.inverse_dynamics(state, accel, tuple(contacts))

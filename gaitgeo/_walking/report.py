@@ -7,7 +7,7 @@ import numpy as np
 
 from .._io import atomic_savez, atomic_write
 from .._motion.columns import write_columns_csv
-from .check import LANDING_TOL, LEG_RADIUS, SLIP_TOL, WalkCheck
+from .check import FRICTION, LANDING_TOL, LEG_RADIUS, SLIP_TOL, WalkCheck
 from .effort import EFFORTS
 from .planner import WalkingMotion
 from .robot import Walker
@@ -225,6 +225,11 @@ def _markdown(walker, motion, check, table, failures) -> str:
         f"| peak torque / limit | {check.torque_ratio.max():.2f} | ≤ 1 |",
         f"| least distance between the legs' links | {100 * check.leg_distance:.1f} cm "
         f"| ≥ {200 * LEG_RADIUS:g} cm (capsules of {100 * LEG_RADIUS:g} cm) |",
+        f"| least centre-of-pressure margin inside each sole (left, right) "
+        f"| {100 * check.cop_margin[:, 0].min():.2f}, {100 * check.cop_margin[:, 1].min():.2f} cm "
+        "| ≥ 0 |",
+        f"| friction coefficient needed | {check.friction.max():.3f} | ≤ {FRICTION:g} |",
+        f"| least normal force of a foot down | {check.normal_force:.1f} N | > 0 |",
         f"| ZMP: Pinocchio against gaitgeo | {check.zmp_agreement:.1e} m | |",
         f"| torques: Pinocchio against gaitgeo | {check.torque_agreement:.1e} N m | |",
         f"| base wrench left to the contacts | {check.base_wrench:.1e} | 0 |",

@@ -18,9 +18,9 @@ DIR receives history.csv (one row per iteration, rewritten after every step, wit
 checkpoint beside it), and when the optimiser stops: best.json (the parameters),
 before_after.md and before_after.csv (every effort measure of the initial and the
 optimised design, re-solved with an independent tight-tolerance solver; a walk
-study's: both walks checked by Pinocchio) and convergence.png. Ctrl-C or a kill keeps the history; --resume continues from the
-last completed step. A bad spec exits with status 2, names the key and the reason,
-and writes nothing.
+study's: both walks checked by Pinocchio) and convergence.png. Ctrl-C or a kill keeps
+the history; --resume continues from the last completed step. A bad spec exits with
+status 2, names the key and the reason, and writes nothing.
 """
 
 EPILOG = """\
