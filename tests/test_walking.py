@@ -7,7 +7,9 @@ import numpy as np
 import pytest
 
 import gaitgeo
+from gaitgeo._walking.planner import _contact_share, _split
 from gaitgeo._walking.preview import _gains, _preview_com, _system
+from gaitgeo.models.floating import zmp_of
 
 DT = 0.005
 
@@ -150,3 +152,40 @@ def test_the_papers_com_is_the_lipm_geodesic_over_each_stance_foot():
 def test_walk_names_an_unknown_com_plan():
     with pytest.raises(ValueError, match="com must be one of .*lipm-geodesic"):
         gaitgeo.gait.walk("talos", com="zmp")
+
+
+def test_the_ground_wrench_is_split_with_each_centre_of_pressure_in_its_sole():
+    # Double support, G1-like soles (0.20 x 0.08 m, level, facing +x), the left one a
+    # step ahead: a ZMP inside the soles' hull but 6 cm off the line between their
+    # centres, outside both soles. The split's centres of pressure are
+    # each inside their own sole, and the two wrenches sum to the total.
+    centres = [jnp.array([0.1, 0.06]), jnp.array([-0.1, -0.06])]
+    half = jnp.array([0.1, 0.04])
+    total = gaitgeo.models.floating.Wrench(
+        jnp.array([3.0, -2.0, 300.0]), jnp.array([0.0, 0.0, 0.5])
+    )
+    for zmp in (jnp.array([-0.02, 0.06]), jnp.array([0.05, 0.0]), jnp.array([-0.12, -0.05])):
+        # The total wrench with its zero-moment point at `zmp` and a free yaw moment.
+        p = jnp.concatenate([zmp, jnp.zeros(1)])
+        wrench = gaitgeo.models.floating.Wrench(
+            total.force, jnp.cross(p, total.force) + total.torque
+        )
+        np.testing.assert_allclose(zmp_of(wrench), zmp, atol=1e-12)
+        share = _contact_share(centres, zmp, jnp.array([True, True]), half)
+        parts = _split(wrench, zmp, centres, share)
+        np.testing.assert_allclose(sum(f for f, _ in parts), wrench.force, atol=1e-12)
+        np.testing.assert_allclose(sum(m for _, m in parts), wrench.torque, atol=1e-12)
+        for (force, moment), centre in zip(parts, centres):
+            if float(force[2]) == 0.0:  # unloaded (the ZMP inside the other sole)
+                continue
+            cop = zmp_of(gaitgeo.models.floating.Wrench(force, moment))
+            assert np.all(np.abs(np.asarray(cop - centre)) <= np.asarray(half) + 1e-12), (zmp, cop)
+    # Single support: the standing foot carries it all, its centre of pressure the ZMP.
+    assert float(_contact_share(centres, zmp, jnp.array([False, True]), half)) == 0.0
+    # There, the projection's share alone would put both centres of pressure 5.3 cm to
+    # the side of their soles' centres, outside the 4 cm half-width.
+    zmp = jnp.array([-0.02, 0.06])
+    d = centres[0] - centres[1]
+    between = jnp.dot(zmp - centres[1], d) / jnp.dot(d, d)
+    offset = zmp - (centres[1] + between * d)
+    assert float(offset[1]) > 0.05

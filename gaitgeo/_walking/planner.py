@@ -247,21 +247,35 @@ def _body_state(x, xd, xdd):
     return state, BodyAcceleration(jnp.concatenate([xdd[:3], zero]), xdd[3:])
 
 
-def _contact_share(centres, zmp, contact):
-    """The left foot's share of the ground wrench: 1 or 0 in single support, and in
-    double support the zero-moment point's place between the soles' centres."""
+def _contact_share(centres, zmp, contact, half):
+    """The left foot's share `α` of the ground wrench: 1 or 0 in single support; in
+    double support the zero-moment point's place between the soles' centres, moved
+    (least) into the shares for which each foot's centre of pressure (`_split`) is
+    inside its sole. The soles are level and face +x (a straight walk) with half-sizes
+    `half` `(2,)`: the feet's centres of pressure are `c + p − ᾱc` with
+    `ᾱc = c_R + α (c_L − c_R)`, inside both soles exactly when `|p − ᾱc| ≤ half` on
+    each axis, an interval of `α` per axis. Where the intervals do not meet (the ZMP
+    outside both soles' hull), the projection is kept, and the check reports it."""
     d = centres[0] - centres[1]
     between = jnp.clip(jnp.dot(zmp - centres[1], d) / jnp.dot(d, d), 0.0, 1.0)
+    offset = zmp - centres[1]
+    moving = jnp.abs(d) > 1e-12
+    safe = jnp.where(moving, d, 1.0)
+    ends = jnp.stack([(offset - half) / safe, (offset + half) / safe])
+    lo = jnp.where(moving, jnp.min(ends, axis=0), -jnp.inf)
+    hi = jnp.where(moving, jnp.max(ends, axis=0), jnp.inf)
+    lo, hi = jnp.maximum(jnp.max(lo), 0.0), jnp.minimum(jnp.min(hi), 1.0)
+    share = jnp.where(lo <= hi, jnp.clip(between, lo, hi), between)
     both = contact[0] & contact[1]
-    return jnp.where(both, between, jnp.where(contact[0], 1.0, 0.0))
+    return jnp.where(both, share, jnp.where(contact[0], 1.0, 0.0))
 
 
 def _split(total: Wrench, zmp, centres, share) -> tuple[tuple[Array, Array], ...]:
     """The ground wrench (world, about the origin) split between the feet: each foot
-    carries its share `α` of the force, with its own centre of pressure on the floor
-    `c + (p − ᾱc)`, its sole's centre `c` moved by the zero-moment point `p`'s offset
-    from the shares' mean `ᾱc = α c_L + (1 − α) c_R` (zero along the line between the
-    centres), and its share of the free yaw moment. The feet's centres of pressure
+    carries its share `α` of the force (`_contact_share`), with its own centre of
+    pressure on the floor `c + (p − ᾱc)`, its sole's centre `c` moved by the
+    zero-moment point `p`'s offset from the shares' mean `ᾱc = α c_L + (1 − α) c_R`,
+    and its share of the free yaw moment. The feet's centres of pressure
     average to `p`, so the two wrenches sum to the total; in single support the foot's
     is `p`. (Each foot's share of the whole wrench instead would put both feet's
     centres of pressure at `p`, between the soles in double support: outside both.)
@@ -287,7 +301,9 @@ def _dynamics(walker_, x, xd, xdd, contact):
     zmp = zmp_of(total)
     poses, _ = body.frames_and_com(state.base, state.q, walker_.feet)
     centres = [walker_.sole_centre(*pose)[:2] for pose in poses]
-    share = _contact_share(centres, zmp, contact)
+    length, width = walker_.sole[:2]
+    half = jnp.asarray([0.5 * length, 0.5 * width], zmp.dtype)
+    share = _contact_share(centres, zmp, contact, half)
     contacts, wrenches, feet = [], [], []
     for f, (force, moment), (rot, pos) in zip(
         walker_.feet, _split(total, zmp, centres, share), poses
