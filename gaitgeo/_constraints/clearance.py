@@ -175,10 +175,10 @@ def sole_outline(
     solver should be given: a point's margin is a smooth function of the joints,
     while an edge's (the least along it) has kinks wherever its nearest point jumps
     along it, and the augmented Lagrangian stalls on them (a Talos sole over a 10 cm
-    box: 300 outer iterations without converging on the edges, 14 with 7 points an
-    edge). Between two points an edge can dip into an obstacle's rounded or sharp
-    top by a fraction of a millimetre (0.17 mm at 3.5 cm spacing, measured on the
-    exact edges): keep a margin, and check the result on the edges."""
+    box in four rising stages: no stage after the first converged in 300 outer
+    iterations on the edges; with 7 points an edge each took 11-17). Between two
+    points an edge can dip into an obstacle (0.17 mm at 3.5 cm spacing, measured on
+    the exact edges): keep a margin, and check the result on the edges."""
     if length <= 0 or width <= 0 or spacing <= 0:
         raise ValueError(
             f"sole_outline: length, width and spacing must be positive; got {length}, {width}, "

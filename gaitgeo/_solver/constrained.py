@@ -476,9 +476,10 @@ class ConstrainedEnergy(AbstractGeodesicSolver):
         the key states; default the straight line. Give one when the straight line
         runs through an obstacle that the path must pass over: inside a solid the
         signed distance pushes towards the nearest face, which for a sole straddling
-        a low box is sideways, and from there the path cannot climb out (a G1 sole
-        over a 5 cm box: `constraint_infeasible`; through a lifted mid-swing state,
-        solved). A traced array: vmapped and swept over like the constraints.
+        a low box is sideways, and from there the path cannot climb out (a G1 sole's
+        edges over a 5 cm box: `constraint_infeasible`; through a lifted mid-swing
+        state, solved; `rise` is the other way out). A traced array: vmapped and
+        swept over like the constraints.
     - `rise`: stages of a continuation in which the obstacles rise from the floor
         (`AbstractConstraint.rising`; default 0, none). Each stage solves with the
         obstacles lowered by `1 − k/rise` of their height and starts from the path the

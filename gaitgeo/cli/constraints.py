@@ -125,7 +125,7 @@ class PlanConstraints(NamedTuple):
 #: between them.
 OUTLINE_SPACING = 0.02
 #: What (m) the outline's points keep beyond `--margin`, so that the exact edges
-#: between them keep it (an edge dips 0.2-0.4 mm between points 2-3.5 cm apart).
+#: between them keep it (a Talos sole's edge dipped 0.17 mm between points 3.5 cm apart).
 OUTLINE_SAG = 1e-3
 
 
