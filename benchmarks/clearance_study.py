@@ -30,8 +30,7 @@ import numpy as np  # noqa: E402
 
 import gaitgeo  # noqa: E402
 from gaitgeo._solution import result_code  # noqa: E402
-from gaitgeo.cli.constraints import OUTLINE_SAG, OUTLINE_SPACING  # noqa: E402
-from gaitgeo.cli.plan import RISE  # noqa: E402
+from gaitgeo.cli.constraints import OUTLINE_SAG, OUTLINE_SPACING, RISE  # noqa: E402
 from gaitgeo.models import ROBOT_PRESETS  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).parent))

@@ -547,3 +547,57 @@ def test_sweep_keeps_the_constraints_and_reports_the_least_margin():
     assert float(smaller["length"][0]) < float(res["length"][0])
     with pytest.raises(ValueError, match="not both"):
         gaitgeo.sweep(PLANE, qa, qb, method=gaitgeo.Shooting(), constraints=_disc())
+
+
+def test_command_line_sweep_keeps_a_foot_over_a_box_on_every_row(tmp_path, capsys):
+    # `gaitgeo sweep --clearance --obstacle`: Solo12's front-left foot, three pairs of
+    # footholds about a 4 cm box; every row solved with its clearance column holding,
+    # checked against the box's closed-form distance at the written path nodes.
+    leg = gaitgeo.models.robot_preset("solo12-front-left-leg")
+    bent = jnp.array([0.0, 0.8, -1.6])
+    _, p = leg.frame_pose(bent, "FL_FOOT")
+    rows = []
+    for dx in (0.07, 0.08, 0.09):
+        qa = leg.inverse_kinematics("FL_FOOT", p + jnp.array([-dx, 0.0, 0.0]), q0=bent)
+        qb = leg.inverse_kinematics("FL_FOOT", p + jnp.array([dx, 0.0, 0.0]), q0=bent)
+        rows.append([*map(float, qa), *map(float, qb)])
+    names = leg.joint_names
+    src = tmp_path / "pairs.csv"
+    with open(src, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow([f"start_{j}" for j in names] + [f"end_{j}" for j in names])
+        w.writerows(rows)
+    floor = float(p[2])
+    box = (float(p[0]), float(p[1]), floor + 0.02, 0.03, 0.1, 0.04)
+    out = tmp_path / "swept.npz"
+    argv = ["sweep", str(src), "--model", "solo12-front-left-leg", "--out", str(out)]
+    argv += ["--clearance", "0.01", "--obstacle", "box:" + ",".join(map(str, box))]
+    assert cli.main([*argv, "--path-nodes", "65", "--no-progress"]) == 0
+    res = np.load(out)
+    assert bool(np.all(res["success"]))
+    assert float(res["clearance"].min()) >= -1e-6
+    foot = np.asarray(
+        jax.vmap(jax.vmap(lambda q: leg.frame_pose(q, "FL_FOOT")[1]))(jnp.asarray(res["path"]))
+    )
+    d = np.abs(foot - np.array(box[:3])) - 0.5 * np.array(box[3:])
+    distance = np.where(d.max(-1) > 0, np.linalg.norm(np.maximum(d, 0.0), axis=-1), d.max(-1))
+    assert distance.min() >= -1e-6
+    # A row whose key state is inside the box is named.
+    inside = [float(x) for x in leg.inverse_kinematics("FL_FOOT", jnp.array(box[:3]), q0=bent)]
+    bad = tmp_path / "bad.csv"
+    with open(bad, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow([f"start_{j}" for j in names] + [f"end_{j}" for j in names])
+        w.writerows([rows[0], rows[1][:3] + inside])
+    capsys.readouterr()
+    again = [
+        "sweep",
+        str(bad),
+        "--model",
+        "solo12-front-left-leg",
+        "--out",
+        str(tmp_path / "b.npz"),
+    ]
+    assert cli.main([*again, *argv[6:]]) == 2
+    assert "row 1's end state" in capsys.readouterr().err
+    assert not (tmp_path / "b.npz").exists()

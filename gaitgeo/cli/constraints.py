@@ -119,6 +119,13 @@ class PlanConstraints(NamedTuple):
     constraints: list
     checked: list
 
+    def method(self, nodes: int = 33, obstacles: bool = False):
+        """The constrained solver of these constraints: over obstacles a continuation
+        in which they rise from the floor (`RISE` stages)."""
+        return gaitgeo.ConstrainedEnergy(
+            self.constraints, nodes=nodes, **({"rise": RISE} if obstacles else {})
+        )
+
 
 #: Most distance (m) between the points along the sole's outline that the solver keeps
 #: out of obstacles (`sole_outline`): an obstacle narrower than this could pass
@@ -129,9 +136,23 @@ OUTLINE_SPACING = 0.02
 OUTLINE_SAG = 1e-3
 
 
+#: Stages of the continuation over obstacles (`ConstrainedEnergy(rise=...)`): a Talos
+#: sole over a 10 cm box took 919 Newton iterations in 4 stages, 4,647 without.
+RISE = 4
+
+
+def _state_name(which: str, row: int, rows: int) -> str:
+    return f"the {which} state" if rows == 1 else f"row {row}'s {which} state"
+
+
 def build_constraints(args, model, frame: str, preset, qa, qb) -> PlanConstraints:
     """The constraints the options ask for, checked against the key states (each one
-    they break is named: a UsageError, exit status 2)."""
+    they break is named: a UsageError, exit status 2). `qa`, `qb` are one pair `(n,)`
+    (`gaitgeo plan`) or rows of pairs `(B, n)` (`gaitgeo sweep`); the default ground is
+    the sole's lowest point over all of them."""
+    qa, qb = jnp.atleast_2d(jnp.asarray(qa)), jnp.atleast_2d(jnp.asarray(qb))
+    rows = qa.shape[0]
+    states = [(w, i, q) for i in range(rows) for w, q in (("start", qa[i]), ("end", qb[i]))]
     sole = sole_size(args.sole, preset)
     # The corners keep a flat foot above the ground; its outline keeps it out of an
     # obstacle narrower than the sole, which could pass between the corners: points
@@ -140,7 +161,7 @@ def build_constraints(args, model, frame: str, preset, qa, qb) -> PlanConstraint
     outline = points if sole is None else gaitgeo.sole_outline(*sole, spacing=OUTLINE_SPACING)
     sag = 0.0 if sole is None else OUTLINE_SAG
     edges = points if sole is None else gaitgeo.sole_edges(*sole)
-    ends = jnp.stack([qa, qb])
+    ends = jnp.concatenate([qa, qb])
     heights = jax.vmap(lambda q: _world_points(model, frame, points, q)[:, 2])(ends)
     ground = float(jnp.min(heights)) if args.ground is None else args.ground
     clearance = gaitgeo.Clearance(
@@ -162,22 +183,25 @@ def build_constraints(args, model, frame: str, preset, qa, qb) -> PlanConstraint
         obstacle = parse_obstacle(text, i, ground)
         avoid = gaitgeo.Avoid(model, [obstacle], [(frame, outline, 0.0)], margin=args.margin + sag)
         check = gaitgeo.Avoid(model, [obstacle], [(frame, edges, 0.0)], margin=args.margin)
-        for name, q in (("start", qa), ("end", qb)):
-            inside = float(jnp.min(check(q, jnp.zeros(()))))
-            if inside < 0:
-                raise UsageError(
-                    f"--obstacle {i + 1} ({text!r}): the {name} state's sole is inside it "
-                    f"({-inside:.4g} m deep, margin included)."
-                )
+        inside = sample_margins([check], ends, jnp.zeros(ends.shape[0]))
+        if inside.min() < 0:
+            k = int(np.argmin(inside))
+            which, row = ("start", k) if k < rows else ("end", k - rows)
+            raise UsageError(
+                f"--obstacle {i + 1} ({text!r}): {_state_name(which, row, rows)}'s sole is "
+                f"inside it ({-inside[k]:.4g} m deep, margin included)."
+            )
         constraints.append(avoid)
         checked.append(check)
     if model.position_limits is not None:
         limits = gaitgeo.JointLimits(model)
-        for name, q in (("start", qa), ("end", qb)):
+        for which, row, q in states:
             out = np.flatnonzero(np.asarray(limits(q, jnp.zeros(()))) < 0) % q.shape[0]
             if out.size:
                 joints = ", ".join(model.joint_names[j] for j in sorted(set(out)))
-                raise UsageError(f"the {name} state is outside the joint limits of {joints}.")
+                raise UsageError(
+                    f"{_state_name(which, row, rows)} is outside the joint limits of {joints}."
+                )
         constraints.append(limits)
         checked.append(limits)
     return PlanConstraints(constraints, checked)

@@ -257,14 +257,13 @@ def _run_constrained(args, model, qa, qb, ext, built: PlanConstraints) -> int:
     """`--clearance`/`--obstacle`: the constrained geodesic, its least margin, and the
     trajectory with a `clearance` column (the least margin at each sample).
 
-    Over obstacles the solve is a continuation (`ConstrainedEnergy(rise=RISE)`): the
+    Over obstacles the solve is a continuation (`PlanConstraints.method`): the
     obstacles rise from the floor under the path. The plan is then checked on
     `CHECK_SAMPLES` samples against the sole's exact edges at the user's margin
     (`PlanConstraints.checked`): its least margin is that check's, and it fails
     (exit status 1) below `-CHECK_TOL`."""
-    rise = {"rise": RISE} if args.obstacle else {}
     try:
-        method = gaitgeo.ConstrainedEnergy(built.constraints, nodes=args.nodes, **rise)
+        method = built.method(args.nodes, bool(args.obstacle))
     except ValueError as e:  # e.g. --nodes below the method's 5
         raise UsageError(str(e)) from None
     geo = gaitgeo.solve_geodesic(model, qa, qb, method, throw=False)
@@ -296,9 +295,6 @@ def _run_constrained(args, model, qa, qb, ext, built: PlanConstraints) -> int:
     return 0 if bool(geo.success) and held else 1
 
 
-#: Stages of the continuation over obstacles (`ConstrainedEnergy(rise=...)`): a Talos
-#: sole over a 10 cm box took 919 Newton iterations in 4 stages, 4,647 without.
-RISE = 4
 #: Samples of the plan checked against the exact constraints, and how far (m or rad)
 #: a margin may be negative there.
 CHECK_SAMPLES = 1001

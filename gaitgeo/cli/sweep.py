@@ -26,6 +26,12 @@ from .common import (
     parse_grid,
     parse_number,
 )
+from .constraints import (
+    PlanConstraints,
+    add_constraint_options,
+    build_constraints,
+    wants_constraints,
+)
 
 FORMATS = (".csv", ".npz", ".parquet")
 
@@ -99,6 +105,7 @@ def add_parser(sub):
     mode.add_argument("--resume", action="store_true", help="continue an interrupted sweep")
     mode.add_argument("--overwrite", action="store_true", help="replace an existing output")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_constraint_options(p)
     p.add_argument(
         "--shard",
         metavar="I/N",
@@ -287,6 +294,10 @@ def _run(args) -> int:
         shutil.rmtree(parts_dir, ignore_errors=True)
         if os.path.exists(args.out):
             os.remove(args.out)
+    built = _constraints(args, model, qa, qb)
+    method = (
+        make_method(args.method) if built is None else built.method(obstacles=bool(args.obstacle))
+    )
     combos = _combinations(swept)
     params_grid = [build_model(args.model, {**fixed, **c}) for c in combos] or None
     rows = qa.shape[0] * max(len(combos), 1)
@@ -303,7 +314,7 @@ def _run(args) -> int:
             model,
             qa,
             qb,
-            method=make_method(args.method),
+            method=method,
             params_grid=params_grid,
             chunk_size=args.chunk_size,
             progress=not args.no_progress,
@@ -360,6 +371,33 @@ def _check_options(args) -> str:
     if args.path_nodes < 0 or args.path_nodes == 1:
         raise UsageError(f"--path-nodes must be 0 or at least 2, got {args.path_nodes}.")
     return fmt
+
+
+def _constraints(args, model, qa, qb) -> PlanConstraints | None:
+    """`--clearance`/`--obstacle`/`--sole`: every row's swing keeps the preset foot's
+    sole above the ground and out of the obstacles (as `gaitgeo plan`'s; each row's key
+    states checked, the first that breaks one named), or `None`. The output's
+    `clearance` column is each row's least margin of the solver's constraints (the
+    sole's outline points, `OUTLINE_SAG` beyond `--margin`)."""
+    if not wants_constraints(args):
+        return None
+    if not isinstance(model, gaitgeo.models.URDFModel):
+        raise UsageError(
+            f"--clearance/--obstacle/--sole need a URDF robot's frames; model {args.model!r} "
+            "has none."
+        )
+    if args.method != "default":
+        raise UsageError(
+            "--clearance/--obstacle sweep constrained geodesics (the constrained energy "
+            "method); drop --method."
+        )
+    preset = gaitgeo.models.ROBOT_PRESETS.get(args.model)
+    if preset is None or preset.foot is None:
+        raise UsageError(
+            f"--clearance/--obstacle need a robot preset with one foot (such as g1-left-leg); "
+            f"{args.model!r} has none."
+        )
+    return build_constraints(args, model, preset.foot, preset, qa, qb)
 
 
 def _start_distributed(args) -> None:
