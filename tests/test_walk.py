@@ -19,6 +19,7 @@ from scipy.integrate import simpson
 import gaitgeo
 from gaitgeo._trace import TRACES
 from gaitgeo._walking.check import FRICTION, pinocchio_free_flyer
+from gaitgeo._walking.planner import SPLIT_MARGIN
 from gaitgeo._walking.swing import KeyState, plan_swing
 from gaitgeo.cli.main import main
 from gaitgeo.gait import check_walk, walk, walk_effort, walker
@@ -110,7 +111,9 @@ def test_walk_is_checked_by_pinocchio(planned):
     contact = np.asarray(motion.contact)
     loaded = np.isfinite(check.cop_margin)
     assert not np.any(loaded & ~contact)
-    assert check.cop_margin.min() > 0.0
+    # The ZMP is 1 cm inside its support (no failures), so the split can keep every
+    # loaded foot's centre of pressure 1 cm inside its sole too.
+    assert check.cop_margin.min() >= SPLIT_MARGIN - 1e-9
     assert check.normal_force >= 0.0
     assert check.friction.max() < FRICTION
     single = contact.sum(axis=1) == 1

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import gaitgeo
-from gaitgeo._walking.planner import _contact_share, _split
+from gaitgeo._walking.planner import SPLIT_MARGIN, _contact_share, _split
 from gaitgeo._walking.preview import _gains, _preview_com, _system
 from gaitgeo.models.floating import zmp_of
 
@@ -157,8 +157,8 @@ def test_walk_names_an_unknown_com_plan():
 def test_the_ground_wrench_is_split_with_each_centre_of_pressure_in_its_sole():
     # Double support, G1-like soles (0.20 x 0.08 m, level, facing +x), the left one a
     # step ahead: a ZMP inside the soles' hull but 6 cm off the line between their
-    # centres, outside both soles. The split's centres of pressure are
-    # each inside their own sole, and the two wrenches sum to the total.
+    # centres, outside both soles. The split's centres of pressure are each 1 cm
+    # (SPLIT_MARGIN) inside their own sole, and the two wrenches sum to the total.
     centres = [jnp.array([0.1, 0.06]), jnp.array([-0.1, -0.06])]
     half = jnp.array([0.1, 0.04])
     total = gaitgeo.models.floating.Wrench(
@@ -179,7 +179,9 @@ def test_the_ground_wrench_is_split_with_each_centre_of_pressure_in_its_sole():
             if float(force[2]) == 0.0:  # unloaded (the ZMP inside the other sole)
                 continue
             cop = zmp_of(gaitgeo.models.floating.Wrench(force, moment))
-            assert np.all(np.abs(np.asarray(cop - centre)) <= np.asarray(half) + 1e-12), (zmp, cop)
+            # Inside by SPLIT_MARGIN (each of these ZMPs is that far inside the hull).
+            inside = np.asarray(half) - np.abs(np.asarray(cop - centre))
+            assert inside.min() >= SPLIT_MARGIN - 1e-12, (zmp, cop)
     # Single support: the standing foot carries it all, its centre of pressure the ZMP.
     assert float(_contact_share(centres, zmp, jnp.array([False, True]), half)) == 0.0
     # There, the projection's share alone would put both centres of pressure 5.3 cm to

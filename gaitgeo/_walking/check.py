@@ -107,7 +107,7 @@ class WalkCheck(eqx.Module):
             out.append(f"the legs' links come {self.leg_distance * 100:.1f} cm apart")
         for side, name in enumerate(("left", "right")):
             cop = float(self.cop_margin[:, side].min())
-            if cop < 0:
+            if cop < -1e-9:  # on its edge, to rounding, is inside
                 out.append(f"the {name} sole's centre of pressure {-cop * 100:.1f} cm outside it")
         if self.normal_force < -1e-6:
             out.append(f"a foot pulls on the floor ({self.normal_force:.1f} N)")

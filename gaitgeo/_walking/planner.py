@@ -247,25 +247,42 @@ def _body_state(x, xd, xdd):
     return state, BodyAcceleration(jnp.concatenate([xdd[:3], zero]), xdd[3:])
 
 
-def _contact_share(centres, zmp, contact, half):
-    """The left foot's share `α` of the ground wrench: 1 or 0 in single support; in
-    double support the zero-moment point's place between the soles' centres, moved
-    (least) into the shares for which each foot's centre of pressure (`_split`) is
-    inside its sole. The soles are level and face +x (a straight walk) with half-sizes
-    `half` `(2,)`: the feet's centres of pressure are `c + p − ᾱc` with
-    `ᾱc = c_R + α (c_L − c_R)`, inside both soles exactly when `|p − ᾱc| ≤ half` on
-    each axis, an interval of `α` per axis. Where the intervals do not meet (the ZMP
-    outside both soles' hull), the projection is kept, and the check reports it."""
-    d = centres[0] - centres[1]
-    between = jnp.clip(jnp.dot(zmp - centres[1], d) / jnp.dot(d, d), 0.0, 1.0)
-    offset = zmp - centres[1]
+#: How far (m) inside its sole the split keeps each foot's centre of pressure in double
+#: support where it can (the ZMP 1 cm inside the soles' hull allows it for both).
+SPLIT_MARGIN = 0.01
+
+
+def _share_interval(offset, d, half):
+    """The shares `α` in `[0, 1]` with `|offset − α d| ≤ half` on each axis: `(lo, hi)`,
+    empty when `lo > hi`."""
     moving = jnp.abs(d) > 1e-12
     safe = jnp.where(moving, d, 1.0)
     ends = jnp.stack([(offset - half) / safe, (offset + half) / safe])
     lo = jnp.where(moving, jnp.min(ends, axis=0), -jnp.inf)
     hi = jnp.where(moving, jnp.max(ends, axis=0), jnp.inf)
+    inside = jnp.all(moving | (jnp.abs(offset) <= half))
     lo, hi = jnp.maximum(jnp.max(lo), 0.0), jnp.minimum(jnp.min(hi), 1.0)
-    share = jnp.where(lo <= hi, jnp.clip(between, lo, hi), between)
+    return jnp.where(inside, lo, 1.0), jnp.where(inside, hi, 0.0)
+
+
+def _contact_share(centres, zmp, contact, half):
+    """The left foot's share `α` of the ground wrench: 1 or 0 in single support; in
+    double support the zero-moment point's place between the soles' centres, moved
+    (least) into the shares for which each foot's centre of pressure (`_split`) is
+    `SPLIT_MARGIN` inside its sole, or else just inside it. The soles are level and
+    face +x (a straight walk) with half-sizes `half` `(2,)`: the feet's centres of
+    pressure are `c + p − ᾱc` with `ᾱc = c_R + α (c_L − c_R)`, inside both soles by `m`
+    exactly when `|p − ᾱc| ≤ half − m` on each axis, an interval of `α` per axis. The
+    soles' hull is the union over `α` of those boxes, so a ZMP inside the hull by `m`
+    has such a share. Where there is none, the projection is kept, and the check
+    reports it."""
+    d = centres[0] - centres[1]
+    between = jnp.clip(jnp.dot(zmp - centres[1], d) / jnp.dot(d, d), 0.0, 1.0)
+    offset = zmp - centres[1]
+    share = between
+    for keep in (0.0, SPLIT_MARGIN):  # the later, stricter interval wins where it exists
+        lo, hi = _share_interval(offset, d, jnp.maximum(half - keep, 0.0))
+        share = jnp.where(lo <= hi, jnp.clip(between, lo, hi), share)
     both = contact[0] & contact[1]
     return jnp.where(both, share, jnp.where(contact[0], 1.0, 0.0))
 
