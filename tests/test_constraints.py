@@ -418,10 +418,12 @@ def test_command_line_steps_a_talos_sole_over_a_box():
     assert over.any() and world[over][..., 2].max() > z0 + 0.1
 
 
-def test_command_line_steps_over_a_box_and_names_bad_constraints(tmp_path, capsys):
-    # Solo12's front-left foot between two footholds 0.16 m apart on the floor, over a
-    # 4 cm box between them: the plan's clearance column holds on every sample, and the
-    # foot passes over the box's top.
+def test_command_line_names_bad_constraints(tmp_path, capsys):
+    # `gaitgeo plan` with constraints that cannot be built exits with status 2, names the
+    # item and writes nothing (Solo12's front-left foot between footholds 0.16 m apart
+    # about a 4 cm box). The plans that solve are the Talos sole over a box
+    # (`test_command_line_steps_a_talos_sole_over_a_box`) and Solo12's foot over one on
+    # every row of a sweep (`test_command_line_sweep_keeps_a_foot_over_a_box_on_every_row`).
     leg = gaitgeo.models.robot_preset("solo12-front-left-leg")
     bent = jnp.array([0.0, 0.8, -1.6])
     _, p = leg.frame_pose(bent, "FL_FOOT")
@@ -431,18 +433,6 @@ def test_command_line_steps_over_a_box_and_names_bad_constraints(tmp_path, capsy
     states = ["--start", ",".join(f"{x:.12f}" for x in qa)]
     states += ["--end", ",".join(f"{x:.12f}" for x in qb)]
     box = f"box:{float(p[0])},{float(p[1])},{floor + 0.02},0.03,0.1,0.04"
-    out = tmp_path / "over.csv"
-    argv = ["plan", "solo12-front-left-leg", *states, "--clearance", "0.01", "--obstacle", box]
-    rc, text, err = _cli(capsys, *argv, "--out", str(out), "--samples", "401")
-    assert rc == 0, err
-    assert "least margin" in text
-    with open(out) as f:
-        rows = list(csv.DictReader(f))
-    margin = np.array([float(r["clearance [m]"]) for r in rows])
-    assert float(margin.min()) >= -1e-6
-    q = np.array([[float(r[f"{n} [rad]"]) for n in leg.joint_names] for r in rows])
-    z = jax.vmap(lambda x: leg.frame_pose(x, "FL_FOOT")[1][2])(jnp.asarray(q)) - floor
-    assert float(z.max()) > 0.04  # over the top of the box
 
     # Bad input: exit status 2 with the item named, nothing written.
     foot = [float(x) for x in leg.frame_pose(qa, "FL_FOOT")[1]]
