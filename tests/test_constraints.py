@@ -400,6 +400,8 @@ def test_command_line_steps_a_talos_sole_over_a_box():
     assert cli.main(argv) == 0
     with open(path) as f:
         rows = list(csv.DictReader(f))
+    assert len(rows) == 401
+    assert {"leg_left_4_joint_torque [N m]", "leg_left_6_joint_current [A]"} <= set(rows[0])
     leg = gaitgeo.models.robot_preset("talos-left-leg")
     preset = gaitgeo.models.ROBOT_PRESETS["talos-left-leg"]
     assert float(np.min([float(r["clearance [m]"]) for r in rows])) >= -1e-6

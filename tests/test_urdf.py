@@ -379,14 +379,8 @@ def _gaitgeo(capsys, *argv):
 def test_command_line_plans_and_sweeps_a_urdf_robot(tmp_path, capsys):
     from gaitgeo import cli
 
-    # A shipped preset, from foot poses (IK), with torques and currents written.
-    out = tmp_path / "talos.csv"
-    argv = ["plan", "talos-left-leg", "--start-pose", "-0.1,0.085,-0.93,0,0,0"]
-    argv += ["--end-pose", "0.1,0.085,-0.92,0,0,0.05", "--out", str(out), "--samples", "21"]
-    _gaitgeo(capsys, *argv, "--duration", "0.8", "--method", "shooting")
-    header = out.read_text().splitlines()[0]
-    assert "leg_left_4_joint_torque [N m]" in header and "leg_left_6_joint_current [A]" in header
-    assert len(out.read_text().splitlines()) == 22  # header + 21 samples
+    # (A shipped preset planned from foot poses by IK, its torques and currents written:
+    # tests/test_constraints.py::test_command_line_steps_a_talos_sole_over_a_box.)
     # A URDF file with --joints and --lock; its sweep reports the limits per row.
     path = tmp_path / "odd.urdf"
     path.write_text(_UNUSUAL)
