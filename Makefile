@@ -34,8 +34,9 @@ docs: $(STAMP)
 test: $(STAMP) lint docs
 	$(PY) -m pytest -q -n 2 --dist loadfile --no-loadscope-reorder --durations=20 -m "not slow"
 
-# The slow tests (minutes each, a walk program of their own): the walk's design gradient
-# against finite differences and its mirror symmetry.
+# The slow tests (minutes each, a program of their own): the walk's design gradient
+# against finite differences, its mirror symmetry, the walking spec's run, and the Talos
+# sole over a box from the command line.
 test-slow: $(STAMP)
 	$(PY) -m pytest -q -n 2 --dist loadfile -m slow
 

@@ -385,6 +385,9 @@ def test_sole_outline_points_go_round_the_sole_at_most_spacing_apart():
         gaitgeo.sole_outline(0.2, 0.1, spacing=0.0)
 
 
+# Slow (`make test-slow`): 90-110 s on two cores, which `make test`'s ten minutes cannot
+# spare; the cheaper sweep test below covers the constrained command line over a box.
+@pytest.mark.slow
 def test_command_line_steps_a_talos_sole_over_a_box():
     # The docs' example: the Talos left sole from 0.2 m behind the hip to 0.2 m ahead, flat,
     # 5 cm clearance, over a 10 cm box 6 cm deep across its path. Checked independently of

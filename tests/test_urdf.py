@@ -380,7 +380,7 @@ def test_command_line_plans_and_sweeps_a_urdf_robot(tmp_path, capsys):
     from gaitgeo import cli
 
     # (A shipped preset planned from foot poses by IK, its torques and currents written:
-    # tests/test_constraints.py::test_command_line_steps_a_talos_sole_over_a_box.)
+    # tests/test_constraints.py::test_command_line_steps_a_talos_sole_over_a_box, slow.)
     # A URDF file with --joints and --lock; its sweep reports the limits per row.
     path = tmp_path / "odd.urdf"
     path.write_text(_UNUSUAL)
