@@ -65,8 +65,17 @@ def add_constraint_options(parser) -> None:
     )
 
 
-def wants_constraints(args) -> bool:
-    return args.clearance is not None or bool(args.obstacle) or args.sole is not None
+def wants_constraints(args, model) -> bool:
+    """Whether the constraint options are given; a UsageError if they are, for a model
+    without named frames."""
+    if args.clearance is None and not args.obstacle and args.sole is None:
+        return False
+    if not isinstance(model, gaitgeo.models.URDFModel):
+        raise UsageError(
+            f"--clearance/--obstacle/--sole need a URDF robot's frames; model {args.model!r} "
+            "has none."
+        )
+    return True
 
 
 def parse_obstacle(text: str, index: int, ground: float):

@@ -147,13 +147,8 @@ def _foot_frame(args, model) -> str:
 
 def _constraints(args, model, qa, qb):
     """The constraints of `--clearance`/`--obstacle`/`--sole`, or `None`."""
-    if not wants_constraints(args):
+    if not wants_constraints(args, model):
         return None
-    if not isinstance(model, gaitgeo.models.URDFModel):
-        raise UsageError(
-            f"--clearance/--obstacle/--sole need a URDF robot's frames; model {args.model!r} "
-            "has none."
-        )
     if args.planner != "geodesic" or args.timing == "passive":
         raise UsageError(
             "--clearance/--obstacle plan constrained geodesics: drop --planner "

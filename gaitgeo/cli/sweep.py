@@ -379,13 +379,8 @@ def _constraints(args, model, qa, qb) -> PlanConstraints | None:
     states checked, the first that breaks one named), or `None`. The output's
     `clearance` column is each row's least margin of the solver's constraints (the
     sole's outline points, `OUTLINE_SAG` beyond `--margin`)."""
-    if not wants_constraints(args):
+    if not wants_constraints(args, model):
         return None
-    if not isinstance(model, gaitgeo.models.URDFModel):
-        raise UsageError(
-            f"--clearance/--obstacle/--sole need a URDF robot's frames; model {args.model!r} "
-            "has none."
-        )
     if args.method != "default":
         raise UsageError(
             "--clearance/--obstacle sweep constrained geodesics (the constrained energy "
