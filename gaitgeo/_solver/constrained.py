@@ -33,13 +33,15 @@ from .._trace import count_trace, default_tolerance
 from .base import AbstractGeodesicSolver
 from .energy import (
     HESSIANS,
+    EnergyBlocks,
     _blocks,
     _node_velocities,
     block_tridiagonal_apply,
     block_tridiagonal_factor,
     block_tridiagonal_solve,
+    energy_blocks,
     path_energy,
-    path_length,
+    path_energy_and_length,
 )
 
 #: The implicit function theorem holds the active constraints by a penalty this much
@@ -122,112 +124,101 @@ def _merit(metric, constraints, z, s, mask, state: Multipliers):
     )
 
 
-def _constraint_blocks(constraints, z, s, mask, state: Multipliers, curvature: bool = True):
-    """The gradient `(N, n)` and the per-node Hessian blocks `(N, n, n)` of the
-    augmented-Lagrangian terms: `−w ∇g` and `ρ [g < λ/ρ] ∇g ∇gᵀ − Σ w ∇²g`, with
-    `w = max(0, λ − ρ g)`; without the multipliers' `curvature` (the Gauss–Newton
-    blocks Newton's direction uses: module notes and DESIGN.md) the last term is
-    dropped."""
+def _penalty_blocks(c: Array, jac: Array, mask: Array, state: Multipliers):
+    """The gradient `(N, n)` and Gauss–Newton Hessian blocks `(N, n, n)` of the
+    augmented-Lagrangian terms at margins `c` `(N, p)` (offsets taken off) with
+    Jacobians `jac` `(N, p, n)`: `−w ∇g` and `ρ [g < λ/ρ] ∇g ∇gᵀ`, `w = max(0, λ − ρ g)`;
+    also the weights `w`."""
+    w = jnp.maximum(0.0, state.lam - state.rho * c)
+    on = (c < state.lam / state.rho).astype(c.dtype)
+    grad = -jnp.einsum("kp,kpn->kn", w, jac)
+    hess = state.rho * jnp.einsum("kpa,kp,kpb->kab", jac, on, jac)
+    return grad * mask[:, None], hess * mask[:, None, None], w
 
-    def node(q, t, lam, off):
+
+def _node_margins(constraints, z: Array, s: Array) -> tuple[Array, Array]:
+    """The margins at the nodes `(N, p)` and their Jacobians `(N, p, n)`, at once."""
+
+    def node(q, t):
         def values(x):
             g = constraint_values(constraints, x, t)
             return g, g
 
-        jac, c = jax.jacfwd(values, has_aux=True)(q)  # the margins and their Jacobian at once
-        c = c - off
-        w = jnp.maximum(0.0, lam - state.rho * c)
-        on = (c < lam / state.rho).astype(q.dtype)
-        grad = -(w @ jac)
-        hess = state.rho * (jac.T * on) @ jac
-        if curvature:
-            hess = hess - jax.hessian(lambda x: jnp.dot(w, constraint_values(constraints, x, t)))(q)
-        return grad, hess
+        return jax.jacfwd(values, has_aux=True)(q)
 
-    grad, hess = jax.vmap(node)(z, s, state.lam, state.offset)
-    return grad * mask[:, None], hess * mask[:, None, None]
+    jac, c = jax.vmap(node)(z, s)
+    return c, jac
 
 
-def _direction(method, metric, constraints, z, free, s, state: Multipliers):
+def _constraint_blocks(constraints, z, s, mask, state: Multipliers):
+    """The gradient and Hessian blocks of the augmented-Lagrangian terms at `z`
+    ([`_penalty_blocks`][]) with the multipliers' curvature `− Σ w ∇²g` (the exact
+    Hessian the implicit function theorem needs)."""
+    c, jac = _node_margins(constraints, z, s)
+    grad, hess, w = _penalty_blocks(c - state.offset, jac, mask, state)
+
+    def curvature(q, t, wk):
+        return jax.hessian(lambda x: jnp.dot(wk, constraint_values(constraints, x, t)))(q)
+
+    return grad, hess - jax.vmap(curvature)(z, s, w) * mask[:, None, None]
+
+
+class _Evaluation(eqx.Module):
+    """Everything a Newton iteration of the augmented Lagrangian reads at one path `z`,
+    from one evaluation of the metric and of the constraints there (so the loop traces
+    each once): the energy and its Newton model, the margins at the nodes `c` `(N, p)`
+    (offsets not taken off) and their Jacobians `jac` `(N, p, n)`, and the least
+    margin of each segment's samples between the nodes, `between` `(N − 1, p)`."""
+
+    energy: EnergyBlocks
+    c: Array
+    jac: Array
+    between: Array
+
+
+def _evaluate(method, metric, constraints, z, free, s) -> _Evaluation:
+    energy = energy_blocks(metric, z, free, "midpoint", method.hessian)
+    c, jac = _node_margins(constraints, z, s)
+    pts, s_mid = _between_nodes(z, method.samples)
+    between = jnp.min(_values(constraints, pts, s_mid), axis=1)
+    return _Evaluation(energy, c, jac, between)
+
+
+def _merit_at(ev: _Evaluation, mask, state: Multipliers) -> Scalar:
+    """The merit `E + Σ ψ(g − offset)` of an evaluated path."""
+    c = ev.c - state.offset
+    return ev.energy.energy + jnp.sum(mask[:, None] * _penalty(c, state.lam, state.rho))
+
+
+def _direction(ev: _Evaluation, free, state: Multipliers) -> tuple[Array, Array, BoolScalar]:
     """The Newton step on the merit at fixed multipliers, and the merit's gradient: the
     energy's blocks plus the constraints' Gauss–Newton blocks, shifted by the smallest
     multiple of the largest diagonal entry (from 1e-10, ×100) that makes the model
     positive definite. `(step, gradient, ok)`."""
-    mask = free[:, 0]
-    grad, diag, upper = _blocks(metric, z, free, "midpoint", method.hessian)
-    g_c, h_c = _constraint_blocks(constraints, z, s, mask, state, curvature=False)
-    grad, diag = grad + g_c, diag + h_c
+    g_c, h_c, _ = _penalty_blocks(ev.c - state.offset, ev.jac, free[:, 0], state)
+    grad, diag = ev.energy.grad + g_c, ev.energy.diag + h_c
     scale = jnp.maximum(jnp.max(jnp.abs(jnp.diagonal(diag, axis1=1, axis2=2))), 1e-30)
     eye = jax.vmap(jnp.diag)(free)
-
-    def shifted(shift):
-        return block_tridiagonal_solve(diag + (shift * scale) * eye, upper, -grad)
 
     def cond(c):
         shift, _, ok = c
         return jnp.invert(ok) & (shift < 1e6)
 
-    def body(c):
-        shift, _, _ = c
-        step, ok = shifted(shift * 100.0)
-        return shift * 100.0, step, ok
+    def body(c):  # the first pass solves at 1e-10: one solve traced
+        shift = c[0] * 100.0
+        step, ok = block_tridiagonal_solve(diag + (shift * scale) * eye, ev.energy.upper, -grad)
+        return shift, step, ok
 
-    step, ok = shifted(jnp.asarray(1e-10, z.dtype))
-    _, step, ok = jax.lax.while_loop(cond, body, (jnp.asarray(1e-10, z.dtype), step, ok))
+    start = (jnp.asarray(1e-12, grad.dtype), jnp.zeros_like(grad), jnp.asarray(False))
+    _, step, ok = jax.lax.while_loop(cond, body, start)
     return step, grad, ok
 
 
-def _newton_step(method, metric, constraints, z, e, free, s, state: Multipliers):
-    """One Newton step on the merit at fixed multipliers, with a backtracking (Armijo)
-    line search: `(z, merit, converged, failed)`.
-
-    The merit is once, not twice, differentiable where a constraint turns on, so its
-    Newton model does not see a constraint that a full step would break (a sole corner
-    not yet touching the floor); the search cuts the step at such a kink, and the next
-    iteration's model has the constraint. (Levenberg–Marquardt damping instead turned
-    the direction and crawled: 50 iterations without converging on the Talos sole.)"""
-    mask = free[:, 0]
-    tol = method.tolerance(z.dtype)
-    step, grad, ok = _direction(method, metric, constraints, z, free, s, state)
-    slope = jnp.sum(grad * step)
-
-    def merit(x):
-        return _merit(metric, constraints, x, s, mask, state)
-
-    def ls_cond(c):
-        alpha, e_trial = c
-        return (e_trial > e + 1e-4 * alpha * slope) & (alpha > 1e-10)
-
-    def ls_body(c):
-        alpha, _ = c
-        alpha = 0.5 * alpha
-        return alpha, merit(z + alpha * step)
-
-    one = jnp.asarray(1.0, z.dtype)
-    alpha, e_trial = jax.lax.while_loop(ls_cond, ls_body, (one, merit(z + step)))
-    finite = ok & jnp.all(jnp.isfinite(step)) & jnp.isfinite(e_trial)
-    # Converged when the step is below `tol`, or when the merit can no longer see it: a
-    # Newton decrement `−gᵀd` at rounding level of the merit itself, below which the
-    # line search has nothing to measure (near a stiff penalty the step rounding allows
-    # is ~`sqrt(eps / curvature)`, above `tol`). A step below `tol` is Newton's own:
-    # converged, whether or not rounding lets the merit show its last decrease.
-    flat = -slope <= 16.0 * jnp.finfo(z.dtype).eps * (1.0 + jnp.abs(e))
-    small = finite & ((jnp.max(jnp.abs(step)) <= tol) | flat)
-    take = finite & ((e_trial <= e + 1e-4 * alpha * slope) | small)
-    z = jnp.where(take, z + alpha * step, z)
-    e = jnp.where(take, e_trial, e)
-    return z, e, small, jnp.invert(take)
-
-
-def _initial_penalty(metric, constraints, z, free, s) -> Scalar:
+def _initial_penalty(ev: _Evaluation) -> Scalar:
     """`ρ₀`: ten times the energy's largest curvature over the constraints' largest
     squared gradient, so that the penalty is felt at once and the units agree."""
-    _, diag, _ = _blocks(metric, z, free, "midpoint", "first-derivatives")
-    curv = jnp.max(jnp.abs(jnp.diagonal(diag, axis1=1, axis2=2)))
-    jac = jax.vmap(jax.jacfwd(constraint_values, argnums=1), in_axes=(None, 0, 0))(
-        constraints, z, s
-    )
-    size = jnp.max(jnp.sum(jac**2, axis=-1))
+    curv = jnp.max(jnp.abs(jnp.diagonal(ev.energy.diag, axis1=1, axis2=2)))
+    size = jnp.max(jnp.sum(ev.jac**2, axis=-1))
     return 10.0 * curv / jnp.maximum(size, 1e-12)
 
 
@@ -245,36 +236,21 @@ def _tighten(
     return jnp.where(tighten, jnp.maximum(margin, 0.0) + factor * near + ctol, 0.0)
 
 
-class _Progress(eqx.Module):
-    """The augmented Lagrangian's loop state: the nodes and their merit, the
-    multipliers, the Newton iterations of the current outer iteration, the outer and
-    total Newton iterations, the last violation at the nodes, and whether done."""
-
-    z: Array
-    merit: Scalar
-    state: Multipliers
-    inner: Array
-    outer: Array
-    newton: Array
-    violation: Scalar
-    done: BoolScalar
-
-
-def _outer_update(method, constraints, z, s, mask, state: Multipliers, violation, rho0, inner_ok):
-    """The multiplier, penalty and tightening updates after a Newton solve at `state`:
-    `(state, violation at the nodes, converged)`, converged when KKT holds to
-    `constraint_tol` at the nodes and the samples between them are inside."""
-    ctol = method.constraint_tolerance(z.dtype)
-    c = _values(constraints, z, s) - state.offset
+def _outer_update(method, ev: _Evaluation, mask, state: Multipliers, violation, rho0, inner_ok):
+    """The multiplier, penalty and tightening updates after a Newton solve at `state`,
+    from the evaluated path: `(state, violation at the nodes, converged)`, converged
+    when KKT holds to `constraint_tol` at the nodes and the samples between them are
+    inside."""
+    ctol = method.constraint_tolerance(ev.c.dtype)
+    c = ev.c - state.offset
     new_violation = jnp.max(mask[:, None] * jnp.maximum(-c, 0.0))
     lam = mask[:, None] * jnp.maximum(0.0, state.lam - state.rho * c)
     slack = jnp.max(lam * jnp.maximum(c, 0.0)) / (1.0 + jnp.max(lam))
     # Between the nodes: tighten a node's constraint by the dip of either segment (once
     # the nodes hold: before, the path is still moving towards the boundary).
-    pts, s_mid = _between_nodes(z, method.samples)
-    dip = jnp.maximum(0.0, -jnp.min(_values(constraints, pts, s_mid), axis=1))  # (N-1, p)
+    dip = jnp.maximum(0.0, -ev.between)  # (N-1, p)
     near = jnp.maximum(jnp.pad(dip, ((1, 0), (0, 0))), jnp.pad(dip, ((0, 1), (0, 0))))
-    stol = method.sample_tolerance(z.dtype)
+    stol = method.sample_tolerance(ev.c.dtype)
     settled = (new_violation <= 10.0 * ctol) & method.refine
     tighten = (near > stol) & settled & (mask[:, None] > 0)
     offset = state.offset + _tighten(state.offset, c, near, tighten, ctol)
@@ -285,53 +261,149 @@ def _outer_update(method, constraints, z, s, mask, state: Multipliers, violation
     return Multipliers(lam, offset, rho), new_violation, converged
 
 
+class _Progress(eqx.Module):
+    """The augmented Lagrangian's loop state: the accepted nodes `z`, their evaluation
+    and merit; the Newton direction from them (`step`, the merit's slope along it,
+    whether it is `usable` and whether it is `small`, i.e. converged) and the line
+    search's trial length `alpha`; the multipliers and `ρ₀`; the Newton iterations of
+    the current outer iteration, the outer and total Newton iterations; the last
+    violation at the nodes; whether done, and whether the next trial is the first
+    path itself (`fresh`)."""
+
+    z: Array
+    at_z: _Evaluation
+    merit: Scalar
+    step: Array
+    slope: Scalar
+    usable: BoolScalar
+    small: BoolScalar
+    alpha: Scalar
+    state: Multipliers
+    rho0: Scalar
+    inner: Array
+    outer: Array
+    newton: Array
+    violation: Scalar
+    done: BoolScalar
+    fresh: BoolScalar
+
+
+def _select(pred, new, old):
+    return jtu.tree_map(lambda a, b: jnp.where(pred, a, b), new, old)
+
+
+def _iteration(method, metric, constraints, free, s, g: _Progress) -> _Progress:
+    """One pass of the loop: the path is evaluated at one trial point, `z + α step`
+    (the first path itself when `fresh`), and that one evaluation serves the line
+    search (Armijo on the merit at fixed multipliers, halving `α`), the outer update
+    when the Newton iterations of this outer iteration end, and the next Newton
+    direction.
+
+    The merit is once, not twice, differentiable where a constraint turns on, so its
+    Newton model does not see a constraint that a full step would break (a sole corner
+    not yet touching the floor); the search cuts the step at such a kink, and the next
+    iteration's model has the constraint. (Levenberg–Marquardt damping instead turned
+    the direction and crawled: 50 iterations without converging on the Talos sole.)"""
+    mask = free[:, 0]
+    dtype = g.z.dtype
+    trial = g.z + g.alpha * g.step
+    ev = _evaluate(method, metric, constraints, trial, free, s)
+    rho0 = jnp.where(g.fresh, _initial_penalty(ev), g.rho0)
+    state = Multipliers(g.state.lam, g.state.offset, jnp.where(g.fresh, rho0, g.state.rho))
+    e_trial = _merit_at(ev, mask, state)
+    bound = g.merit + 1e-4 * g.alpha * g.slope
+    finite = g.usable & jnp.isfinite(e_trial)
+    # A direction below `tol` is Newton's own answer: taken whatever the merit shows.
+    take = g.fresh | (finite & ((e_trial <= bound) | g.small))
+    halve = jnp.invert(take) & (e_trial > bound) & (g.alpha > 1e-10)
+    stepped = jnp.invert(g.fresh | halve)  # a Newton iteration ends: taken, or failed
+    converged_inner = stepped & take & g.small
+    z = jnp.where(take, trial, g.z)
+    at_z = _select(take, ev, g.at_z)
+    e = jnp.where(take, e_trial, g.merit)
+    inner = g.inner + stepped.astype(g.inner.dtype)
+    end = stepped & (converged_inner | jnp.invert(take) | (inner >= method.max_steps))
+    new_state, violation, converged = _outer_update(
+        method, at_z, mask, state, g.violation, rho0, converged_inner
+    )
+    state = _select(end, new_state, state)
+    e = jnp.where(end, _merit_at(at_z, mask, state), e)
+    # Converged when the step is below `tol`, or when the merit can no longer see it: a
+    # Newton decrement `−gᵀd` at rounding level of the merit itself, below which the
+    # line search has nothing to measure (near a stiff penalty the step rounding allows
+    # is ~`sqrt(eps / curvature)`, above `tol`).
+    step, grad, ok = _direction(at_z, free, state)
+    slope = jnp.sum(grad * step)
+    usable = ok & jnp.all(jnp.isfinite(step))
+    flat = -slope <= 16.0 * jnp.finfo(dtype).eps * (1.0 + jnp.abs(e))
+    small = usable & ((jnp.max(jnp.abs(step)) <= method.tolerance(dtype)) | flat)
+    new = g.fresh | stepped
+    one = jnp.ones((), dtype)
+    return _Progress(
+        z=z,
+        at_z=at_z,
+        merit=e,
+        step=jnp.where(new, step, g.step),
+        slope=jnp.where(new, slope, g.slope),
+        usable=jnp.where(new, usable, g.usable),
+        small=jnp.where(new, small, g.small),
+        alpha=jnp.where(new, one, jnp.where(halve, 0.5 * g.alpha, g.alpha)),
+        state=state,
+        rho0=rho0,
+        inner=jnp.where(end, 0, inner),
+        outer=g.outer + end.astype(g.outer.dtype),
+        newton=g.newton + stepped.astype(g.newton.dtype),
+        violation=jnp.where(end, violation, g.violation),
+        done=end & converged,
+        fresh=jnp.zeros_like(g.fresh),
+    )
+
+
 def _augmented_lagrangian(method, metric, constraints, z0, free, s, active) -> ALResult:
     """Newton on the merit at fixed multipliers, then the multiplier, penalty and
     tightening updates, until KKT holds to `constraint_tol` at the nodes and the
     samples between them are inside.
 
-    One loop, not an outer loop around an inner one: each iteration is one Newton
-    step, and an element whose Newton has converged (or run `max_steps`) does its outer
-    update in the same iteration. Under `vmap` a loop runs until its slowest element
-    is done, and nested loops pay that at every level: each outer iteration as long
-    as the longest inner solve of the batch. A single loop costs the batch its
-    slowest element's total Newton steps instead."""
-    mask = free[:, 0]
-    p = _values(constraints, z0[:1], s[:1]).shape[-1]
-    zeros = jnp.zeros((z0.shape[0], p), z0.dtype)
-    rho0 = _initial_penalty(metric, constraints, z0, free, s)
-
-    def merit(z, state):
-        return _merit(metric, constraints, z, s, mask, state)
+    One loop, not an outer loop around an inner one around a line search: each pass
+    evaluates the path once (`_iteration`), and an element whose Newton has converged
+    (or run `max_steps`) does its outer update in the same pass. Under `vmap` a loop
+    runs until its slowest element is done, and nested loops pay that at every level:
+    each outer iteration as long as the longest inner solve of the batch, each Newton
+    iteration as long as the longest line search. A single loop costs the batch its
+    slowest element's total evaluations instead; and the metric, its derivatives and
+    the constraints are traced once, not once per place that reads them (a G1 swing's
+    plan of six swings: 37,064 traced operations with one trace per reader, 17,082 with one
+    evaluation; its first call 52 s against 28 s)."""
+    ev0 = eqx.filter_eval_shape(_evaluate, method, metric, constraints, z0, free, s)
+    zeros = jnp.zeros(ev0.c.shape, z0.dtype)
+    blank = jtu.tree_map(lambda x: jnp.zeros(x.shape, x.dtype), ev0)
+    scalar = jnp.zeros((), z0.dtype)
+    false, zero = jnp.asarray(False), jnp.array(0)
+    init = _Progress(
+        z=z0,
+        at_z=blank,
+        merit=scalar,
+        step=jnp.zeros_like(z0),
+        slope=scalar,
+        usable=false,
+        small=false,
+        alpha=jnp.ones((), z0.dtype),
+        state=Multipliers(zeros, zeros, jnp.ones((), z0.dtype)),
+        rho0=jnp.ones((), z0.dtype),
+        inner=zero,
+        outer=zero,
+        newton=zero,
+        violation=jnp.asarray(jnp.inf, z0.dtype),
+        done=false,
+        fresh=jnp.asarray(True),
+    )
 
     def cond(g: _Progress):
         return active & jnp.invert(g.done) & (g.outer < method.outer_steps)
 
     def body(g: _Progress):
-        z, e, small, failed = _newton_step(
-            method, metric, constraints, g.z, g.merit, free, s, g.state
-        )
-        inner = g.inner + 1
-        end = small | failed | (inner >= method.max_steps)
-        state, violation, converged = _outer_update(
-            method, constraints, z, s, mask, g.state, g.violation, rho0, small
-        )
-        state = jtu.tree_map(lambda new, old: jnp.where(end, new, old), state, g.state)
-        return _Progress(
-            z=z,
-            merit=jnp.where(end, merit(z, state), e),
-            state=state,
-            inner=jnp.where(end, 0, inner),
-            outer=g.outer + end.astype(g.outer.dtype),
-            newton=g.newton + 1,
-            violation=jnp.where(end, violation, g.violation),
-            done=end & converged,
-        )
+        return _iteration(method, metric, constraints, free, s, g)
 
-    state0 = Multipliers(zeros, zeros, rho0)
-    zero = jnp.array(0)
-    inf = jnp.asarray(jnp.inf, z0.dtype)
-    init = _Progress(z0, merit(z0, state0), state0, zero, zero, zero, inf, jnp.array(False))
     g = jax.lax.while_loop(cond, body, init)
     return ALResult(g.z, g.state, g.outer, g.newton, g.done)
 
@@ -599,21 +671,20 @@ class ConstrainedEnergy(AbstractGeodesicSolver):
         pts, s_mid = _between_nodes(jax.lax.stop_gradient(q), self.samples)
         dense_q = jnp.concatenate([pts.reshape(-1, q.shape[1]), q])
         dense_s = jnp.concatenate([s_mid.reshape(-1), s])
-        margins = jnp.min(_values(self.constraints, dense_q, dense_s), axis=-1)
+        margins = jnp.min(_values(self.constraints, dense_q, dense_s), axis=-1)  # nodes last
         k = jnp.argmin(margins)
         clearance, clearance_s = margins[k], dense_s[k]
 
         result = RESULTS.where(
             found.converged, RESULTS.successful, RESULTS.nonlinear_max_steps_reached
         )
-        node_margin = jnp.min(_values(self.constraints, q, s))
+        node_margin = jnp.min(margins[-n_nodes:])
         least = clearance if self.refine else node_margin
         stol = self.sample_tolerance(dtype) if self.refine else ctol
         infeasible = jnp.invert(ends_ok) | (found.converged & (least < -stol))
         infeasible = infeasible | (jnp.invert(found.converged) & (clearance < -1e3 * ctol))
         result = RESULTS.where(infeasible, RESULTS.constraint_infeasible, result)
-        energy = path_energy(metric, z, "midpoint")
-        length = path_length(metric, z, "midpoint")
+        energy, length = path_energy_and_length(metric, z, "midpoint")
         finite = jnp.all(jnp.isfinite(z)) & jnp.isfinite(energy)
         result = RESULTS.where(finite, result, RESULTS.nonfinite)
         result = metric.admissibility(jnp.concatenate([q, 0.5 * (q[1:] + q[:-1])]), result)

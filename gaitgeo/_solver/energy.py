@@ -73,9 +73,10 @@ def _segment_energy(metric, za, zb, h, rule):
     return h * sum(w * speed2[i] for i, w in enumerate(weights))
 
 
-def _segment_length(metric, za, zb, h, rule):
+def _segment_energy_and_length(metric, za, zb, h, rule):
     speed2, weights = _segment_speed2(metric, za, zb, h, rule)
-    return h * sum(w * safe_sqrt(speed2[i]) for i, w in enumerate(weights))
+    energy = h * sum(w * speed2[i] for i, w in enumerate(weights))
+    return energy, h * sum(w * safe_sqrt(speed2[i]) for i, w in enumerate(weights))
 
 
 def path_energy(metric: Metric, z: Array, rule: str = "midpoint") -> Scalar:
@@ -84,10 +85,19 @@ def path_energy(metric: Metric, z: Array, rule: str = "midpoint") -> Scalar:
     return jnp.sum(jax.vmap(lambda a, b: _segment_energy(metric, a, b, h, rule))(z[:-1], z[1:]))
 
 
+def path_energy_and_length(metric: Metric, z: Array, rule: str = "midpoint"):
+    """`(energy, length)` of node states `z` under the same rule, from one evaluation of
+    the metric at the quadrature points."""
+    h = 1.0 / (z.shape[0] - 1)
+    energy, length = jax.vmap(lambda a, b: _segment_energy_and_length(metric, a, b, h, rule))(
+        z[:-1], z[1:]
+    )
+    return jnp.sum(energy), jnp.sum(length)
+
+
 def path_length(metric: Metric, z: Array, rule: str = "midpoint") -> Scalar:
     """The discrete length of node states `z` under the same rule."""
-    h = 1.0 / (z.shape[0] - 1)
-    return jnp.sum(jax.vmap(lambda a, b: _segment_length(metric, a, b, h, rule))(z[:-1], z[1:]))
+    return path_energy_and_length(metric, z, rule)[1]
 
 
 def discrete_energy(metric: Metric, q: Array) -> Scalar:
@@ -114,19 +124,20 @@ HESSIANS = ("exact", "first-derivatives")
 
 
 def _segment_exact(metric, pair, h, rule):
-    """Gradient `(2m,)` and exact Hessian `(2m, 2m)` of one segment's energy, by one
-    forward-over-reverse pass (the gradient is its primal)."""
+    """Energy, gradient `(2m,)` and exact Hessian `(2m, 2m)` of one segment's energy, by
+    one forward-over-reverse pass (the energy and gradient are its primal)."""
     m = pair.shape[0] // 2
 
     def grad_twice(p):
-        g = jax.grad(lambda x: _segment_energy(metric, x[:m], x[m:], h, rule))(p)
-        return g, g
+        e, g = jax.value_and_grad(lambda x: _segment_energy(metric, x[:m], x[m:], h, rule))(p)
+        return g, (e, g)
 
-    return jax.jacfwd(grad_twice, has_aux=True)(pair)[::-1]
+    hess, (energy, grad) = jax.jacfwd(grad_twice, has_aux=True)(pair)
+    return energy, grad, hess
 
 
 def _segment_first_derivatives(metric, pair, h, rule):
-    """Gradient (exact) and Hessian without the metric's second derivatives of one
+    """Energy, gradient (exact) and Hessian without the metric's second derivatives of one
     segment's energy `h Σ_t w_t u_tᵀ M(q_t) u_t`, `q_t = B_t z` and `u_t = C_t z` linear
     in the segment's end states `z`:
 
@@ -151,14 +162,25 @@ def _segment_first_derivatives(metric, pair, h, rule):
     grad = jnp.einsum("t,tia,ti->a", 2 * w, C, Mu) + jnp.einsum("t,tja,tij,ti->a", w, B, J, u)
     CJB = jnp.einsum("tia,tij,tjb->ab", C, J * w[:, None, None], B)
     hess = 2 * jnp.einsum("tia,tij,tjb->ab", C, M * w[:, None, None], C) + 2 * (CJB + CJB.T)
-    return grad, hess
+    return jnp.dot(w, jnp.einsum("ti,ti->t", u, Mu)), grad, hess
 
 
-def _blocks(metric, z, free, rule, hessian="exact"):
-    """Gradient `(N+1, m)` and Hessian blocks (diagonal `(N+1, m, m)`, super-diagonal
-    `(N, m, m)`) of the energy, with pinned entries (`free == 0`) turned into identity
-    rows: the Newton step leaves them where they are. `hessian` is one of `HESSIANS`
-    (the gradient is exact either way)."""
+class EnergyBlocks(eqx.Module):
+    """The discrete energy of a path and its Newton model, from one evaluation of the
+    metric (and its derivatives) at the quadrature points: `energy`, `grad` `(N+1, m)`
+    and the Hessian's diagonal `(N+1, m, m)` and super-diagonal `(N, m, m)` blocks,
+    pinned entries (`free == 0`) turned into identity rows."""
+
+    energy: Scalar
+    grad: Array
+    diag: Array
+    upper: Array
+
+
+def energy_blocks(metric, z, free, rule, hessian="exact") -> EnergyBlocks:
+    """The energy and its gradient and Hessian blocks (module notes), with pinned entries
+    (`free == 0`) turned into identity rows: the Newton step leaves them where they are.
+    `hessian` is one of `HESSIANS` (the energy and gradient are exact either way)."""
     h = 1.0 / (z.shape[0] - 1)
     m = z.shape[1]
     segment = _segment_exact if hessian == "exact" else _segment_first_derivatives
@@ -166,7 +188,7 @@ def _blocks(metric, z, free, rule, hessian="exact"):
     # Segments go `_SEGMENTS_AT_ONCE` at a time: all at once, the second derivatives of
     # a URDF tree's mass matrix held ~3 MiB of buffers per problem at 17 nodes (6
     # joints), 12 GB for a batch of 4096.
-    g_seg, h_seg = jax.lax.map(  # (N, 2m), (N, 2m, 2m)
+    e_seg, g_seg, h_seg = jax.lax.map(  # (N,), (N, 2m), (N, 2m, 2m)
         lambda p: segment(metric, p, h, rule), pairs, batch_size=min(_SEGMENTS_AT_ONCE, len(pairs))
     )
     zero = jnp.zeros((1, m), z.dtype)
@@ -177,7 +199,13 @@ def _blocks(metric, z, free, rule, hessian="exact"):
     mask = free[:, :, None] * free[:, None, :]
     diag = diag * mask + jax.vmap(jnp.diag)(1.0 - free)
     upper = upper * free[:-1, :, None] * free[1:, None, :]
-    return grad * free, diag, upper
+    return EnergyBlocks(jnp.sum(e_seg), grad * free, diag, upper)
+
+
+def _blocks(metric, z, free, rule, hessian="exact"):
+    """`(grad, diag, upper)` of [`energy_blocks`][]."""
+    b = energy_blocks(metric, z, free, rule, hessian)
+    return b.grad, b.diag, b.upper
 
 
 def block_tridiagonal_factor(diag: Array, upper: Array):
