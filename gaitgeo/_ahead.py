@@ -15,6 +15,7 @@ overlaps the caller's own compiling, running and plotting.
 import contextlib
 import threading
 from collections.abc import Callable, Iterable
+from concurrent.futures import ThreadPoolExecutor
 
 import equinox as eqx
 import jax
@@ -113,3 +114,43 @@ class CompileAhead:
         for done in self._done[:count]:
             done.wait()
         return self
+
+
+def _placeholder(x: jax.ShapeDtypeStruct):
+    """A zero array of `x`'s shape, dtype and weak type, or `None` if none can be made."""
+    if not x.weak_type:
+        return jax.numpy.zeros(x.shape, x.dtype)
+    zero = jax.numpy.asarray(x.dtype.type(0).item())  # a Python scalar: weakly typed
+    return jax.numpy.broadcast_to(zero, x.shape) if zero.dtype == x.dtype else None
+
+
+def _placeholders(shapes):
+    """Zero arrays for the `jax.ShapeDtypeStruct`s of `eqx.filter_eval_shape`'s answer
+    (its other leaves kept): arguments that lower a program as its real inputs will
+    call it. `None` if one cannot be made."""
+    out = jax.tree.map(
+        lambda x: _placeholder(x) if isinstance(x, jax.ShapeDtypeStruct) else x, shapes
+    )
+    made = all(y is not None for y in jax.tree.leaves(out, is_leaf=lambda y: y is None))
+    return out if made else None
+
+
+def compile_pipeline(*stages: tuple[Callable, Callable[..., tuple]]) -> None:
+    """Compile a chain of `equinox.filter_jit` programs that feed each other, ahead of
+    running them: each stage is `(fn, args_of)`, `args_of(*outputs)` its arguments from
+    the outputs of the stages before it (as zero placeholders of their shapes). Each is
+    lowered in turn on this thread and compiled on a thread of its own as soon as it is
+    lowered: XLA's compiler releases the GIL, so on two cores a long compile runs beside
+    the next stage's lowering (tracing holds the GIL) and compiling. The programs land
+    in the caches a call uses; a compile that raises is left for that call to raise
+    again, with its context, and a stage whose output shapes cannot be placed stops the
+    pipeline there (its successors compile when called)."""
+    outputs: list = []
+    with ThreadPoolExecutor(max_workers=len(stages), thread_name_prefix="gaitgeo-compile") as pool:
+        for fn, args_of in stages:
+            args = args_of(*outputs)
+            pool.submit(fn.lower(*args).compile)
+            shapes = _placeholders(eqx.filter_eval_shape(fn, *args))
+            if shapes is None:
+                return
+            outputs.append(shapes)

@@ -6,6 +6,7 @@ call the entry points eagerly, as a notebook user does, with new endpoints and n
 masses each time.
 """
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -13,7 +14,8 @@ import pytest
 from helpers import QA_LEG, QB_LEG
 
 import gaitgeo
-from gaitgeo._trace import TRACES
+from gaitgeo._ahead import compile_pipeline
+from gaitgeo._trace import TRACES, count_trace
 
 RNG = np.random.default_rng(1)
 
@@ -143,3 +145,52 @@ def test_solve_batch_solves_the_failed_rows_again_compacted():
     # The rows the first pass solved are its answers; the others are the fine method's.
     np.testing.assert_array_equal(np.asarray(both.q)[~failed], np.asarray(coarse.q)[~failed])
     np.testing.assert_allclose(np.asarray(both.q)[failed], np.asarray(fine.q)[failed], atol=1e-12)
+
+
+@eqx.filter_jit
+def _first(x):
+    count_trace("pipeline_first")
+    return jnp.sin(x), jnp.asarray(2.0)  # weakly typed: its placeholder must be too
+
+
+@eqx.filter_jit
+def _second(pair, n: int):
+    count_trace("pipeline_second")
+    y, w = pair
+    return jnp.cumsum(y * w)[:n]
+
+
+@eqx.filter_jit
+def _third(pair, z):
+    count_trace("pipeline_third")
+    return pair[0][: z.shape[0]] + z
+
+
+def test_compile_pipeline_compiles_what_the_chain_then_runs():
+    # Three programs that feed each other, compiled ahead from placeholders of the
+    # shapes between them; the chain run afterwards traces, lowers and compiles nothing.
+    x = jnp.linspace(0.0, 1.0, 7)
+    events = []
+
+    def record(event, seconds, **_):
+        if event.startswith("/jax/core/compile/"):
+            events.append(event)
+
+    before = dict(TRACES)
+    compile_pipeline(
+        (_first, lambda: (x,)),
+        (_second, lambda pair: (pair, 4)),
+        (_third, lambda pair, z: (pair, z)),
+    )
+    for name in ("pipeline_first", "pipeline_second", "pipeline_third"):
+        assert TRACES[name] - before.get(name, 0) == 1, name
+    jax.monitoring.register_event_duration_secs_listener(record)
+    try:
+        pair = _first(x)
+        out = _third(pair, _second(pair, 4))
+    finally:
+        jax.monitoring.unregister_event_duration_listener(record)
+    assert events == []
+    for name in ("pipeline_first", "pipeline_second", "pipeline_third"):
+        assert TRACES[name] - before.get(name, 0) == 1, name
+    np.testing.assert_allclose(out, np.sin(x[:4]) + np.cumsum(2.0 * np.sin(x))[:4])

@@ -1,6 +1,7 @@
 """`walk`: a whole-body walk of a humanoid's legs, from footsteps to joint torques.
 
-The stages, each its own function, one jitted program:
+The stages, each its own function, in three jitted programs (`_plan_keys`: 1–2,
+`_plan_swings`: 3, `_plan_motion`: 4–5), compiled at once by an eager call:
 
 1. the zero-moment-point reference of the footsteps and the COM that realises it
    (preview control, [`preview_com`][gaitgeo.preview_com]), at a constant height;
@@ -19,6 +20,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._ahead import compile_pipeline
 from .._custom_types import Array
 from .._sharding import row_sharding
 from .._trace import count_trace
@@ -311,30 +313,49 @@ def _split(total: Wrench, zmp, centres, share) -> tuple[tuple[Array, Array], ...
 
 
 def _dynamics(walker_, x, xd, xdd, contact):
-    """Torques, currents, contact wrenches and the zero-moment point at one sample."""
+    """Torques, currents, contact wrenches and the zero-moment point at one sample, from
+    one kinematics and Newton–Euler pass (`motion_terms`) that the split reads too."""
     body = walker_.body
     state, accel = _body_state(x, xd, xdd)
-    total = body.contact_wrench(state, accel)
+    terms = body.motion_terms(state, accel, walker_.feet)
+    total = terms.ground_wrench(state.base)
     zmp = zmp_of(total)
-    poses, _ = body.frames_and_com(state.base, state.q, walker_.feet)
-    centres = [walker_.sole_centre(*pose)[:2] for pose in poses]
+    centres = [walker_.sole_centre(*pose)[:2] for pose in terms.frames]
     length, width = walker_.sole[:2]
     half = jnp.asarray([0.5 * length, 0.5 * width], zmp.dtype)
     share = _contact_share(centres, zmp, contact, half)
     contacts, wrenches, feet = [], [], []
     for f, (force, moment), (rot, pos) in zip(
-        walker_.feet, _split(total, zmp, centres, share), poses
+        walker_.feet, _split(total, zmp, centres, share), terms.frames
     ):
         feet.append(pos)
         local = Wrench(rot.T @ force, rot.T @ (moment - jnp.cross(pos, force)))
         contacts.append(Contact(f, local))
         wrenches.append(local.as_array())
-    _, tau = body.inverse_dynamics(state, accel, tuple(contacts))
+    _, tau = body.with_contacts(terms, tuple(contacts))
     return tau, walker_.motor.current(tau), jnp.stack(wrenches), zmp, jnp.stack(feet)
 
 
+class _KeyPlan(eqx.Module):
+    """The walk before its swings: the grid `t`, the footsteps' zero-moment point
+    `ref` and the cart-table model's `cart_zmp`, the COM plan (`com`, `vel`, `acc`),
+    the sole targets `feet` and `contact` over the grid, and the whole body at each
+    step's lift-off, mid-swing and touch-down, both feet down (`keys`)."""
+
+    t: Array
+    ref: Array
+    cart_zmp: Array
+    com: Array
+    vel: Array
+    acc: Array
+    feet: Array
+    contact: Array
+    keys: tuple[BodyMotion, BodyMotion, BodyMotion]
+
+
 @eqx.filter_jit
-def _walk(walker_: Walker, steps: Footsteps, height, clearance, planner: str, plan: str, dt):
+def _plan_keys(walker_: Walker, steps: Footsteps, height, clearance, plan: str, dt) -> _KeyPlan:
+    """The walk's first program: the COM plan and the key states."""
     count_trace("walk")
     timing = _timing(steps, dt)
     t, ref, cart_zmp, com, vel, acc = _com_plan(steps, timing, dt, height, plan)
@@ -346,16 +367,29 @@ def _walk(walker_: Walker, steps: Footsteps, height, clearance, planner: str, pl
     solved = jax.vmap(solve_pose, in_axes=(None, 0))(walker_, targets)
     k = len(timing.lift)
     keys = tuple(jax.tree.map(lambda a, j=j: a[j * k : (j + 1) * k], solved) for j in range(3))
-    swings = _swings(walker_, planner, timing, keys, dt, clearance)
-    q, qd, qdd, swing = _joint_plan(walker_, timing, swings, dt, t.dtype)
-    targets = BodyTargets(feet, swing, com, vel, acc, q, qd, qdd)
+    return _KeyPlan(t, ref, cart_zmp, com, vel, acc, feet, contact, keys)
+
+
+@eqx.filter_jit
+def _plan_swings(walker_: Walker, steps: Footsteps, keys: _KeyPlan, clearance, planner: str, dt):
+    """The walk's second program: every step's swing."""
+    return _swings(walker_, planner, _timing(steps, dt), keys.keys, dt, clearance)
+
+
+@eqx.filter_jit
+def _plan_motion(walker_: Walker, steps: Footsteps, keys: _KeyPlan, swings, planner, plan, dt):
+    """The walk's third program: the whole motion along the grid and its dynamics."""
+    timing = _timing(steps, dt)
+    q, qd, qdd, swing = _joint_plan(walker_, timing, swings, dt, keys.t.dtype)
+    com, vel, acc = keys.com, keys.vel, keys.acc
+    targets = BodyTargets(keys.feet, swing, com, vel, acc, q, qd, qdd)
     start = jnp.concatenate([com[0] - walker_.body.com_in_base(walker_.bent), walker_.bent])
     motion = follow(walker_, targets, start, dt)
     tau, current, wrenches, zmp, world_feet = jax.vmap(_dynamics, in_axes=(None, 0, 0, 0, 0))(
-        walker_, motion.x, motion.xd, motion.xdd, contact
+        walker_, motion.x, motion.xd, motion.xdd, keys.contact
     )
     return WalkingMotion(
-        t=t,
+        t=keys.t,
         base_position=motion.x[:, :3],
         base_velocity=motion.xd[:, :3],
         base_acceleration=motion.xdd[:, :3],
@@ -363,13 +397,13 @@ def _walk(walker_: Walker, steps: Footsteps, height, clearance, planner: str, pl
         qd=motion.xd[:, 3:],
         qdd=motion.xdd[:, 3:],
         feet=world_feet,
-        contact=contact,
+        contact=keys.contact,
         com=com,
         com_velocity=vel,
         com_acceleration=acc,
         zmp=zmp,
-        zmp_reference=ref,
-        cart_zmp=cart_zmp,
+        zmp_reference=keys.ref,
+        cart_zmp=keys.cart_zmp,
         torque=tau,
         current=current,
         contact_wrenches=wrenches,
@@ -379,6 +413,27 @@ def _walk(walker_: Walker, steps: Footsteps, height, clearance, planner: str, pl
         robot=walker_.name,
         swing=planner,
         com_plan=plan,
+    )
+
+
+def _walk(walker_: Walker, steps: Footsteps, height, clearance, planner: str, plan: str, dt):
+    """The walk's three programs in turn (inlined into one under a transformation)."""
+    keys = _plan_keys(walker_, steps, height, clearance, plan, dt)
+    swings = _plan_swings(walker_, steps, keys, clearance, planner, dt)
+    return _plan_motion(walker_, steps, keys, swings, planner, plan, dt)
+
+
+def _compile_walk(walker_: Walker, steps: Footsteps, height, clearance, planner, plan, dt):
+    """Compile the walk's three programs at once, each on its own thread as soon as
+    this one has lowered it (`compile_pipeline`): the swings' compile, the longest,
+    runs beside the others' lowering and compiling."""
+    compile_pipeline(
+        (_plan_keys, lambda: (walker_, steps, height, clearance, plan, dt)),
+        (_plan_swings, lambda keys: (walker_, steps, keys, clearance, planner, dt)),
+        (
+            _plan_motion,
+            lambda keys, swings: (walker_, steps, keys, swings, planner, plan, dt),
+        ),
     )
 
 
@@ -440,7 +495,10 @@ def walk(
     f = walker_.bent.dtype
     height = jnp.asarray(walker_.com_height if com_height is None else com_height, f)
     clearance = jnp.asarray(clearance, f)
-    return _walk(walker_, footsteps, height, clearance, swing, com, float(dt))
+    args = (walker_, footsteps, height, clearance, swing, com, float(dt))
+    if not any(isinstance(x, jax.core.Tracer) for x in jax.tree.leaves(args)):
+        _compile_walk(*args)  # a cache hit after the first call
+    return _walk(*args)
 
 
 @eqx.filter_jit

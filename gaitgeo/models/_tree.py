@@ -452,17 +452,39 @@ def _newton_euler(tree: Tree, kin: Kinematics, inertias, qd, qdd, v0, a0: Motion
 
 
 def floating_inverse_dynamics(
-    tree: Tree, bodies: Bodies, base: Inertia, q, qd, qdd, v0: Motion, a0: Motion, external
+    tree: Tree, bodies: Bodies, base: Inertia, kin: Kinematics, qd, qdd, v0: Motion, a0: Motion
 ):
-    """Floating-base recursive Newton–Euler in the base's own frame at this instant:
-    the base (spatial inertia `base`) moves at `v0` with spatial acceleration `a0`
-    (gravity folded in: `a0 − g`), `external` forces `{body: Force}` act on the bodies.
-    `(base wrench, τ)`: the wrench the base needs (`Force`, about its origin) and the
-    joint torques `(n,)`."""
-    kin = kinematics(tree, bodies, q)
-    tau, on_base = _newton_euler(tree, kin, world_inertias(kin, bodies), qd, qdd, v0, a0, external)
+    """Floating-base recursive Newton–Euler in the base's own frame at this instant, on
+    the kinematics `kin` of the joint angles: the base (spatial inertia `base`) moves at
+    `v0` with spatial acceleration `a0` (gravity folded in: `a0 − g`), no external force
+    acts. `(base wrench, τ)`: the wrench the base needs (`Force`, about its origin) and
+    the joint torques (a list). Forces on the bodies enter through
+    [`external_torques`][], as the passes are linear in them."""
+    tau, on_base = _newton_euler(tree, kin, world_inertias(kin, bodies), qd, qdd, v0, a0, {})
     wrench = (base @ a0) + v0.cross_force(base @ v0) + on_base
-    return wrench, stack_once(tau, q.dtype)
+    return wrench, tau
+
+
+def external_torques(tree: Tree, kin: Kinematics, external) -> tuple[list, Force]:
+    """What forces `external` `{body: Force}` (base frame, about its origin) acting on
+    the bodies take off the recursive Newton–Euler's answer: the joint torques
+    `S_iᵀ Σ_{j ⪰ i} f_j` over each joint's subtree (a list; `0.0` where none acts) and
+    their sum, the force the base no longer has to supply."""
+    n = len(tree.parents)
+    below = [external.get(i) for i in range(n)]
+    tau = [0.0] * n
+    on_base = Force(ZERO, ZERO)
+    for i in reversed(range(n)):
+        f = below[i]
+        if f is None:
+            continue
+        tau[i] = f.apply(kin.subspaces[i])
+        p = tree.parents[i]
+        if p >= 0:
+            below[p] = f if below[p] is None else below[p] + f
+        else:
+            on_base = on_base + f
+    return tau, on_base
 
 
 def forward_dynamics(tree: Tree, bodies: Bodies, q, qd, tau, gravity, armature=None):

@@ -139,6 +139,30 @@ class FloatingBaseModel(eqx.Module):
         angular = _tree.as_array(h.n, dtype) - jnp.cross(self.com_in_base(state.q), linear)
         return Wrench(rot @ linear, rot @ angular)
 
+    def motion_terms(
+        self, state: BodyState, accel: BodyAcceleration, frames: tuple[str, ...] = ()
+    ) -> "MotionTerms":
+        """One forward kinematics and one recursive Newton–Euler pass for this motion,
+        no contact acting: what [`inverse_dynamics`][] and [`contact_wrench`][] read,
+        and the world poses of `frames`, so that a caller who splits the ground wrench
+        between the feet ([`gaitgeo.gait.walk`][]) runs the tree once per instant."""
+        tree, bodies, dtype = self.legs.tree, self.legs.bodies, state.q.dtype
+        kin = _tree.kinematics(tree, bodies, state.q)
+        gravity = state.base.rotation.T @ self.legs.gravity_vector
+        a0 = _motion(accel.base) + _tree.Motion(_tree.ZERO, _tree._vec(-gravity))
+        v0 = _motion(state.twist)
+        wrench, tau = _tree.floating_inverse_dynamics(
+            tree, bodies, self._base_body(), kin, state.qd, accel.qdd, v0, a0
+        )
+        R = jnp.stack([_tree.as_array(r, dtype) for r in kin.rotations])
+        P = jnp.stack([_tree.as_array(p, dtype) for p in kin.origins])
+        local = tuple(self.legs._pose_on(R, P, f) for f in frames)
+        world = tuple(
+            (state.base.rotation @ r, state.base.position + state.base.rotation @ p)
+            for r, p in local
+        )
+        return MotionTerms(kin, R, P, wrench, tau, world)
+
     def inverse_dynamics(
         self, state: BodyState, accel: BodyAcceleration, contacts: tuple[Contact, ...] = ()
     ) -> tuple[Wrench, Array]:
@@ -147,37 +171,30 @@ class FloatingBaseModel(eqx.Module):
         torques `(n,)` that give the accelerations `accel`, with gravity and the
         `contacts`' wrenches acting. A motion the contacts can carry has a zero base
         wrench."""
-        q, dtype = state.q, state.q.dtype
-        gravity = state.base.rotation.T @ self.legs.gravity_vector
-        a0 = _motion(accel.base) + _tree.Motion(_tree.ZERO, _tree._vec(-gravity))
+        return self.with_contacts(self.motion_terms(state, accel), contacts)
+
+    def with_contacts(self, terms: "MotionTerms", contacts: tuple[Contact, ...]):
+        """[`inverse_dynamics`][] from the [`motion_terms`][] of the motion: `(base
+        wrench, τ)` with the `contacts`' wrenches acting (the passes are linear in
+        them, so they only take their share off)."""
+        dtype = terms.R.dtype
         external = {}
         for c in contacts:
-            body, force = self._contact_force(q, c)
+            body, force = self._contact_force(terms, c)
             external[body] = force if body not in external else external[body] + force
         on_bodies = {b: f for b, f in external.items() if b >= 0}
-        wrench, tau = _tree.floating_inverse_dynamics(
-            self.legs.tree,
-            self.legs.bodies,
-            self._base_body(),
-            q,
-            state.qd,
-            accel.qdd,
-            _motion(state.twist),
-            a0,
-            on_bodies,
-        )
+        tau_ext, on_base = _tree.external_torques(self.legs.tree, terms.kin, on_bodies)
+        wrench = terms.wrench + on_base.scale(-1.0)
         if -1 in external:  # a contact on the base itself
             wrench = wrench + external[-1].scale(-1.0)
+        tau = _tree.stack_once([t - e for t, e in zip(terms.torque, tau_ext)], dtype)
         return Wrench(_tree.as_array(wrench.f, dtype), _tree.as_array(wrench.n, dtype)), tau
 
     def contact_wrench(self, state: BodyState, accel: BodyAcceleration) -> Wrench:
         """The net wrench the ground must exert for this motion, in the world, about the
         world origin: the base wrench of [`inverse_dynamics`][] without contacts (what
         an unactuated base must receive through the feet)."""
-        w, _ = self.inverse_dynamics(state, accel)
-        rot, origin = state.base.rotation, state.base.position
-        force = rot @ w.force
-        return Wrench(force, rot @ w.torque + jnp.cross(origin, force))
+        return self.motion_terms(state, accel).ground_wrench(state.base)
 
     def zmp(self, state: BodyState, accel: BodyAcceleration, ground=0.0) -> Array:
         """The zero-moment point `(x, y)` (m) on the floor `z = ground` (world): where the
@@ -185,15 +202,39 @@ class FloatingBaseModel(eqx.Module):
         the feet can carry has it inside the support polygon."""
         return zmp_of(self.contact_wrench(state, accel), ground)
 
-    def _contact_force(self, q: Config, contact: Contact) -> tuple[int, _tree.Force]:
+    def _contact_force(self, terms: "MotionTerms", contact: Contact) -> tuple[int, _tree.Force]:
         """The body a contact acts on (−1: the base) and its wrench as a spatial force
         about the base origin, base axes."""
         legs = self.legs
         k = legs._frame_index(contact.frame)
-        rot, pos = legs.frame_pose(q, contact.frame)
+        rot, pos = legs._pose_on(terms.R, terms.P, contact.frame)
         f = rot @ contact.wrench.force
         n = rot @ contact.wrench.torque + jnp.cross(pos, f)
         return legs.frame_parents[k], _tree.Force(_tree._vec(n), _tree._vec(f))
+
+
+class MotionTerms(eqx.Module):
+    """One kinematics and Newton–Euler pass of a floating body's motion, no contact
+    acting ([`FloatingBaseModel.motion_terms`][]): the tree's kinematics `kin` and its
+    joint frames' base-frame rotations `R` `(n, 3, 3)` and origins `P` `(n, 3)`; the
+    base `wrench` the motion needs (a `Force` about the base origin, base axes) and the
+    joint torques `torque` (a list), both without contacts; and the requested frames'
+    world `(rotation, position)` poses."""
+
+    kin: _tree.Kinematics
+    R: Array
+    P: Array
+    wrench: _tree.Force
+    torque: list
+    frames: tuple
+
+    def ground_wrench(self, base: BasePose) -> Wrench:
+        """The net wrench the ground must exert, in the world about its origin."""
+        dtype = self.R.dtype
+        rot, origin = base.rotation, base.position
+        force = rot @ _tree.as_array(self.wrench.f, dtype)
+        torque = rot @ _tree.as_array(self.wrench.n, dtype)
+        return Wrench(force, torque + jnp.cross(origin, force))
 
 
 def zmp_of(wrench: Wrench, ground=0.0) -> Array:
