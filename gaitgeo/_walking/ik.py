@@ -97,15 +97,17 @@ def _jacobian(walker, x, target: BodyTargets) -> tuple[Array, Array]:
 
 
 def _derivatives(walker, x, target: BodyTargets) -> BodyMotion:
-    """`ẋ` and `ẍ` at a solution `x` by the implicit function theorem."""
+    """`ẋ` and `ẍ` at a solution `x` by the implicit function theorem: the residual's
+    Jacobian in `x` and its derivative in time from one forward-mode pass over `(x, t)`,
+    then `d²r/dt²` at `ẍ = 0` along `ẋ` (one nested `jvp`)."""
     feet, swing = target.feet, target.swing
-    J, r = _jacobian(walker, x, target)
 
     def along(xd):
-        def g(s):
+        def g(xs):  # the residual at x + s ẋ + (x-offset), at time s, xs = (x-offset, s)
+            dx, s = xs[:-1], xs[-1]
             return residual(
                 walker,
-                x + s * xd,
+                x + dx + s * xd,
                 feet,
                 swing,
                 target.com + s * target.com_velocity + 0.5 * s * s * target.com_acceleration,
@@ -114,12 +116,17 @@ def _derivatives(walker, x, target: BodyTargets) -> BodyMotion:
 
         return g
 
-    zero = jnp.zeros((), x.dtype)
-    one = jnp.ones((), x.dtype)
-    _, dr = jax.jvp(along(jnp.zeros_like(x)), (zero,), (one,))
+    def with_value(xs):
+        value = along(jnp.zeros_like(x))(xs)
+        return value, value
+
+    origin = jnp.zeros(x.shape[0] + 1, x.dtype)
+    both, r = jax.jacfwd(with_value, has_aux=True)(origin)  # (15, 16): ∂r/∂x, ∂r/∂t
+    J, dr = both[:, :-1], both[:, -1]
     xd = -jnp.linalg.solve(J, dr)
     g = along(xd)
-    _, d2r = jax.jvp(lambda s: jax.jvp(g, (s,), (one,))[1], (zero,), (one,))
+    time = jnp.zeros_like(origin).at[-1].set(1.0)
+    _, d2r = jax.jvp(lambda u: jax.jvp(g, (u,), (time,))[1], (origin,), (time,))
     xdd = -jnp.linalg.solve(J, d2r)
     return BodyMotion(x, xd, xdd, jnp.linalg.norm(r))
 
