@@ -404,6 +404,11 @@ def _augmented_lagrangian(method, metric, constraints, z0, free, s, active) -> A
     def body(g: _Progress):
         return _iteration(method, metric, constraints, free, s, g)
 
+    # Every leaf of the loop's state depends on the element (a no-op `where` on its
+    # inputs), so that under `vmap` the loop's carry is batched from the start and JAX
+    # batches its body once, not once more per leaf it finds batched.
+    element = active & jnp.all(jnp.isfinite(z0))
+    init = jtu.tree_map(lambda x: jnp.where(element, x, x), init)
     g = jax.lax.while_loop(cond, body, init)
     return ALResult(g.z, g.state, g.outer, g.newton, g.done)
 
