@@ -135,7 +135,25 @@ def _placeholders(shapes):
     return out if made else None
 
 
-def compile_pipeline(*stages: tuple[Callable, Callable[..., tuple]]) -> None:
+#: The pipelines `compile_pipeline` has compiled, by their callers' keys: lowering
+#: again only to find each program in the cache costs a walk a third of its run.
+_COMPILED_PIPELINES: set = set()
+
+
+def signature(tree):
+    """A hashable key of `tree` as `equinox.filter_jit` sees it: its structure, its
+    arrays' shapes and dtypes, and its other leaves; `None` if those are not hashable."""
+    arrays, static = eqx.partition(tree, eqx.is_array)
+    leaves, structure = jax.tree.flatten(arrays)
+    key = (structure, tuple((x.shape, x.dtype, x.weak_type) for x in leaves), static)
+    try:
+        hash(key)
+    except TypeError:
+        return None
+    return key
+
+
+def compile_pipeline(*stages: tuple[Callable, Callable[..., tuple]], key=None) -> None:
     """Compile a chain of `equinox.filter_jit` programs that feed each other, ahead of
     running them: each stage is `(fn, args_of)`, `args_of(*outputs)` its arguments from
     the outputs of the stages before it (as zero placeholders of their shapes). Each is
@@ -144,7 +162,11 @@ def compile_pipeline(*stages: tuple[Callable, Callable[..., tuple]]) -> None:
     the next stage's lowering (tracing holds the GIL) and compiling. The programs land
     in the caches a call uses; a compile that raises is left for that call to raise
     again, with its context, and a stage whose output shapes cannot be placed stops the
-    pipeline there (its successors compile when called)."""
+    pipeline there (its successors compile when called). With a `key` (a
+    [`signature`][] of everything the stages depend on), a pipeline already compiled
+    is not lowered again."""
+    if key is not None and key in _COMPILED_PIPELINES:
+        return
     outputs: list = []
     with ThreadPoolExecutor(max_workers=len(stages), thread_name_prefix="gaitgeo-compile") as pool:
         for fn, args_of in stages:
@@ -154,3 +176,5 @@ def compile_pipeline(*stages: tuple[Callable, Callable[..., tuple]]) -> None:
             if shapes is None:
                 return
             outputs.append(shapes)
+    if key is not None:
+        _COMPILED_PIPELINES.add(key)

@@ -262,22 +262,19 @@ def _outer_update(method, ev: _Evaluation, mask, state: Multipliers, violation, 
 
 
 class _Progress(eqx.Module):
-    """The augmented Lagrangian's loop state: the accepted nodes `z`, their evaluation
-    and merit; the Newton direction from them (`step`, the merit's slope along it,
-    whether it is `usable` and whether it is `small`, i.e. converged) and the line
-    search's trial length `alpha`; the multipliers and `ρ₀`; the Newton iterations of
-    the current outer iteration, the outer and total Newton iterations; the last
-    violation at the nodes; whether done, and whether the next trial is the first
-    path itself (`fresh`)."""
+    """The augmented Lagrangian's loop state: the accepted nodes `z` and their merit;
+    the Newton direction from them (`step`, the merit's slope along it, whether it is
+    `usable` and whether it is `small`, i.e. converged); the multipliers and `ρ₀`; the
+    Newton iterations of the current outer iteration, the outer and total Newton
+    iterations; the last violation at the nodes; whether done, and whether the next
+    pass is the first (`fresh`: no step yet, the first path is evaluated)."""
 
     z: Array
-    at_z: _Evaluation
     merit: Scalar
     step: Array
     slope: Scalar
     usable: BoolScalar
     small: BoolScalar
-    alpha: Scalar
     state: Multipliers
     rho0: Scalar
     inner: Array
@@ -288,16 +285,37 @@ class _Progress(eqx.Module):
     fresh: BoolScalar
 
 
-def _select(pred, new, old):
-    return jtu.tree_map(lambda a, b: jnp.where(pred, a, b), new, old)
+def _line_search(metric, constraints, s, mask, g: _Progress) -> tuple[Scalar, Scalar]:
+    """Backtracking (Armijo) along `g.step` on the merit alone: `(α, merit at z + α
+    step)`, halving from 1 while the decrease is too small and `α > 1e-10`. A direction
+    below `tol` is Newton's own answer: one trial, taken whatever the merit shows. No
+    trial when `fresh`. The merit is traced once (the first trial is a pass of the
+    loop)."""
+    bound_slope = 1e-4 * g.slope
+
+    def cond(c):
+        alpha, e_trial, first = c
+        more = jnp.invert(g.small) & (e_trial > g.merit + alpha * bound_slope) & (alpha > 1e-10)
+        return first | more
+
+    def body(c):
+        alpha, _, first = c
+        alpha = jnp.where(first, alpha, 0.5 * alpha)
+        e_trial = _merit(metric, constraints, g.z + alpha * g.step, s, mask, g.state)
+        return alpha, e_trial, jnp.zeros_like(first)
+
+    one = jnp.ones((), g.z.dtype)
+    init = (one, jnp.asarray(jnp.inf, g.z.dtype), jnp.invert(g.fresh))
+    alpha, e_trial, _ = jax.lax.while_loop(cond, body, init)
+    return alpha, e_trial
 
 
 def _iteration(method, metric, constraints, free, s, g: _Progress) -> _Progress:
-    """One pass of the loop: the path is evaluated at one trial point, `z + α step`
-    (the first path itself when `fresh`), and that one evaluation serves the line
-    search (Armijo on the merit at fixed multipliers, halving `α`), the outer update
-    when the Newton iterations of this outer iteration end, and the next Newton
-    direction.
+    """One Newton iteration on the merit at fixed multipliers: the line search
+    (`_line_search`, the merit alone), then one evaluation of the path where it ends
+    (`_evaluate`), which serves the outer update when this outer iteration's Newton
+    ends and the next direction. The first pass (`fresh`) only evaluates the first
+    path, sets `ρ₀` from it and the first direction.
 
     The merit is once, not twice, differentiable where a constraint turns on, so its
     Newton model does not see a constraint that a full step would break (a sole corner
@@ -306,48 +324,38 @@ def _iteration(method, metric, constraints, free, s, g: _Progress) -> _Progress:
     the direction and crawled: 50 iterations without converging on the Talos sole.)"""
     mask = free[:, 0]
     dtype = g.z.dtype
-    trial = g.z + g.alpha * g.step
-    ev = _evaluate(method, metric, constraints, trial, free, s)
+    alpha, e_trial = _line_search(metric, constraints, s, mask, g)
+    armijo = e_trial <= g.merit + 1e-4 * alpha * g.slope
+    take = g.fresh | (g.usable & jnp.isfinite(e_trial) & (armijo | g.small))
+    stepped = jnp.invert(g.fresh)  # a Newton iteration ends: taken, or failed
+    converged_inner = stepped & take & g.small
+    z = jnp.where(take & stepped, g.z + alpha * g.step, g.z)
+    ev = _evaluate(method, metric, constraints, z, free, s)
     rho0 = jnp.where(g.fresh, _initial_penalty(ev), g.rho0)
     state = Multipliers(g.state.lam, g.state.offset, jnp.where(g.fresh, rho0, g.state.rho))
-    e_trial = _merit_at(ev, mask, state)
-    bound = g.merit + 1e-4 * g.alpha * g.slope
-    finite = g.usable & jnp.isfinite(e_trial)
-    # A direction below `tol` is Newton's own answer: taken whatever the merit shows.
-    take = g.fresh | (finite & ((e_trial <= bound) | g.small))
-    halve = jnp.invert(take) & (e_trial > bound) & (g.alpha > 1e-10)
-    stepped = jnp.invert(g.fresh | halve)  # a Newton iteration ends: taken, or failed
-    converged_inner = stepped & take & g.small
-    z = jnp.where(take, trial, g.z)
-    at_z = _select(take, ev, g.at_z)
-    e = jnp.where(take, e_trial, g.merit)
     inner = g.inner + stepped.astype(g.inner.dtype)
     end = stepped & (converged_inner | jnp.invert(take) | (inner >= method.max_steps))
     new_state, violation, converged = _outer_update(
-        method, at_z, mask, state, g.violation, rho0, converged_inner
+        method, ev, mask, state, g.violation, rho0, converged_inner
     )
     state = _select(end, new_state, state)
-    e = jnp.where(end, _merit_at(at_z, mask, state), e)
+    e = _merit_at(ev, mask, state)
     # Converged when the step is below `tol`, or when the merit can no longer see it: a
     # Newton decrement `−gᵀd` at rounding level of the merit itself, below which the
     # line search has nothing to measure (near a stiff penalty the step rounding allows
     # is ~`sqrt(eps / curvature)`, above `tol`).
-    step, grad, ok = _direction(at_z, free, state)
+    step, grad, ok = _direction(ev, free, state)
     slope = jnp.sum(grad * step)
     usable = ok & jnp.all(jnp.isfinite(step))
     flat = -slope <= 16.0 * jnp.finfo(dtype).eps * (1.0 + jnp.abs(e))
     small = usable & ((jnp.max(jnp.abs(step)) <= method.tolerance(dtype)) | flat)
-    new = g.fresh | stepped
-    one = jnp.ones((), dtype)
     return _Progress(
         z=z,
-        at_z=at_z,
         merit=e,
-        step=jnp.where(new, step, g.step),
-        slope=jnp.where(new, slope, g.slope),
-        usable=jnp.where(new, usable, g.usable),
-        small=jnp.where(new, small, g.small),
-        alpha=jnp.where(new, one, jnp.where(halve, 0.5 * g.alpha, g.alpha)),
+        step=step,
+        slope=slope,
+        usable=usable,
+        small=small,
         state=state,
         rho0=rho0,
         inner=jnp.where(end, 0, inner),
@@ -359,35 +367,36 @@ def _iteration(method, metric, constraints, free, s, g: _Progress) -> _Progress:
     )
 
 
+def _select(pred, new, old):
+    return jtu.tree_map(lambda a, b: jnp.where(pred, a, b), new, old)
+
+
 def _augmented_lagrangian(method, metric, constraints, z0, free, s, active) -> ALResult:
     """Newton on the merit at fixed multipliers, then the multiplier, penalty and
     tightening updates, until KKT holds to `constraint_tol` at the nodes and the
     samples between them are inside.
 
-    One loop, not an outer loop around an inner one around a line search: each pass
-    evaluates the path once (`_iteration`), and an element whose Newton has converged
-    (or run `max_steps`) does its outer update in the same pass. Under `vmap` a loop
-    runs until its slowest element is done, and nested loops pay that at every level:
-    each outer iteration as long as the longest inner solve of the batch, each Newton
-    iteration as long as the longest line search. A single loop costs the batch its
-    slowest element's total evaluations instead; and the metric, its derivatives and
-    the constraints are traced once, not once per place that reads them (a G1 swing's
-    plan of six swings: 37,064 traced operations with one trace per reader, 17,082 with one
-    evaluation; its first call 52 s against 28 s)."""
-    ev0 = eqx.filter_eval_shape(_evaluate, method, metric, constraints, z0, free, s)
-    zeros = jnp.zeros(ev0.c.shape, z0.dtype)
-    blank = jtu.tree_map(lambda x: jnp.zeros(x.shape, x.dtype), ev0)
+    One loop, not an outer loop around an inner one: each pass is one Newton iteration
+    (`_iteration`), and an element whose Newton has converged (or run `max_steps`)
+    does its outer update in the same pass. Under `vmap` a loop runs until its slowest
+    element is done, and nested loops pay that at every level: each outer iteration as
+    long as the longest inner solve of the batch. A single loop costs the batch its
+    slowest element's total Newton steps instead. The metric, its derivatives and the
+    constraints are traced twice in the loop, not once per place that reads them: the
+    line search's merit, and one evaluation of everything else where it ends (a G1
+    plan of six swings: 37,064 traced operations before, 19,328 after; see DESIGN.md for
+    why the line search keeps a merit of its own)."""
+    p = eqx.filter_eval_shape(constraint_values, constraints, z0[0], s[0]).shape[-1]
+    zeros = jnp.zeros((z0.shape[0], p), z0.dtype)
     scalar = jnp.zeros((), z0.dtype)
     false, zero = jnp.asarray(False), jnp.array(0)
     init = _Progress(
         z=z0,
-        at_z=blank,
         merit=scalar,
         step=jnp.zeros_like(z0),
         slope=scalar,
         usable=false,
         small=false,
-        alpha=jnp.ones((), z0.dtype),
         state=Multipliers(zeros, zeros, jnp.ones((), z0.dtype)),
         rho0=jnp.ones((), z0.dtype),
         inner=zero,
@@ -404,11 +413,6 @@ def _augmented_lagrangian(method, metric, constraints, z0, free, s, active) -> A
     def body(g: _Progress):
         return _iteration(method, metric, constraints, free, s, g)
 
-    # Every leaf of the loop's state depends on the element (a no-op `where` on its
-    # inputs), so that under `vmap` the loop's carry is batched from the start and JAX
-    # batches its body once, not once more per leaf it finds batched.
-    element = active & jnp.all(jnp.isfinite(z0))
-    init = jtu.tree_map(lambda x: jnp.where(element, x, x), init)
     g = jax.lax.while_loop(cond, body, init)
     return ALResult(g.z, g.state, g.outer, g.newton, g.done)
 

@@ -20,7 +20,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._ahead import compile_pipeline
+from .._ahead import compile_pipeline, signature
 from .._custom_types import Array
 from .._sharding import row_sharding
 from .._trace import count_trace
@@ -427,6 +427,7 @@ def _compile_walk(walker_: Walker, steps: Footsteps, height, clearance, planner,
     """Compile the walk's three programs at once, each on its own thread as soon as
     this one has lowered it (`compile_pipeline`): the swings' compile, the longest,
     runs beside the others' lowering and compiling."""
+    key = signature((walker_, steps, height, clearance, planner, plan, dt))
     compile_pipeline(
         (_plan_keys, lambda: (walker_, steps, height, clearance, plan, dt)),
         (_plan_swings, lambda keys: (walker_, steps, keys, clearance, planner, dt)),
@@ -434,6 +435,7 @@ def _compile_walk(walker_: Walker, steps: Footsteps, height, clearance, planner,
             _plan_motion,
             lambda keys, swings: (walker_, steps, keys, swings, planner, plan, dt),
         ),
+        key=key,
     )
 
 
@@ -497,7 +499,7 @@ def walk(
     clearance = jnp.asarray(clearance, f)
     args = (walker_, footsteps, height, clearance, swing, com, float(dt))
     if not any(isinstance(x, jax.core.Tracer) for x in jax.tree.leaves(args)):
-        _compile_walk(*args)  # a cache hit after the first call
+        _compile_walk(*args)  # once per signature
     return _walk(*args)
 
 
