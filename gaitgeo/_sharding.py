@@ -134,3 +134,31 @@ class RowLayout(eqx.Module):
     def unstack(self, x: Array) -> Array:
         """`(steps, width, ...)` back to `(rows, ...)`, the padding dropped."""
         return x.reshape(self.steps * self.width, *x.shape[2:])[: self.rows]
+
+
+def map_rows(fn, shared, batch, devices: Sequence):
+    """`fn(shared, row)` for every row of `batch` (its leaves' leading axis), one row
+    after another on each device (`lax.map`: each row's loops stop on its own, where a
+    vmapped loop runs every row as long as the slowest), the rows split over `devices`
+    (`jax.shard_map`: each device maps over its own rows without waiting for the
+    others). `shared` is what every row reads (its arrays replicated). Traced inside a
+    jitted function, with the rows a multiple of the device count (laid out by
+    [`row_sharding`][])."""
+
+    def each(shared, batch):
+        return jax.lax.map(lambda row: fn(shared, row), batch)
+
+    devices = list(devices)
+    if len(devices) == 1:
+        return each(shared, batch)
+    # The shared arrays enter as arguments: a shard_map body may not close over traced
+    # values.
+    arrays, static = eqx.partition(shared, eqx.is_array)
+
+    def local(arrays, batch):
+        return each(eqx.combine(arrays, static), batch)
+
+    mesh = Mesh(np.asarray(devices), ("rows",))
+    specs = (jax.tree.map(lambda _: P(), arrays), jax.tree.map(lambda _: P("rows"), batch))
+    mapped = jax.shard_map(local, mesh=mesh, in_specs=specs, out_specs=P("rows"), check_vma=False)
+    return mapped(arrays, batch)

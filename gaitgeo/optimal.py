@@ -45,7 +45,7 @@ from ._ahead import Program
 from ._checks import check_config, check_duration
 from ._custom_types import Array, Config, Scalar
 from ._motion.trajectory import AbstractTrajectory
-from ._sharding import padded_rows, row_sharding
+from ._sharding import map_rows, padded_rows, row_sharding
 from ._solution import RESULTS
 from ._trace import count_trace, strong_types
 from .models._base import AbstractRobotModel
@@ -892,34 +892,18 @@ class _BatchOptions(eqx.Module):
     max_steps: int = eqx.field(static=True)
 
 
-def _solve_each(model, options: _BatchOptions, batch) -> Optimum:
-    """The problems of `batch`, one after another (`lax.map`: each stops on its own)."""
-
-    def one(row):
-        qa, qb, duration, va, vb = row
-        return minimum_effort(
-            model, qa, qb, duration, va=va, vb=vb, cost=options.cost, nodes=options.nodes,
-            points=options.points, rtol=options.rtol, max_steps=options.max_steps,
-        )  # fmt: skip
-
-    return jax.lax.map(one, batch)
+def _solve_one(shared, row) -> Optimum:
+    """One problem of a batch (`row`) under the batch's `(model, options)`."""
+    model, options = shared
+    qa, qb, duration, va, vb = row
+    return minimum_effort(
+        model, qa, qb, duration, va=va, vb=vb, cost=options.cost, nodes=options.nodes,
+        points=options.points, rtol=options.rtol, max_steps=options.max_steps,
+    )  # fmt: skip
 
 
 @eqx.filter_jit
 def _minimum_effort_rows(model, options: _BatchOptions, batch, devices: tuple) -> Optimum:
     count_trace("minimum_effort_batch")
-    if len(devices) == 1:
-        return _solve_each(model, options, batch)
-    # Each device maps over its own rows, without waiting for the other's (a vmapped
-    # or SPMD-partitioned loop would run every device to the slowest row).
-    shared, static = eqx.partition((model, options), eqx.is_array)
-    mesh = jax.sharding.Mesh(np.asarray(devices), ("rows",))
-    rows, replicated = jax.sharding.PartitionSpec("rows"), jax.sharding.PartitionSpec()
-
-    def local(shared, batch):
-        model, options = eqx.combine(shared, static)
-        return _solve_each(model, options, batch)
-
-    specs = (jax.tree.map(lambda _: replicated, shared), jax.tree.map(lambda _: rows, batch))
-    mapped = jax.shard_map(local, mesh=mesh, in_specs=specs, out_specs=rows, check_vma=False)
-    return mapped(shared, batch)
+    # Each device solves its rows one after another, each stopping on its own.
+    return map_rows(_solve_one, (model, options), batch, devices)

@@ -18,7 +18,7 @@ import pytest
 from gaitgeo import Footsteps
 from gaitgeo.design import load_spec, run_spec, walk_design
 from gaitgeo.design._walk import walk_study
-from gaitgeo.gait import walk, walker
+from gaitgeo.gait import walk, walk_batch, walker
 
 pytestmark = pytest.mark.slow
 
@@ -104,3 +104,19 @@ def test_walk_spec_runs_to_a_report_checked_by_pinocchio(tmp_path):
     best = json.loads((tmp_path / "best.json").read_text())
     assert best["study"] == "walk" and set(best["params"]) == {"step_length", "com_height"}
     assert "checked by Pinocchio" in (tmp_path / "before_after.md").read_text()
+
+
+@pytest.mark.parametrize("swing", ["cubic", "geodesic"])
+def test_a_batch_of_walks_is_its_rows_walked_alone(swing):
+    # Spline swings are vmapped over the rows; geodesic ones are walked one after
+    # another on each device (`map_rows`): either way each row is the walk alone.
+    g1 = walker("g1")
+    lengths, heights = np.array([0.15, 0.22]), np.array([0.62, 0.6])
+    batch = walk_batch(g1, lengths, heights, steps=3, swing=swing)
+    assert batch.q.shape[0] == 2 and batch.swing_result.shape == (2, 3)
+    for i, (length, height) in enumerate(zip(lengths, heights)):
+        one = walk(g1, steps=3, step_length=float(length), com_height=float(height), swing=swing)
+        np.testing.assert_allclose(batch.q[i], one.q, atol=1e-8)
+        np.testing.assert_allclose(batch.torque[i], one.torque, atol=1e-5, rtol=1e-7)
+        np.testing.assert_array_equal(batch.swing_result[i], one.swing_result)
+    assert not np.allclose(batch.q[0], batch.q[1])  # the rows are different walks

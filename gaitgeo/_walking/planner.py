@@ -22,7 +22,7 @@ import numpy as np
 
 from .._ahead import compile_pipeline, signature
 from .._custom_types import Array
-from .._sharding import row_sharding
+from .._sharding import map_rows, row_sharding
 from .._trace import count_trace
 from ..models.floating import BasePose, BodyAcceleration, BodyState, Contact, Wrench, zmp_of
 from .com import lipm_geodesic_com
@@ -503,24 +503,46 @@ def walk(
     return _walk(*args)
 
 
+class _RowsShared(eqx.Module):
+    """What every walk of a batch shares: the walker, the feet's width, the clearance,
+    and `timing`, a `Footsteps` whose step count and durations set the grid (its
+    positions are not used)."""
+
+    walker: Walker
+    width: Array
+    clearance: Array
+    timing: Footsteps
+
+
+def _straight_walk(shared: _RowsShared, row, planner: str, plan: str, dt: float):
+    """One walk of a batch: `row` is its step length and COM height."""
+    length, height = row
+    timing = shared.timing
+    steps = Footsteps.straight(
+        timing.steps,
+        length,
+        shared.width,
+        first_left=timing.left[2],
+        step_duration=timing.step_duration,
+        double_support=timing.double_support,
+        standing=timing.standing,
+    )
+    return _walk(shared.walker, steps, height, shared.clearance, planner, plan, dt)
+
+
 @eqx.filter_jit
-def _walk_rows(walker_, lengths, heights, width, clearance, timing: Footsteps, planner, plan, dt):
-    """A vmapped batch of straight walks (`timing` gives the static step count and
-    durations; its positions are not used)."""
+def _walk_rows(shared: _RowsShared, rows, planner, plan, dt, devices: tuple):
+    """A batch of straight walks. With spline swings they are vmapped (every step of
+    the plan vectorises across the rows); with geodesic swings each device walks its
+    rows one after another (`map_rows`), since a vmapped constrained solve runs every
+    row's loops as long as the slowest row's."""
 
-    def one(length, height):
-        steps = Footsteps.straight(
-            timing.steps,
-            length,
-            width,
-            first_left=timing.left[2],
-            step_duration=timing.step_duration,
-            double_support=timing.double_support,
-            standing=timing.standing,
-        )
-        return _walk(walker_, steps, height, clearance, planner, plan, dt)
+    def one(shared, row):
+        return _straight_walk(shared, row, planner, plan, dt)
 
-    return jax.vmap(one)(lengths, heights)
+    if planner != "geodesic":
+        return jax.vmap(lambda row: one(shared, row))(rows)
+    return map_rows(one, shared, rows, devices)
 
 
 def walk_batch(
@@ -542,13 +564,13 @@ def walk_batch(
     (`(B,)`, default the robot's), the other arguments as [`walk`][]'s and shared (the
     step count and timing set the sampling grid, so a batch has one). The rows are
     split over `devices` (default every local device: `use_cpu_devices` makes one per
-    core) and vmapped on each; one program per batch size. Returns a batched
-    `WalkingMotion` (leading axis `B`; `footsteps` batched too).
+    core); one program per batch size. Returns a batched `WalkingMotion` (leading axis
+    `B`; `footsteps` batched too).
 
-    With spline swings a batch is fast (256 G1 walks at 17 walks/s on two cores). With
-    geodesic swings every row's constrained solve runs in lockstep, as many iterations
-    as the slowest swing needs (16 G1 walks: 0.15 walks/s, against 1.3/s walking them
-    one by one): loop over `walk` for those until rows stop on their own."""
+    With spline swings the rows are vmapped on each device (256 G1 walks at 16 walks/s
+    on two cores). With geodesic swings each device walks its rows one after another,
+    each swing's constrained solve stopping on its own (vmapped, every row ran as many
+    iterations as the slowest swing of the batch: 16 G1 walks at 0.15 walks/s)."""
     walker_ = walker(robot) if isinstance(robot, str) else robot
     if swing not in SWINGS:
         raise ValueError(f"walk_batch: swing must be one of {SWINGS}; got {swing!r}.")
@@ -567,12 +589,11 @@ def walk_batch(
     )
     _timing(template, dt)  # trace-time errors for a grid that does not fit
     devices = jax.local_devices() if devices is None else list(devices)
-    count = len(devices) if rows >= len(devices) else 1
-    pad = -rows % count
+    devices = devices[: len(devices) if rows >= len(devices) else 1]
+    pad = -rows % len(devices)
     index = np.minimum(np.arange(rows + pad), rows - 1)
-    where = row_sharding(devices[:count])
-    lengths, heights = (jax.device_put(a[index], where) for a in (lengths, heights))
-    out = _walk_rows(
-        walker_, lengths, heights, width, jnp.asarray(clearance, f), template, swing, com, float(dt)
-    )
+    where = row_sharding(devices)
+    batch = tuple(jax.device_put(a[index], where) for a in (lengths, heights))
+    shared = _RowsShared(walker_, width, jnp.asarray(clearance, f), template)
+    out = _walk_rows(shared, batch, swing, com, float(dt), tuple(devices))
     return jax.tree.map(lambda a: a[:rows], out)
