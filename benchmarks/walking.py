@@ -2,10 +2,12 @@
 and checked by Pinocchio; first call (in a fresh process, for the default planner),
 time after compiling, and a vmapped batch of walks over the step length.
 
-    python benchmarks/walking.py [--batch 256] [--robots talos,g1] [--out results/walking.json]
+    python benchmarks/walking.py [--batch 256] [--geodesic-batch 32] [--robots talos,g1]
+        [--out results/walking.json]
 
 Targets (issue 22, 2-core machine, float64): a 6-step walk in <= 10 s after
-compilation and <= 30 s on the first call; 256 walks at >= 10 walks/s; ZMP margin
+compilation and <= 30 s on the first call; 256 walks at >= 10 walks/s (the geodesic
+batch has 32 rows by default: ~1 walk/s); ZMP margin
 >= 1 cm for the preview-control COM at 0.2 m steps and 0.8 s per step."""
 
 import argparse
@@ -113,7 +115,10 @@ def batch(robot: str, size: int, swing: str) -> dict:
 
 def main():
     p = argparse.ArgumentParser()
-    p.add_argument("--batch", type=int, default=256)
+    p.add_argument("--batch", type=int, default=256, help="rows of the spline batches")
+    p.add_argument(
+        "--geodesic-batch", type=int, default=32, help="rows of the geodesic batch (~1 walk/s)"
+    )
     p.add_argument("--robots", default="talos,g1")
     p.add_argument("--batch-swings", default="cubic,geodesic")
     p.add_argument(
@@ -130,7 +135,8 @@ def main():
     for robot in robots:
         result["planners"] += planners(robot)
     for swing in args.batch_swings.split(","):
-        result["batch"].append(batch(robots[-1], args.batch, swing))
+        size = args.geodesic_batch if swing == "geodesic" else args.batch
+        result["batch"].append(batch(robots[-1], size, swing))
     result["floor_after"] = three_link_floor()
     with open(args.out, "w") as f:
         json.dump(result, f, indent=1)

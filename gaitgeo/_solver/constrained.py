@@ -285,29 +285,25 @@ class _Progress(eqx.Module):
     fresh: BoolScalar
 
 
+#: The line search's trial lengths: `α = 2^-k`, `k = 0, ..., 33`, down to ~1e-10.
+_TRIALS = 34
+
+
 def _line_search(metric, constraints, s, mask, g: _Progress) -> tuple[Scalar, Scalar]:
     """Backtracking (Armijo) along `g.step` on the merit alone: `(α, merit at z + α
-    step)`, halving from 1 while the decrease is too small and `α > 1e-10`. A direction
-    below `tol` is Newton's own answer: one trial, taken whatever the merit shows. No
-    trial when `fresh`. The merit is traced once (the first trial is a pass of the
-    loop)."""
-    bound_slope = 1e-4 * g.slope
+    step)`, the longest of `α = 1, 1/2, ..., 2^-33` whose decrease is enough (or the
+    last), all tried at once (one vmapped merit: no loop nested in the solver's). A
+    direction below `tol` is Newton's own answer: `α = 1`, taken whatever the merit
+    shows."""
+    alphas = 0.5 ** jnp.arange(_TRIALS, dtype=g.z.dtype)
 
-    def cond(c):
-        alpha, e_trial, first = c
-        more = jnp.invert(g.small) & (e_trial > g.merit + alpha * bound_slope) & (alpha > 1e-10)
-        return first | more
+    def merit(alpha):
+        return _merit(metric, constraints, g.z + alpha * g.step, s, mask, g.state)
 
-    def body(c):
-        alpha, _, first = c
-        alpha = jnp.where(first, alpha, 0.5 * alpha)
-        e_trial = _merit(metric, constraints, g.z + alpha * g.step, s, mask, g.state)
-        return alpha, e_trial, jnp.zeros_like(first)
-
-    one = jnp.ones((), g.z.dtype)
-    init = (one, jnp.asarray(jnp.inf, g.z.dtype), jnp.invert(g.fresh))
-    alpha, e_trial, _ = jax.lax.while_loop(cond, body, init)
-    return alpha, e_trial
+    merits = jax.vmap(merit)(alphas)
+    enough = merits <= g.merit + 1e-4 * alphas * g.slope
+    k = jnp.where(g.small, 0, jnp.where(jnp.any(enough), jnp.argmax(enough), _TRIALS - 1))
+    return alphas[k], merits[k]
 
 
 def _iteration(method, metric, constraints, free, s, g: _Progress) -> _Progress:
@@ -384,8 +380,8 @@ def _augmented_lagrangian(method, metric, constraints, z0, free, s, active) -> A
     slowest element's total Newton steps instead. The metric, its derivatives and the
     constraints are traced twice in the loop, not once per place that reads them: the
     line search's merit, and one evaluation of everything else where it ends (a G1
-    plan of six swings: 37,064 traced operations before, 19,328 after; see DESIGN.md for
-    why the line search keeps a merit of its own)."""
+    plan of six swings: 37,064 traced operations before, 19,356 after; DESIGN.md says why
+    the line search keeps a merit of its own)."""
     p = eqx.filter_eval_shape(constraint_values, constraints, z0[0], s[0]).shape[-1]
     zeros = jnp.zeros((z0.shape[0], p), z0.dtype)
     scalar = jnp.zeros((), z0.dtype)
