@@ -567,10 +567,11 @@ def walk_batch(
     core); one program per batch size. Returns a batched `WalkingMotion` (leading axis
     `B`; `footsteps` batched too).
 
-    With spline swings the rows are vmapped on each device (256 G1 walks at 16 walks/s
+    With spline swings the rows are vmapped on each device (256 G1 walks at 15 walks/s
     on two cores). With geodesic swings each device walks its rows one after another,
     each swing's constrained solve stopping on its own (vmapped, every row ran as many
-    iterations as the slowest swing of the batch: 16 G1 walks at 0.15 walks/s)."""
+    iterations as the slowest swing of the batch: 16 G1 walks at 0.15 walks/s; in turn, 32
+    at 0.57 walks/s)."""
     walker_ = walker(robot) if isinstance(robot, str) else robot
     if swing not in SWINGS:
         raise ValueError(f"walk_batch: swing must be one of {SWINGS}; got {swing!r}.")
