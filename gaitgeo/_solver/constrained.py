@@ -117,11 +117,16 @@ def _penalty(c: Array, lam: Array, rho: Scalar) -> Array:
     return -lam * cc + 0.5 * rho * cc**2
 
 
+def _penalties(margins: Array, mask: Array, state: Multipliers) -> Scalar:
+    """The augmented-Lagrangian terms of the free nodes' margins `(N, p)` (offsets not
+    taken off)."""
+    c = margins - state.offset
+    return jnp.sum(mask[:, None] * _penalty(c, state.lam, state.rho))
+
+
 def _merit(metric, constraints, z, s, mask, state: Multipliers):
-    c = _values(constraints, z, s) - state.offset
-    return path_energy(metric, z, "midpoint") + jnp.sum(
-        mask[:, None] * _penalty(c, state.lam, state.rho)
-    )
+    """The merit `E + Σ ψ(g − offset)` at nodes `z`."""
+    return path_energy(metric, z, "midpoint") + _penalties(_values(constraints, z, s), mask, state)
 
 
 def _penalty_blocks(c: Array, jac: Array, mask: Array, state: Multipliers):
@@ -185,9 +190,8 @@ def _evaluate(method, metric, constraints, z, free, s) -> _Evaluation:
 
 
 def _merit_at(ev: _Evaluation, mask, state: Multipliers) -> Scalar:
-    """The merit `E + Σ ψ(g − offset)` of an evaluated path."""
-    c = ev.c - state.offset
-    return ev.energy.energy + jnp.sum(mask[:, None] * _penalty(c, state.lam, state.rho))
+    """The merit of an evaluated path (as [`_merit`][])."""
+    return ev.energy.energy + _penalties(ev.c, mask, state)
 
 
 def _direction(ev: _Evaluation, free, state: Multipliers) -> tuple[Array, Array, BoolScalar]:
