@@ -10,6 +10,7 @@ import numpy as np
 from ._custom_types import Array, BoolScalar, Config
 from ._geometry.metric import Metric
 from ._solution import RESULTS
+from ._trace import is_traced
 
 
 def inputs_finite(metric: Metric, *arrays: Array) -> BoolScalar:
@@ -85,7 +86,7 @@ def raise_if_failed(out, what: str = "solve"):
     program carries no host callback (and can be cached, also persistently). Under a
     transformation (`jit`, `vmap`) it becomes `equinox`'s `error_if`.
     """
-    if any(isinstance(leaf, jax.core.Tracer) for leaf in jtu.tree_leaves(out)):
+    if is_traced(out):
         return out.result.error_if(out, jnp.invert(out.success))
     ok = np.asarray(out.success).reshape(-1)
     if not ok.all():

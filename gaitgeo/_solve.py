@@ -17,7 +17,7 @@ from ._solution import RESULTS, Geodesic
 from ._solver.base import AbstractGeodesicSolver
 from ._solver.constrained import ConstrainedEnergy
 from ._solver.warm_start import WarmStartShooting
-from ._trace import count_trace
+from ._trace import count_trace, is_traced
 from .models._base import as_metric
 
 
@@ -201,8 +201,8 @@ def solve_batch(
     devices = list(jax.local_devices() if devices is None else devices)
     method = _method_or_default(with_constraints(method, constraints))
     first, retry = method.batch_passes
-    traced = any(isinstance(x, jax.core.Tracer) for x in jax.tree.leaves((metric, qa, qb)))
-    if traced or retry is None:  # under a transformation: one pass of the whole method
+    # Under a transformation: one pass of the whole method.
+    if is_traced((metric, qa, qb)) or retry is None:
         geo = _solve_laid_out(metric, qa, qb, method, devices, chunk_size)
     else:
         geo = _solve_laid_out(metric, qa, qb, first, devices, chunk_size)

@@ -31,6 +31,13 @@ def default_float_norm(x) -> Array:
 TRACES: collections.Counter = collections.Counter()
 
 
+def is_traced(tree) -> bool:
+    """Whether any leaf of `tree` is a tracer: the call is inside a transformation
+    (`jit`, `vmap`, `grad`), where host-side work (a check, a compile, a retry of the
+    failed rows) cannot see values."""
+    return any(isinstance(x, jax.core.Tracer) for x in jax.tree.leaves(tree))
+
+
 def count_trace(name: str) -> None:
     """Record one trace of the compiled entry point `name` (runs at trace time only)."""
     TRACES[name] += 1

@@ -47,7 +47,7 @@ from ._custom_types import Array, Config, Scalar
 from ._motion.trajectory import AbstractTrajectory
 from ._sharding import map_rows, padded_rows, row_sharding
 from ._solution import RESULTS
-from ._trace import count_trace, strong_types
+from ._trace import count_trace, is_traced, strong_types
 from .models._base import AbstractRobotModel
 from .models._motor import ActuatedModel, MotorModel
 
@@ -867,8 +867,7 @@ def minimum_effort_batch(
     for name, v in (("va", va), ("vb", vb)):
         _check_speeds(name, v, model)
     devices = list(jax.local_devices() if devices is None else devices)
-    leaves = jax.tree.leaves((model, cost, qa, qb, duration, va, vb))
-    if any(isinstance(x, jax.core.Tracer) for x in leaves):
+    if is_traced((model, cost, qa, qb, duration, va, vb)):
         # Under a transformation, one device: the implicit adjoint's closure conversion
         # (equinox) rejects the per-device arguments of a `shard_map` when differentiated.
         devices = devices[:1]

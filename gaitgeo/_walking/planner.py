@@ -18,12 +18,11 @@ The stages, each its own function, in three jitted programs (`_plan_keys`: 1–2
 import equinox as eqx
 import jax
 import jax.numpy as jnp
-import numpy as np
 
 from .._ahead import compile_pipeline, signature
 from .._custom_types import Array
-from .._sharding import map_rows, row_sharding
-from .._trace import count_trace
+from .._sharding import map_rows, padded_rows, row_sharding
+from .._trace import count_trace, is_traced
 from ..models.floating import BasePose, BodyAcceleration, BodyState, Contact, Wrench, zmp_of
 from .com import lipm_geodesic_com
 from .footsteps import Footsteps
@@ -439,6 +438,14 @@ def _compile_walk(walker_: Walker, steps: Footsteps, height, clearance, planner,
     )
 
 
+def _check_plans(who: str, swing: str, com: str) -> None:
+    """A clear error for an unknown swing planner or COM plan."""
+    if swing not in SWINGS:
+        raise ValueError(f"{who}: swing must be one of {SWINGS}; got {swing!r}.")
+    if com not in COM_PLANS:
+        raise ValueError(f"{who}: com must be one of {COM_PLANS}; got {com!r}.")
+
+
 def walk(
     robot: str | Walker,
     footsteps: Footsteps | None = None,
@@ -479,10 +486,7 @@ def walk(
     are traced (a new step length reuses the program).
     """
     walker_ = walker(robot) if isinstance(robot, str) else robot
-    if swing not in SWINGS:
-        raise ValueError(f"walk: swing must be one of {SWINGS}; got {swing!r}.")
-    if com not in COM_PLANS:
-        raise ValueError(f"walk: com must be one of {COM_PLANS}; got {com!r}.")
+    _check_plans("walk", swing, com)
     if not dt > 0:
         raise ValueError(f"walk: dt must be positive; got {dt}.")
     if footsteps is None:
@@ -498,7 +502,7 @@ def walk(
     height = jnp.asarray(walker_.com_height if com_height is None else com_height, f)
     clearance = jnp.asarray(clearance, f)
     args = (walker_, footsteps, height, clearance, swing, com, float(dt))
-    if not any(isinstance(x, jax.core.Tracer) for x in jax.tree.leaves(args)):
+    if not is_traced(args):
         _compile_walk(*args)  # once per signature
     return _walk(*args)
 
@@ -573,10 +577,7 @@ def walk_batch(
     iterations as the slowest swing of the batch: 16 G1 walks at 0.15 walks/s; in turn, 32
     at 0.57 walks/s)."""
     walker_ = walker(robot) if isinstance(robot, str) else robot
-    if swing not in SWINGS:
-        raise ValueError(f"walk_batch: swing must be one of {SWINGS}; got {swing!r}.")
-    if com not in COM_PLANS:
-        raise ValueError(f"walk_batch: com must be one of {COM_PLANS}; got {com!r}.")
+    _check_plans("walk_batch", swing, com)
     f = walker_.bent.dtype
     lengths = jnp.atleast_1d(jnp.asarray(step_lengths, f))
     if lengths.ndim != 1:
@@ -592,7 +593,7 @@ def walk_batch(
     devices = jax.local_devices() if devices is None else list(devices)
     devices = devices[: len(devices) if rows >= len(devices) else 1]
     pad = -rows % len(devices)
-    index = np.minimum(np.arange(rows + pad), rows - 1)
+    index = padded_rows(0, rows + pad, rows)
     where = row_sharding(devices)
     batch = tuple(jax.device_put(a[index], where) for a in (lengths, heights))
     shared = _RowsShared(walker_, width, jnp.asarray(clearance, f), template)

@@ -353,6 +353,13 @@ def kinematics(tree: Tree, bodies: Bodies, q) -> Kinematics:
     return Kinematics(rotations, origins, subspaces)
 
 
+def frame_arrays(kin: Kinematics, dtype) -> tuple:
+    """The joint frames' rotations `(n, 3, 3)` and origins `(n, 3)` as arrays."""
+    rot = jnp.stack([as_array(r, dtype) for r in kin.rotations])
+    pos = jnp.stack([as_array(p, dtype) for p in kin.origins])
+    return rot, pos
+
+
 def world_inertias(kin: Kinematics, bodies: Bodies) -> list[Inertia]:
     out = []
     for i, (r, o) in enumerate(zip(kin.rotations, kin.origins)):

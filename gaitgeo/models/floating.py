@@ -25,6 +25,10 @@ class BasePose(eqx.Module):
     position: Array
     rotation: Array
 
+    def to_world(self, rotation: Array, position: Array) -> tuple[Array, Array]:
+        """A frame's `(rotation, position)` in the base frame, in the world."""
+        return self.rotation @ rotation, self.position + self.rotation @ position
+
 
 class BodyState(eqx.Module):
     """The whole body's configuration and velocity: the `base` pose, the joint angles
@@ -106,15 +110,14 @@ class FloatingBaseModel(eqx.Module):
 
     def frame_pose(self, base: BasePose, q: Config, frame: str) -> tuple[Array, Array]:
         """A link's rotation and origin in the world."""
-        rot, pos = self.legs.frame_pose(q, frame)
-        return base.rotation @ rot, base.position + base.rotation @ pos
+        return base.to_world(*self.legs.frame_pose(q, frame))
 
     def frames_and_com(self, base: BasePose, q: Config, frames) -> tuple[tuple, Array]:
         """Several links' world `(rotation, position)` and the whole body's centre of
         mass in the world, from one forward kinematics (what inverse kinematics
         evaluates)."""
         poses, coms = self.legs.frames_and_coms(q, frames)
-        world = tuple((base.rotation @ r, base.position + base.rotation @ p) for r, p in poses)
+        world = tuple(base.to_world(r, p) for r, p in poses)
         return world, base.position + base.rotation @ self._com_of(coms)
 
     def _momentum_in_base(self, state: BodyState) -> _tree.Force:
@@ -154,13 +157,8 @@ class FloatingBaseModel(eqx.Module):
         wrench, tau = _tree.floating_inverse_dynamics(
             tree, bodies, self._base_body(), kin, state.qd, accel.qdd, v0, a0
         )
-        R = jnp.stack([_tree.as_array(r, dtype) for r in kin.rotations])
-        P = jnp.stack([_tree.as_array(p, dtype) for p in kin.origins])
-        local = tuple(self.legs._pose_on(R, P, f) for f in frames)
-        world = tuple(
-            (state.base.rotation @ r, state.base.position + state.base.rotation @ p)
-            for r, p in local
-        )
+        R, P = _tree.frame_arrays(kin, dtype)
+        world = tuple(state.base.to_world(*self.legs._pose_on(R, P, f)) for f in frames)
         return MotionTerms(kin, R, P, wrench, tau, world)
 
     def inverse_dynamics(

@@ -147,11 +147,7 @@ class URDFModel(AbstractRobotModel):
     def kinematics(self, q: Config) -> tuple[Array, Array]:
         """World (base-frame) rotation `(n, 3, 3)` and origin `(n, 3)` of every joint
         frame after its motion."""
-        kin = _tree.kinematics(self.tree, self.bodies, q)
-        dtype = q.dtype
-        rot = jnp.stack([_tree.as_array(r, dtype) for r in kin.rotations])
-        pos = jnp.stack([_tree.as_array(p, dtype) for p in kin.origins])
-        return rot, pos
+        return _tree.frame_arrays(_tree.kinematics(self.tree, self.bodies, q), q.dtype)
 
     def com_positions(self, q: Config) -> Array:
         """Centre of mass of every body in the base frame (m), shape `(n, 3)`."""
