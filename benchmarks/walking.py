@@ -1,6 +1,7 @@
 """Walking (issue 22): a 6-step walk of Talos and G1 with each swing planner, planned
 and checked by Pinocchio; first call (in a fresh process, for the default planner),
-time after compiling, and a vmapped batch of walks over the step length.
+time after compiling, and batches of walks over the step length and the step
+duration (0.1-0.3 m, 0.6-1.0 s).
 
     python benchmarks/walking.py [--batch 256] [--geodesic-batch 32] [--robots talos,g1]
         [--out results/walking.json]
@@ -90,14 +91,22 @@ def planners(robot: str) -> list[dict]:
     return rows
 
 
+def batch_rows(size: int) -> tuple[np.ndarray, np.ndarray]:
+    """`size` walks over step lengths 0.1-0.3 m and step durations 0.6-1.0 s: a grid of
+    about √size by √size, the rest of its last row dropped."""
+    side = int(np.ceil(np.sqrt(size)))
+    lengths, durations = np.meshgrid(np.linspace(0.1, 0.3, side), np.linspace(0.6, 1.0, side))
+    return lengths.ravel()[:size], durations.ravel()[:size]
+
+
 def batch(robot: str, size: int, swing: str) -> dict:
-    lengths = np.linspace(0.1, 0.3, size)
+    lengths, durations = batch_rows(size)
     t = time.perf_counter()
-    out = walk_batch(robot, lengths, swing=swing)
+    out = walk_batch(robot, lengths, None, durations, swing=swing)
     out.t.block_until_ready()
     first = time.perf_counter() - t
     w = walker(robot)
-    again = best(lambda: walk_batch(w, lengths + 1e-9, swing=swing).t, repeats=2)
+    again = best(lambda: walk_batch(w, lengths + 1e-9, None, durations, swing=swing).t, repeats=2)
     row = dict(
         robot=robot,
         swing=swing,

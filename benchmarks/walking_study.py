@@ -6,7 +6,8 @@
 2. with the paper's LIPM-geodesic COM against preview control's: the ZMP margin by
    Pinocchio's full dynamics at 0.2 m (geodesic swings) and over step lengths (cubic);
 3. a design study on the G1: the step length and COM height that minimise the steady
-   steps' copper loss per metre at this cadence, by gradient through the whole walk
+   steps' copper loss per metre at a given speed (0.25 m/s: each step lasts its length
+   over the speed), by gradient through the whole walk
    (`gaitgeo.design.optimise` on `WalkDesign`, optax's L-BFGS), the grid around it
    beside, the optimum checked by Pinocchio.
 
@@ -39,6 +40,8 @@ HERE = os.path.dirname(__file__)
 COM_LENGTHS = (0.1, 0.15, 0.2, 0.25, 0.3, 0.35, 0.4)
 #: The design study's bounds: step length (m) and COM height (m) of the G1.
 DESIGN_BOUNDS = ((0.1, 0.4), (0.56, 0.67))
+#: Its walking speed (m/s): the G1 defaults' 0.2 m steps at 0.8 s each.
+DESIGN_SPEED = 0.25
 
 
 def _record(data: dict, key: str, w, motion, check) -> dict:
@@ -93,12 +96,12 @@ def com_plans(robot: str, data: dict) -> dict:
 
 def design(steps: int, data: dict) -> dict:
     """Part 3: the design study (G1, cubic swings): `gaitgeo.design.optimise`
-    (projected L-BFGS with a line search) on `WalkDesign`, the steady steps' copper
-    loss per metre with torques over their limits penalised, in the box
+    (projected L-BFGS with a line search) on `WalkDesign` at `DESIGN_SPEED`, the steady
+    steps' copper loss per metre with torques over their limits penalised, in the box
     `DESIGN_BOUNDS`, from the G1's defaults; a grid of the same objective for the
     figure; start and optimum checked by Pinocchio."""
     w = walker("g1")
-    objective = walk_design(w, swing="cubic")
+    objective = walk_design(w, swing="cubic", speed=DESIGN_SPEED)
     start = {"step_length": jnp.asarray(0.2), "com_height": jnp.asarray(w.com_height)}
     names = ("step_length", "com_height")
     lower = {n: b[0] for n, b in zip(names, DESIGN_BOUNDS)}
@@ -114,6 +117,7 @@ def design(steps: int, data: dict) -> dict:
         steady = walk_effort(w, motion, steady=True)
         rows[name]["steady_copper_loss_per_m"] = float(steady.per_metre("copper_loss"))
         rows[name].update({n: float(params[n]) for n in names})
+        rows[name]["step_duration"] = float(params["step_length"]) / DESIGN_SPEED
     lengths, heights = np.linspace(*DESIGN_BOUNDS[0], 7), np.linspace(*DESIGN_BOUNDS[1], 5)
     grid = np.full((len(lengths), len(heights)), np.nan)
     residual = np.full_like(grid, np.nan)
@@ -135,6 +139,7 @@ def design(steps: int, data: dict) -> dict:
         }
     )
     return dict(
+        speed=DESIGN_SPEED,
         start=rows["start"],
         best=rows["best"],
         optimum=best,

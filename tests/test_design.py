@@ -404,13 +404,14 @@ def test_bad_specs_exit_2_naming_the_key_and_write_nothing(tmp_path, capsys, edi
 
 
 def test_walk_spec_builds_the_walk_objective_and_names_bad_keys():
-    # The shipped walking study: the G1's step length and COM height, its objective the
-    # walk's own WalkDesign (the end-to-end run is in test_walk_slow.py).
+    # The shipped walking study: the G1's step length and COM height at 0.25 m/s, its
+    # objective the walk's own WalkDesign (the end-to-end run is in test_walk_slow.py).
     spec = load_spec("walk_g1")
     objective = spec.objective()
     assert isinstance(objective, WalkDesign)
     assert (objective.steps, objective.swing, objective.com) == (6, "cubic", "preview")
     assert objective.measure == "copper_loss"
+    assert float(objective.speed) == 0.25
     assert {k: float(v) for k, v in spec.params0.items()} == {
         "step_length": 0.2,
         "com_height": pytest.approx(0.66),
@@ -420,10 +421,20 @@ def test_walk_spec_builds_the_walk_objective_and_names_bad_keys():
         "study": {"name": "walk", "robot": "g1"},
         "variables": {"step_length": {"lower": 0.1}},
     }
+    # Without a speed the step duration is a variable of its own.
+    free = parse_spec({**good, "variables": {"step_duration": {"lower": 0.6}}})
+    assert free.units["step_duration"] == "s" and float(free.params0["step_duration"]) == 0.8
+    assert free.objective().speed is None
+    paced = {"name": "walk", "robot": "g1", "speed": 0.25}
     for edit, expect in [
         ({"study": {"name": "walk", "robot": "h1"}}, "robot: expected one of talos, g1"),
         ({"study": {"name": "walk", "robot": "g1", "steps": 2}}, "at least 3"),
         ({"study": {"name": "walk", "robot": "g1", "swing": "s"}}, "swing: expected one of"),
+        ({"study": {**paced, "speed": -1.0}}, "speed: a walking speed"),
+        (
+            {"study": paced, "variables": {"step_duration": {"lower": 0.6}}},
+            "variables.step_duration: unknown design variable",
+        ),
         ({"variables": {"knee": {}}}, "variables.knee: unknown design variable"),
         ({"objective": {"planner": "cubic"}}, "unknown key 'planner'"),
         ({"objective": {"measure": "peak_torque"}}, "minimises one of"),

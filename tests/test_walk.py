@@ -22,7 +22,7 @@ from gaitgeo._walking.check import FRICTION, pinocchio_free_flyer
 from gaitgeo._walking.planner import SPLIT_MARGIN
 from gaitgeo._walking.swing import KeyState, plan_swing
 from gaitgeo.cli.main import main
-from gaitgeo.gait import check_walk, walk, walk_effort, walker
+from gaitgeo.gait import check_walk, walk, walk_batch, walk_effort, walker
 
 pin = pytest.importorskip("pinocchio")
 
@@ -178,11 +178,21 @@ def test_a_walk_in_place_keeps_the_com_over_the_feet(g1, planned):
 
 
 def test_the_walk_traced_once(planned, g1):
-    # The command line's walk, the library's, the walk in place and a new COM height
-    # and clearance (traced): one trace of the walk's program in this module.
+    # The command line's walk, the library's, the walk in place, a new COM height and
+    # clearance, and a slower walk (all traced): one trace of the walk's program in
+    # this module.
     with jax.numpy_dtype_promotion("strict"):
         walk(g1, steps=STEPS, com_height=0.64, clearance=0.04).t.block_until_ready()
+        slow = walk(g1, steps=STEPS, clearance=CLEARANCE, time_scale=1.25)
     assert TRACES["walk"] - TRACES_BEFORE.get("walk", 0) == 1
+    base = planned[0]
+    np.testing.assert_allclose(slow.t, 1.25 * base.t, rtol=1e-12)
+    assert float(slow.time_scale) == pytest.approx(1.25, rel=1e-12)
+    assert np.all(np.asarray(slow.swing_result) == 0)
+    # The same footsteps, more slowly: lower joint speeds.
+    assert float(jnp.max(jnp.abs(slow.qd))) < float(jnp.max(jnp.abs(base.qd)))
+    with pytest.raises(ValueError, match="time_scale must be at least 0.5"):
+        walk(g1, steps=STEPS, time_scale=0.4)
 
 
 @pytest.mark.parametrize(
@@ -221,6 +231,20 @@ def test_spline_swings_join_the_stance_motion_twice_differentiably():
             np.testing.assert_allclose(u, v, atol=1e-5)
     with pytest.raises(ValueError, match="Unknown swing planner"):
         plan_swing("spline", leg, "left_ankle_roll_link", None, a, b, via, T, 0.0, 0.0, 0.0)
+
+
+@pytest.mark.parametrize(
+    "durations, message",
+    [
+        ([0.8, -0.1], "row 1 is -0.1 s"),
+        ([0.8, 0.8, 0.8], r"a scalar or \(2,\)"),
+        (jnp.zeros((2, 1)) + 0.8, r"a scalar or \(2,\)"),
+    ],
+)
+def test_walk_batch_rejects_bad_step_durations(g1, durations, message):
+    # Checked before anything is traced (the errors cost no compile).
+    with pytest.raises(ValueError, match=message):
+        walk_batch(g1, [0.1, 0.2], None, durations, steps=3, swing="cubic")
 
 
 def test_subtree_is_the_legs_own_chain():

@@ -23,19 +23,37 @@ from gaitgeo.gait import walk, walk_batch, walker
 pytestmark = pytest.mark.slow
 
 
-def test_copper_loss_per_metre_differentiates_in_step_length_and_com_height():
-    # The design objective's forward-mode gradient through the whole walk.
+def test_copper_loss_per_metre_differentiates_in_the_gait():
+    # The design objective's forward-mode gradient through the whole walk, in the step
+    # length, the COM height and the step duration (the walk's traced time scale).
     design = walk_design(walker("g1"), steps=3)
-    params = {"step_length": jnp.asarray(0.2), "com_height": jnp.asarray(0.62)}
+    params = {
+        "step_length": jnp.asarray(0.2),
+        "com_height": jnp.asarray(0.62),
+        "step_duration": jnp.asarray(0.7),
+    }
     value, grad = design.value_and_grad(params)
     assert float(value) == pytest.approx(float(design.value(params)), rel=1e-12)
     h = 1e-5
+    fd = {}
     for name in params:
         up = {**params, name: params[name] + h}
         down = {**params, name: params[name] - h}
-        fd = (design.value(up) - design.value(down)) / (2 * h)
-        assert float(grad[name]) == pytest.approx(float(fd), rel=1e-6)
-        assert abs(float(grad[name])) > 1e3  # J/m per m: both matter
+        fd[name] = float((design.value(up) - design.value(down)) / (2 * h))
+        assert float(grad[name]) == pytest.approx(fd[name], rel=1e-6)
+        assert abs(float(grad[name])) > 1e3  # J/m per m or per s: each matters
+    # At a given speed the step lasts step_length / speed: the same walk, and the
+    # objective's slope along the step length is the chain rule's.
+    speed = 0.2 / 0.7
+    paced = walk_design(walker("g1"), steps=3, speed=speed)
+    fixed = {"step_length": params["step_length"], "com_height": params["com_height"]}
+    assert float(paced.value(fixed)) == pytest.approx(float(value), rel=1e-12)
+    up, down = ({**fixed, "step_length": fixed["step_length"] + d} for d in (h, -h))
+    along = float((paced.value(up) - paced.value(down)) / (2 * h))
+    chain = float(grad["step_length"]) + float(grad["step_duration"]) / speed
+    assert along == pytest.approx(chain, rel=1e-6)
+    with pytest.raises(ValueError, match="step_length / speed"):
+        paced.value(params)
 
 
 def _mirror_symmetric(w):
@@ -81,7 +99,9 @@ def test_a_symmetric_gait_gives_mirror_symmetric_joint_trajectories():
 def test_walk_spec_runs_to_a_report_checked_by_pinocchio(tmp_path):
     # `gaitgeo design walk_g1`'s run, shortened (3 steps, 2 optimiser steps): the
     # before/after table holds the walk's own rows, each design checked by Pinocchio.
-    spec = dataclasses.replace(load_spec("walk_g1"), study=walk_study("g1", steps=3), steps=2)
+    spec = dataclasses.replace(
+        load_spec("walk_g1"), study=walk_study("g1", steps=3, speed=0.25), steps=2
+    )
     result, table = run_spec(spec, str(tmp_path), progress=False)
     rows = {r["measure"]: r for r in table}
     assert set(rows) >= {
@@ -89,8 +109,11 @@ def test_walk_spec_runs_to_a_report_checked_by_pinocchio(tmp_path):
         "least ZMP margin",
         "largest torque / limit",
         "legs reach the plan",
+        "step duration",
         "objective (as optimised)",
     }
+    # At the spec's 0.25 m/s each step lasts its length over the speed.
+    assert rows["step duration"]["initial"] == pytest.approx(0.2 / 0.25, rel=1e-12)
     assert rows["legs reach the plan"]["initial"] == rows["legs reach the plan"]["optimised"] == 1
     assert (
         rows["objective (as optimised)"]["optimised"] <= rows["objective (as optimised)"]["initial"]
@@ -103,20 +126,37 @@ def test_walk_spec_runs_to_a_report_checked_by_pinocchio(tmp_path):
     assert np.isfinite(rows["least ZMP margin"]["optimised"])
     best = json.loads((tmp_path / "best.json").read_text())
     assert best["study"] == "walk" and set(best["params"]) == {"step_length", "com_height"}
+    optimised = best["params"]["step_length"] / 0.25
+    assert rows["step duration"]["optimised"] == pytest.approx(optimised, rel=1e-9)
     assert "checked by Pinocchio" in (tmp_path / "before_after.md").read_text()
 
 
 @pytest.mark.parametrize("swing", ["cubic", "geodesic"])
 def test_a_batch_of_walks_is_its_rows_walked_alone(swing):
     # Spline swings are vmapped over the rows; geodesic ones are walked one after
-    # another on each device (`map_rows`): either way each row is the walk alone.
+    # another on each device (`map_rows`): either way each row is the walk alone. The
+    # second row's steps last 1 s, not the grid's 0.8 s: it is the walk alone with
+    # every duration and the sampling step 1.25 times longer.
     g1 = walker("g1")
-    lengths, heights = np.array([0.15, 0.22]), np.array([0.62, 0.6])
-    batch = walk_batch(g1, lengths, heights, steps=3, swing=swing)
+    lengths, heights, durations = [0.15, 0.22], [0.62, 0.6], [0.8, 1.0]
+    batch = walk_batch(g1, lengths, heights, durations, steps=3, swing=swing)
     assert batch.q.shape[0] == 2 and batch.swing_result.shape == (2, 3)
-    for i, (length, height) in enumerate(zip(lengths, heights)):
-        one = walk(g1, steps=3, step_length=float(length), com_height=float(height), swing=swing)
+    np.testing.assert_allclose(batch.time_scale, [1.0, 1.25], rtol=1e-12)
+    width = g1.straight_width()
+    for i, scale in enumerate([1.0, 1.25]):
+        steps = Footsteps.straight(
+            3,
+            lengths[i],
+            width,
+            step_duration=0.8 * scale,
+            double_support=0.2 * scale,
+            standing=1.0 * scale,
+        )
+        one = walk(g1, steps, com_height=heights[i], swing=swing, dt=0.01 * scale)
+        np.testing.assert_allclose(batch.t[i], one.t, rtol=1e-12)
         np.testing.assert_allclose(batch.q[i], one.q, atol=1e-8)
+        np.testing.assert_allclose(batch.qdd[i], one.qdd, atol=1e-6)
+        np.testing.assert_allclose(batch.com[i], one.com, atol=1e-10)
         np.testing.assert_allclose(batch.torque[i], one.torque, atol=1e-5, rtol=1e-7)
         np.testing.assert_array_equal(batch.swing_result[i], one.swing_result)
     assert not np.allclose(batch.q[0], batch.q[1])  # the rows are different walks

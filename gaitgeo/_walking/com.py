@@ -77,16 +77,17 @@ def lipm_geodesic_sagittal(steps: Footsteps, t: Array) -> tuple[Array, Array, Ar
 
 
 def lipm_geodesic_com(
-    steps: Footsteps, lateral: COMPlan, t: Array, height, gravity=GRAVITY
+    steps: Footsteps, lateral: COMPlan, t: Array, height, gravity=GRAVITY, *, time_scale=1.0
 ) -> COMPlan:
     """The paper's COM plan: sagittal on the LIPM geodesic
     (`lipm_geodesic_sagittal`), lateral from `lateral` (the paper plans the sagittal
     plane only, so the lateral sway is the dynamically consistent plan's, and the two
     plans differ in the sagittal plane alone). Its `zmp` is the cart-table model's at
-    `height`."""
-    x, xd, xdd = lipm_geodesic_sagittal(steps, t)
+    `height`. `time_scale` (may be traced) runs the footsteps' timing that many times
+    slower: their durations are in units of `time_scale` s, `t` in seconds."""
+    x, xd, xdd = lipm_geodesic_sagittal(steps, t / time_scale)
     com = jnp.stack([x, lateral.com[:, 1]], axis=1)
-    vel = jnp.stack([xd, lateral.com_velocity[:, 1]], axis=1)
-    acc = jnp.stack([xdd, lateral.com_acceleration[:, 1]], axis=1)
+    vel = jnp.stack([xd / time_scale, lateral.com_velocity[:, 1]], axis=1)
+    acc = jnp.stack([xdd / time_scale**2, lateral.com_acceleration[:, 1]], axis=1)
     zmp = com - (height / gravity) * acc
     return COMPlan(t, com, vel, acc, zmp, lateral.zmp_reference, lateral.height)

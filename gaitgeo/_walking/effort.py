@@ -39,8 +39,9 @@ def _steady(motion: WalkingMotion) -> slice:
             f"walk_effort: a steady gait needs at least 3 steps (got {steps.steps}): the "
             "first starts the walk and the last closes the feet."
         )
-    dt = steps.duration / (motion.t.shape[-1] - 1)  # static, so jittable
-    return slice(round(steps.step_start(1) / dt), round(steps.step_start(steps.steps - 1) / dt) + 1)
+    return slice(
+        motion.sample(steps.step_start(1)), motion.sample(steps.step_start(steps.steps - 1)) + 1
+    )
 
 
 def walk_effort(walker: Walker, motion: WalkingMotion, *, steady: bool = False) -> WalkEffort:

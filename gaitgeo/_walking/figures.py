@@ -76,9 +76,8 @@ def plot_top(walker: Walker, motion: WalkingMotion, check: WalkCheck, path: str)
     plt = _plt()
     fig, ax = plt.subplots(figsize=(9, 4))
     steps = motion.footsteps
-    dt = float(motion.t[1] - motion.t[0])
     for k in range(steps.steps + 1):  # the single-support polygons, and the start's
-        i = round((steps.step_start(k) + 0.5 * steps.step_duration) / dt)
+        i = motion.sample(steps.step_start(k) + 0.5 * steps.step_duration)
         i = min(i, motion.t.shape[0] - 1)
         poly = _support(walker, motion, i)
         ax.fill(poly[:, 0], poly[:, 1], color="0.85", edgecolor="0.5", lw=0.8)

@@ -92,7 +92,7 @@ class Footsteps(eqx.Module):
 
     @property
     def steps(self) -> int:
-        return self.positions.shape[0] - 2
+        return self.positions.shape[-2] - 2
 
     @property
     def duration(self) -> float:

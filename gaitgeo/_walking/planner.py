@@ -23,11 +23,12 @@ from .._ahead import compile_pipeline, signature
 from .._custom_types import Array
 from .._sharding import map_rows, padded_rows, row_sharding
 from .._trace import count_trace, is_traced
+from ..models._base import GRAVITY
 from ..models.floating import BasePose, BodyAcceleration, BodyState, Contact, Wrench, zmp_of
 from .com import lipm_geodesic_com
 from .footsteps import Footsteps
 from .ik import BodyMotion, BodyTargets, follow, solve_pose
-from .preview import preview_com
+from .preview import PREVIEW, QE, R, preview_rollout
 from .robot import Walker, walker
 from .swing import SWINGS, KeyState, plan_swing, swing_samples
 
@@ -54,6 +55,9 @@ class WalkingMotion(eqx.Module):
     - `ik_residual` `(N,)`: the whole-body inverse kinematics' residual norm;
     - `swing_result` `(steps,)`: each swing planner's `RESULTS` code (0: solved);
     - `footsteps`, and the static `robot`, `swing` planner and `com_plan` names.
+
+    The footsteps' durations are the grid's: a row of [`walk_batch`][] over step
+    durations runs them `time_scale` times slower (`t` is in seconds).
     """
 
     t: Array
@@ -82,6 +86,17 @@ class WalkingMotion(eqx.Module):
     com_plan: str = eqx.field(static=True)
 
     @property
+    def time_scale(self) -> Array:
+        """How many times slower than its footsteps' timing the walk runs (1 for
+        [`walk`][]'s)."""
+        return (self.t[..., -1] - self.t[..., 0]) / self.footsteps.duration
+
+    def sample(self, time: float) -> int:
+        """The sample nearest `time` (s) of the footsteps' timing (static, so
+        jittable; the same sample whatever the time scale)."""
+        return round(time * (self.t.shape[-1] - 1) / self.footsteps.duration)
+
+    @property
     def distance(self) -> Array:
         """How far the walk goes (m): between the feet's midpoints at its start and end."""
         p = self.footsteps.positions
@@ -95,6 +110,28 @@ class _Timing(eqx.Module):
     land: tuple[int, ...] = eqx.field(static=True)
     left: tuple[bool, ...] = eqx.field(static=True)
     samples: int = eqx.field(static=True)
+
+
+class _Clock(eqx.Module):
+    """A walk's sampling: every `dt` s of the footsteps' timing (static: it sets the
+    grid), run `scale` times slower (traced: a batch of walks over step durations
+    shares one grid, each row's durations and sampling step scaled by its own), and
+    `window`, the preview gains' samples (static: enough for `PREVIEW` s at the
+    batch's shortest sampling step)."""
+
+    dt: float = eqx.field(static=True)
+    scale: Array
+    window: int = eqx.field(static=True)
+
+    @staticmethod
+    def of(dt: float, scale: Array, slowest: float = 1.0) -> "_Clock":
+        """`scale` at least `slowest` (concrete) in every row."""
+        return _Clock(dt, scale, round(PREVIEW / (dt * slowest)))
+
+    @property
+    def step(self) -> Array:
+        """The sampling step in seconds."""
+        return self.dt * self.scale
 
 
 def _timing(steps: Footsteps, dt: float) -> _Timing:
@@ -139,12 +176,16 @@ def _placements(steps: Footsteps, timing: _Timing, walker_: Walker):
     return feet, contact, jnp.stack(before), jnp.stack(after)
 
 
-def _com_plan(steps: Footsteps, timing: _Timing, dt: float, height, plan: str):
-    t = dt * jnp.arange(timing.samples, dtype=steps.positions.dtype)
-    ref = steps.zmp_reference(t)
-    com = preview_com(ref, dt, height)
+def _com_plan(steps: Footsteps, timing: _Timing, clock: _Clock, height, plan: str):
+    k = jnp.arange(timing.samples, dtype=steps.positions.dtype)
+    ref = steps.zmp_reference(clock.dt * k)
+    t = clock.step * k
+    f = ref.dtype
+    step, horizon, gravity = (jnp.asarray(x, f) for x in (clock.step, PREVIEW, GRAVITY))
+    qe, r = jnp.asarray(QE, f), jnp.asarray(R, f)
+    com = preview_rollout(ref, ref[0], height, gravity, qe, r, step, horizon, window=clock.window)
     if plan == "lipm-geodesic":
-        com = lipm_geodesic_com(steps, com, t, height)
+        com = lipm_geodesic_com(steps, com, t, height, time_scale=clock.scale)
     z = jnp.full((timing.samples, 1), height, ref.dtype)
     zero = jnp.zeros_like(z)
     position = jnp.concatenate([com.com, z], axis=1)
@@ -193,10 +234,10 @@ def _swing(walker_, side, planner: str, keys, bases, T, clearance):
     return plan_swing(planner, chain, "sole", corners, a, b, mid.q, T, -top, 0.0, height)
 
 
-def _swings(walker_, planner, timing, keys: tuple[BodyMotion, ...], dt, clearance):
+def _swings(walker_, planner, timing, keys: tuple[BodyMotion, ...], clock: _Clock, clearance):
     """Every step's swing, one vmapped batch over the steps, from the whole body at
     lift-off, mid-swing and touch-down."""
-    T = dt * (timing.land[0] - timing.lift[0])
+    T = clock.step * (timing.land[0] - timing.lift[0])
     side = jnp.asarray([0 if left else 1 for left in timing.left])
 
     def one(side, legs, bases):
@@ -217,13 +258,13 @@ def _mid_feet(timing: _Timing, before: Array, after: Array, clearance) -> Array:
     return jnp.stack(rows)
 
 
-def _joint_plan(walker_, timing, swings, dt, dtype):
+def _joint_plan(walker_, timing, swings, clock: _Clock, dtype):
     """The joints' plan over the grid `(N, 12)` ×3 and which leg swings `(N, 2)`."""
     n, samples = walker_.n_joints, timing.samples
     k = jnp.arange(samples)
     lo, td = jnp.asarray(timing.lift), jnp.asarray(timing.land)
     inside = (k[None] > lo[:, None]) & (k[None] < td[:, None])  # (steps, N)
-    t = dt * (k[None] - lo[:, None]).astype(dtype)
+    t = clock.step * (k[None] - lo[:, None]).astype(dtype)
     values = jax.vmap(swing_samples)(swings, t)  # 3 × (steps, N, 6)
     plan = [jnp.zeros((samples, n), dtype) for _ in range(3)]
     swing = jnp.zeros((samples, 2), bool)
@@ -353,11 +394,11 @@ class _KeyPlan(eqx.Module):
 
 
 @eqx.filter_jit
-def _plan_keys(walker_: Walker, steps: Footsteps, height, clearance, plan: str, dt) -> _KeyPlan:
+def _plan_keys(walker_: Walker, steps: Footsteps, height, clearance, plan: str, clock) -> _KeyPlan:
     """The walk's first program: the COM plan and the key states."""
     count_trace("walk")
-    timing = _timing(steps, dt)
-    t, ref, cart_zmp, com, vel, acc = _com_plan(steps, timing, dt, height, plan)
+    timing = _timing(steps, clock.dt)
+    t, ref, cart_zmp, com, vel, acc = _com_plan(steps, timing, clock, height, plan)
     feet, contact, before, after = _placements(steps, timing, walker_)
     mid = tuple((a + b) // 2 for a, b in zip(timing.lift, timing.land))
     index = timing.lift + mid + timing.land
@@ -370,20 +411,20 @@ def _plan_keys(walker_: Walker, steps: Footsteps, height, clearance, plan: str, 
 
 
 @eqx.filter_jit
-def _plan_swings(walker_: Walker, steps: Footsteps, keys: _KeyPlan, clearance, planner: str, dt):
+def _plan_swings(walker_: Walker, steps: Footsteps, keys: _KeyPlan, clearance, planner, clock):
     """The walk's second program: every step's swing."""
-    return _swings(walker_, planner, _timing(steps, dt), keys.keys, dt, clearance)
+    return _swings(walker_, planner, _timing(steps, clock.dt), keys.keys, clock, clearance)
 
 
 @eqx.filter_jit
-def _plan_motion(walker_: Walker, steps: Footsteps, keys: _KeyPlan, swings, planner, plan, dt):
+def _plan_motion(walker_: Walker, steps: Footsteps, keys: _KeyPlan, swings, planner, plan, clock):
     """The walk's third program: the whole motion along the grid and its dynamics."""
-    timing = _timing(steps, dt)
-    q, qd, qdd, swing = _joint_plan(walker_, timing, swings, dt, keys.t.dtype)
+    timing = _timing(steps, clock.dt)
+    q, qd, qdd, swing = _joint_plan(walker_, timing, swings, clock, keys.t.dtype)
     com, vel, acc = keys.com, keys.vel, keys.acc
     targets = BodyTargets(keys.feet, swing, com, vel, acc, q, qd, qdd)
     start = jnp.concatenate([com[0] - walker_.body.com_in_base(walker_.bent), walker_.bent])
-    motion = follow(walker_, targets, start, dt)
+    motion = follow(walker_, targets, start, clock.step)
     tau, current, wrenches, zmp, world_feet = jax.vmap(_dynamics, in_axes=(None, 0, 0, 0, 0))(
         walker_, motion.x, motion.xd, motion.xdd, keys.contact
     )
@@ -415,27 +456,42 @@ def _plan_motion(walker_: Walker, steps: Footsteps, keys: _KeyPlan, swings, plan
     )
 
 
-def _walk(walker_: Walker, steps: Footsteps, height, clearance, planner: str, plan: str, dt):
+def _walk(walker_: Walker, steps: Footsteps, height, clearance, planner: str, plan: str, clock):
     """The walk's three programs in turn (inlined into one under a transformation)."""
-    keys = _plan_keys(walker_, steps, height, clearance, plan, dt)
-    swings = _plan_swings(walker_, steps, keys, clearance, planner, dt)
-    return _plan_motion(walker_, steps, keys, swings, planner, plan, dt)
+    keys = _plan_keys(walker_, steps, height, clearance, plan, clock)
+    swings = _plan_swings(walker_, steps, keys, clearance, planner, clock)
+    return _plan_motion(walker_, steps, keys, swings, planner, plan, clock)
 
 
-def _compile_walk(walker_: Walker, steps: Footsteps, height, clearance, planner, plan, dt):
+def _compile_walk(walker_: Walker, steps: Footsteps, height, clearance, planner, plan, clock):
     """Compile the walk's three programs at once, each on its own thread as soon as
     this one has lowered it (`compile_pipeline`): the swings' compile, the longest,
     runs beside the others' lowering and compiling."""
-    key = signature((walker_, steps, height, clearance, planner, plan, dt))
+    key = signature((walker_, steps, height, clearance, planner, plan, clock))
     compile_pipeline(
-        (_plan_keys, lambda: (walker_, steps, height, clearance, plan, dt)),
-        (_plan_swings, lambda keys: (walker_, steps, keys, clearance, planner, dt)),
+        (_plan_keys, lambda: (walker_, steps, height, clearance, plan, clock)),
+        (_plan_swings, lambda keys: (walker_, steps, keys, clearance, planner, clock)),
         (
             _plan_motion,
-            lambda keys, swings: (walker_, steps, keys, swings, planner, plan, dt),
+            lambda keys, swings: (walker_, steps, keys, swings, planner, plan, clock),
         ),
         key=key,
     )
+
+
+#: The least time scale a walk takes by default: the preview gains' window holds the
+#: preview horizon at sampling steps down to this fraction of `dt`.
+MIN_TIME_SCALE = 0.5
+
+
+def _time_scale(time_scale, dtype) -> Array:
+    """`walk`'s time scale as a scalar, checked where it is concrete."""
+    scale = jnp.asarray(time_scale, dtype)
+    if scale.ndim != 0:
+        raise ValueError(f"walk: time_scale must be a scalar; got shape {scale.shape}.")
+    if not is_traced(scale) and not bool(scale >= MIN_TIME_SCALE):
+        raise ValueError(f"walk: time_scale must be at least {MIN_TIME_SCALE}; got {float(scale)}.")
+    return scale
 
 
 def _check_plans(who: str, swing: str, com: str) -> None:
@@ -460,6 +516,7 @@ def walk(
     swing: str = "geodesic",
     com: str = "preview",
     dt: float = 0.01,
+    time_scale=1.0,
 ) -> WalkingMotion:
     """Plan a humanoid's walk.
 
@@ -480,10 +537,14 @@ def walk(
         2-D inverted pendulum's geodesic, constant speed over each stance foot
         (`gaitgeo.lipm_geodesic_com`), laterally the preview plan's.
     - `dt` (s): the sampling step; the durations must be multiples of it.
+    - `time_scale`: run the footsteps' timing and `dt` this many times slower (traced:
+        one program serves every step duration, as a design study at a given speed
+        needs). At least `MIN_TIME_SCALE` (checked where it is concrete; traced below
+        it, the preview control looks less than its 1.6 s ahead).
 
     Returns a [`WalkingMotion`][gaitgeo.gait.WalkingMotion]. Compiled once per robot,
-    planner, step count, timing and `dt`; the footsteps, COM height and clearance
-    are traced (a new step length reuses the program).
+    planner, step count, timing and `dt`; the footsteps, COM height, clearance and
+    time scale are traced (a new step length or step duration reuses the program).
     """
     walker_ = walker(robot) if isinstance(robot, str) else robot
     _check_plans("walk", swing, com)
@@ -501,7 +562,8 @@ def walk(
     f = walker_.bent.dtype
     height = jnp.asarray(walker_.com_height if com_height is None else com_height, f)
     clearance = jnp.asarray(clearance, f)
-    args = (walker_, footsteps, height, clearance, swing, com, float(dt))
+    clock = _Clock.of(float(dt), _time_scale(time_scale, f), MIN_TIME_SCALE)
+    args = (walker_, footsteps, height, clearance, swing, com, clock)
     if not is_traced(args):
         _compile_walk(*args)  # once per signature
     return _walk(*args)
@@ -509,18 +571,19 @@ def walk(
 
 class _RowsShared(eqx.Module):
     """What every walk of a batch shares: the walker, the feet's width, the clearance,
-    and `timing`, a `Footsteps` whose step count and durations set the grid (its
-    positions are not used)."""
+    `timing`, a `Footsteps` whose step count and durations set the grid (its
+    positions are not used), and the preview gains' `window` (`_Clock`)."""
 
     walker: Walker
     width: Array
     clearance: Array
     timing: Footsteps
+    window: int = eqx.field(static=True)
 
 
 def _straight_walk(shared: _RowsShared, row, planner: str, plan: str, dt: float):
-    """One walk of a batch: `row` is its step length and COM height."""
-    length, height = row
+    """One walk of a batch: `row` is its step length, COM height and time scale."""
+    length, height, scale = row
     timing = shared.timing
     steps = Footsteps.straight(
         timing.steps,
@@ -531,7 +594,8 @@ def _straight_walk(shared: _RowsShared, row, planner: str, plan: str, dt: float)
         double_support=timing.double_support,
         standing=timing.standing,
     )
-    return _walk(shared.walker, steps, height, shared.clearance, planner, plan, dt)
+    clock = _Clock(dt, scale, shared.window)
+    return _walk(shared.walker, steps, height, shared.clearance, planner, plan, clock)
 
 
 @eqx.filter_jit
@@ -549,10 +613,35 @@ def _walk_rows(shared: _RowsShared, rows, planner, plan, dt, devices: tuple):
     return map_rows(one, shared, rows, devices)
 
 
+def _time_scales(durations, step_duration: float, rows: int, dtype) -> Array:
+    """Each row's time scale `(rows,)`: its step duration over the grid's."""
+    if durations is None:
+        return jnp.ones((rows,), dtype)
+    durations = jnp.asarray(durations, dtype)
+    if durations.ndim > 1 or durations.size not in (1, rows):
+        raise ValueError(
+            f"walk_batch: step_durations must be a scalar or ({rows},); got shape "
+            f"{durations.shape}."
+        )
+    if is_traced(durations):
+        raise ValueError(
+            "walk_batch: step_durations must be concrete (the shortest sets the preview "
+            "control's window of samples)."
+        )
+    if not bool(jnp.all(durations > 0)):
+        bad = int(jnp.argmin(jnp.ravel(durations) > 0))
+        raise ValueError(
+            f"walk_batch: step_durations must be positive; row {bad} is "
+            f"{float(jnp.ravel(durations)[bad])} s."
+        )
+    return jnp.broadcast_to(durations / step_duration, (rows,))
+
+
 def walk_batch(
     robot: str | Walker,
     step_lengths,
     com_heights=None,
+    step_durations=None,
     *,
     steps: int = 6,
     step_width=None,
@@ -564,12 +653,17 @@ def walk_batch(
     dt: float = 0.01,
     devices=None,
 ) -> WalkingMotion:
-    """Many straight walks at once: one per step length (m, `(B,)`) and COM height
-    (`(B,)`, default the robot's), the other arguments as [`walk`][]'s and shared (the
-    step count and timing set the sampling grid, so a batch has one). The rows are
-    split over `devices` (default every local device: `use_cpu_devices` makes one per
-    core); one program per batch size. Returns a batched `WalkingMotion` (leading axis
-    `B`; `footsteps` batched too).
+    """Many straight walks at once: one per step length (m, `(B,)`), COM height
+    (`(B,)`, default the robot's) and step duration (s, `(B,)`, default
+    `step_duration`), the other arguments as [`walk`][]'s and shared. The step count,
+    `step_duration`, `double_support` and `dt` set the sampling grid, so a batch has
+    one: a row whose step lasts `c · step_duration` runs that grid `c` times slower
+    (its sampling step `c · dt`, its double support and its standing at each end `c`
+    times longer; its `t` and all its rates are in seconds, its `time_scale` is `c`, and its
+    `footsteps` keep the grid's timing). The rows are split over `devices` (default
+    every local device: `use_cpu_devices` makes one per core); one program per batch
+    size. Returns a batched `WalkingMotion` (leading axis `B`; `footsteps` batched
+    too).
 
     With spline swings the rows are vmapped on each device (256 G1 walks at 15 walks/s
     on two cores). With geodesic swings each device walks its rows one after another,
@@ -585,6 +679,7 @@ def walk_batch(
     rows = lengths.shape[0]
     h = walker_.com_height if com_heights is None else com_heights
     heights = jnp.broadcast_to(jnp.asarray(h, f), (rows,))
+    scales = _time_scales(step_durations, step_duration, rows, f)
     width = jnp.asarray(walker_.straight_width() if step_width is None else step_width, f)
     template = Footsteps.straight(
         steps, 0.0, 1.0, step_duration=step_duration, double_support=double_support
@@ -595,7 +690,9 @@ def walk_batch(
     pad = -rows % len(devices)
     index = padded_rows(0, rows + pad, rows)
     where = row_sharding(devices)
-    batch = tuple(jax.device_put(a[index], where) for a in (lengths, heights))
-    shared = _RowsShared(walker_, width, jnp.asarray(clearance, f), template)
+    batch = tuple(jax.device_put(a[index], where) for a in (lengths, heights, scales))
+    slowest = min(MIN_TIME_SCALE, float(jnp.min(scales)))
+    window = _Clock.of(float(dt), scales, slowest).window
+    shared = _RowsShared(walker_, width, jnp.asarray(clearance, f), template, window)
     out = _walk_rows(shared, batch, swing, com, float(dt), tuple(devices))
     return jax.tree.map(lambda a: a[:rows], out)

@@ -24,10 +24,19 @@ from .com import COMPlan
 _RICCATI_STEPS = 3000
 
 
-def _system(dt: float, height, gravity, dtype):
-    A = jnp.asarray([[1.0, dt, dt * dt / 2], [0.0, 1.0, dt], [0.0, 0.0, 1.0]], dtype)
-    B = jnp.asarray([dt**3 / 6, dt * dt / 2, dt], dtype)[:, None]
-    C = jnp.stack([jnp.ones((), dtype), jnp.zeros((), dtype), -height / gravity])[None, :]
+def _system(dt, height, gravity, dtype):
+    """The cart-table model's `A`, `B`, `C` at sampling step `dt` (traced or not)."""
+    dt = jnp.asarray(dt, dtype)
+    one, zero = jnp.ones((), dtype), jnp.zeros((), dtype)
+    A = jnp.stack(
+        [
+            jnp.stack([one, dt, dt * dt / 2]),
+            jnp.stack([zero, one, dt]),
+            jnp.stack([zero, zero, one]),
+        ]
+    )
+    B = jnp.stack([dt**3 / 6, dt * dt / 2, dt])[:, None]
+    C = jnp.stack([one, zero, -height / gravity])[None, :]
     return A, B, C
 
 
@@ -58,23 +67,27 @@ def _gains(A, B, C, qe, r, preview_steps: int):
     return K[0], K[1:], gd, P
 
 
+#: Kajita et al.'s (2003) preview horizon (s) and weights.
+PREVIEW, QE, R = 1.6, 1.0, 1e-6
+
+
 def preview_com(
     zmp_reference: Array,
     dt: float,
     height,
     *,
     gravity=GRAVITY,
-    preview: float = 1.6,
-    qe: float = 1.0,
-    r: float = 1e-6,
+    preview: float = PREVIEW,
+    qe: float = QE,
+    r: float = R,
     start: Array | None = None,
 ) -> COMPlan:
     """The COM whose cart-table zero-moment point tracks `zmp_reference` `(N, 2)`
     (sampled every `dt` s) at COM height `height` (m), by preview control looking
     `preview` s ahead (Kajita 2003: 1.6 s, `Q_e = 1`, `R = 1e-6`). The reference is held
     at its last value beyond its end. Starts at rest at `start` (default: the
-    reference's first point). Compiled once per `dt`, `preview` and reference length
-    (a new height, gravity, weight or plan reuses it), jittable, vmappable and
+    reference's first point). Compiled once per `round(preview / dt)` and reference
+    length (a new height, gravity, weight or plan reuses it), jittable, vmappable and
     differentiable in the reference, the height and `qe`, `r`."""
     ref = jnp.asarray(zmp_reference)
     if ref.ndim != 2 or ref.shape[1] != 2:
@@ -83,24 +96,29 @@ def preview_com(
         raise ValueError(f"preview_com: need dt > 0 and preview > dt; got {dt}, {preview}.")
     dtype = ref.dtype
     x0 = ref[0] if start is None else jnp.asarray(start, dtype)
-    numbers = (height, gravity, qe, r)
-    height, gravity, qe, r = (jnp.asarray(x, dtype) for x in numbers)
-    return _preview_com(ref, x0, height, gravity, qe, r, dt=float(dt), steps=round(preview / dt))
+    numbers = (height, gravity, qe, r, dt, preview)
+    height, gravity, qe, r, dt_, preview_ = (jnp.asarray(x, dtype) for x in numbers)
+    window = round(preview / dt)
+    return preview_rollout(ref, x0, height, gravity, qe, r, dt_, preview_, window=window)
 
 
-@functools.partial(jax.jit, static_argnames=("dt", "steps"))
-def _preview_com(ref, x0, height, gravity, qe, r, *, dt: float, steps: int) -> COMPlan:
-    """The rollout, compiled once per sampling step, preview length and reference
-    length: the height, gravity, weights and the reference itself are traced (a new
-    COM height or footstep plan reuses the program)."""
+@functools.partial(jax.jit, static_argnames=("window",))
+def preview_rollout(ref, x0, height, gravity, qe, r, dt, preview, *, window: int) -> COMPlan:
+    """The rollout of [`preview_com`][gaitgeo.preview_com], compiled once per
+    `window` (the preview gains' samples, at least `preview / dt`) and reference
+    length. Everything else is traced, the sampling step `dt` and the horizon
+    `preview` (s) too: the gains beyond `round(preview / dt)` samples are zero, so a
+    batch of walks whose rows sample at different steps shares the program and each
+    row looks exactly `preview` s ahead, as it would alone."""
     dtype = ref.dtype
     A, B, C = _system(dt, height, gravity, dtype)
-    gi, gx, gd, _ = _gains(A, B, C, qe, r, steps)
+    gi, gx, gd, _ = _gains(A, B, C, qe, r, window)
+    gd = jnp.where(jnp.arange(window, dtype=dtype) < jnp.round(preview / dt), gd, 0.0)
     n = ref.shape[0]
-    ahead = jnp.concatenate([ref, jnp.broadcast_to(ref[-1], (steps, 2))])
-    window = jax.vmap(lambda k: jax.lax.dynamic_slice_in_dim(ahead, k + 1, steps))(jnp.arange(n))
-    # Σ_j Gd_j p_ref(k + j), j = 1..steps (Gd_1 = −Gi).
-    feedforward = jnp.einsum("j,kjd->kd", gd, window)
+    ahead = jnp.concatenate([ref, jnp.broadcast_to(ref[-1], (window, 2))])
+    rows = jax.vmap(lambda k: jax.lax.dynamic_slice_in_dim(ahead, k + 1, window))(jnp.arange(n))
+    # Σ_j Gd_j p_ref(k + j), j = 1..window (Gd_1 = −Gi).
+    feedforward = jnp.einsum("j,kjd->kd", gd, rows)
     state0 = jnp.stack([x0, jnp.zeros(2, dtype), jnp.zeros(2, dtype)])  # (3, 2): x, ẋ, ẍ
 
     def step(carry, k):

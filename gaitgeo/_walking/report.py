@@ -55,14 +55,14 @@ def walk_table(walker: Walker, motion: WalkingMotion, check: WalkCheck) -> list[
     whole walk: the `WALK_MEASURES`, each effort also per metre walked (the COM's
     advance)."""
     steps = motion.footsteps
-    dt = float(motion.t[1] - motion.t[0])
+    t = np.asarray(motion.t)
     com_x = np.asarray(motion.com)[:, 0]
     table = []
     for k in range(steps.steps):
-        a = round(steps.step_start(k) / dt)
-        b = round(steps.step_start(k + 1) / dt) + 1
+        a = motion.sample(steps.step_start(k))
+        b = motion.sample(steps.step_start(k + 1)) + 1
         row = {"step": str(k + 1), "foot": "left" if steps.left[k + 2] else "right"}
-        row["start"], row["end"] = a * dt, (b - 1) * dt
+        row["start"], row["end"] = float(t[a]), float(t[b - 1])
         row["advance"] = float(com_x[b - 1] - com_x[a])
         row.update(_measures(walker, motion, check, slice(a, b)))
         row["clearance"] = float(check.clearance[k])
@@ -182,7 +182,7 @@ def _markdown(walker, motion, check, table, failures) -> str:
     whole = table[-1]
     lines = [
         f"# {walker.name}: {steps.steps} steps, {whole['advance']:.3f} m, "
-        f"{steps.step_duration:g} s per step",
+        f"{steps.step_duration * float(motion.time_scale):g} s per step",
         "",
         f"Swing planner: **{motion.swing}**; COM: **{motion.com_plan}** "
         f"(height {float(motion.com[0, 2]):.3f} m); sampled every "

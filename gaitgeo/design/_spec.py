@@ -76,7 +76,7 @@ _STUDIES = {
     ),
     "walk": (
         walk_study,
-        {"robot": str, "steps": float, "swing": str, "com": str},
+        {"robot": str, "steps": float, "swing": str, "com": str, "speed": float},
         WALK_UNITS,
     ),
 }

@@ -22,15 +22,21 @@ from .._walking.effort import EFFORTS
 from .._walking.ik import REACH_TOL
 
 #: The walk's design variables (traced by `walk`, so one compiled program serves them).
-WALK_VARIABLES = ("step_length", "com_height")
+WALK_VARIABLES = ("step_length", "com_height", "step_duration")
 #: Their units.
-WALK_UNITS = {"step_length": "m", "com_height": "m"}
+WALK_UNITS = {"step_length": "m", "com_height": "m", "step_duration": "s"}
+#: The walk's grid: its steps last this long (s) at time scale 1.
+GRID_STEP = 0.8
 
 
 class WalkDesign(eqx.Module):
     """The effort per metre of a straight walk's steady steps, as a design objective of
-    its step length and COM height (m): `params = {"step_length": ..., "com_height":
-    ...}` (either may be left out: the walk's default).
+    its step length, COM height (m) and step duration (s): `params = {"step_length":
+    ..., "com_height": ..., "step_duration": ...}` (any may be left out: the walk's
+    default, 0.2 m, the robot's height and 0.8 s). With a `speed` (m/s) the step
+    duration is not a variable: each step lasts `step_length / speed`, so the study
+    compares gaits at one walking speed. The step duration is the walk's time scale
+    (`walk(..., time_scale=...)`, its double support and standing scaled with it).
 
     The value is `walk_effort(..., steady=True).per_metre(measure)` plus
     `penalty · Σ max(|τᵢ| / limitᵢ − 1, 0)²` over the walk's samples (torques past the
@@ -42,11 +48,12 @@ class WalkDesign(eqx.Module):
     differentiable.
 
     **Fields:** `walker`; static `steps`, `swing`, `com` (`walk`'s), `measure`
-    (`"copper_loss"`, `"torque_sq"` or `"work"`); `penalty`.
+    (`"copper_loss"`, `"torque_sq"` or `"work"`); `penalty`; `speed` (or `None`).
     """
 
     walker: Walker
     penalty: Array
+    speed: Array | None = None
     steps: int = eqx.field(static=True, default=6)
     swing: str = eqx.field(static=True, default="cubic")
     com: str = eqx.field(static=True, default="preview")
@@ -59,13 +66,22 @@ class WalkDesign(eqx.Module):
             raise ValueError(
                 f"WalkDesign: unknown variable(s) {sorted(unknown)}; valid: {WALK_VARIABLES}."
             )
+        length = params.get("step_length", 0.2)
+        if self.speed is None:
+            duration = params.get("step_duration", GRID_STEP)
+        elif "step_duration" in params:
+            raise ValueError("WalkDesign: with a speed, the step duration is step_length / speed.")
+        else:
+            duration = length / self.speed
         return walk(
             self.walker,
             steps=self.steps,
-            step_length=params.get("step_length", 0.2),
+            step_length=length,
             com_height=params.get("com_height"),
+            step_duration=GRID_STEP,
             swing=self.swing,
             com=self.com,
+            time_scale=duration / GRID_STEP,
         )
 
     def value(self, params) -> Array:
@@ -97,20 +113,25 @@ def walk_design(
     com: str = "preview",
     measure: str = "copper_loss",
     penalty: float = 1e5,
+    speed: float | None = None,
 ) -> WalkDesign:
     """A [`WalkDesign`][] objective; see there."""
     if measure not in EFFORTS:
         raise ValueError(f"walk_design: measure must be one of {EFFORTS}; got {measure!r}.")
     if steps < 3:
         raise ValueError(f"walk_design: a steady gait needs at least 3 steps; got {steps}.")
+    if speed is not None and not speed > 0:
+        raise ValueError(f"walk_design: speed must be positive (m/s); got {speed}.")
     f = walker.bent.dtype
-    return WalkDesign(walker, jnp.asarray(penalty, f), steps, swing, com, measure)
+    pace = None if speed is None else jnp.asarray(speed, f)
+    return WalkDesign(walker, jnp.asarray(penalty, f), pace, steps, swing, com, measure)
 
 
 class WalkStudy(eqx.Module):
     """A spec's study of a whole walk (`[study] name = "walk"`): a straight walk of
     `steps` steps of a robot `gaitgeo walk` knows, with `swing` and `com` plans (as
-    `walk`'s), its design variables `WALK_VARIABLES`. `objective(measure)` is its
+    `walk`'s), its design variables `WALK_VARIABLES` (without `step_duration` when a
+    walking `speed` (m/s) fixes it: `WalkDesign`). `objective(measure)` is its
     [`WalkDesign`][]; `before_after` checks two designs by Pinocchio's full dynamics
     (`check_walk`) instead of re-solving them at tight tolerance."""
 
@@ -118,17 +139,27 @@ class WalkStudy(eqx.Module):
     steps: int = eqx.field(static=True, default=6)
     swing: str = eqx.field(static=True, default="cubic")
     com: str = eqx.field(static=True, default="preview")
+    speed: float | None = eqx.field(static=True, default=None)
 
-    variables = WALK_VARIABLES
+    @property
+    def variables(self) -> tuple[str, ...]:
+        return tuple(self.defaults)
 
     @property
     def defaults(self) -> dict[str, float]:
-        """The start of each variable: 0.2 m steps at the robot's own COM height."""
-        return {"step_length": 0.2, "com_height": float(self.walker.com_height)}
+        """The start of each variable: 0.2 m steps at the robot's own COM height, 0.8 s
+        each (unless the speed sets it)."""
+        start = {"step_length": 0.2, "com_height": float(self.walker.com_height)}
+        return start if self.speed is not None else {**start, "step_duration": GRID_STEP}
 
     def objective(self, measure: str) -> WalkDesign:
         return walk_design(
-            self.walker, steps=self.steps, swing=self.swing, com=self.com, measure=measure
+            self.walker,
+            steps=self.steps,
+            swing=self.swing,
+            com=self.com,
+            measure=measure,
+            speed=self.speed,
         )
 
     def before_after(self, measure: str, params0, params) -> list[dict]:
@@ -163,6 +194,10 @@ class WalkStudy(eqx.Module):
                 "Pinocchio's joint torques over the URDF's effort limits",
             )
         )
+        durations = [m.footsteps.step_duration * float(m.time_scale) for m in walks]
+        rows.append(
+            _row("step duration", "s", durations, "each step's time, double support included")
+        )
         reached = [float(np.max(np.asarray(m.ik_residual)) <= REACH_TOL) for m in walks]
         rows.append(
             _row("legs reach the plan", "", reached, "1 if the IK residual is in tolerance")
@@ -182,7 +217,13 @@ def _row(measure: str, unit: str, values, description: str) -> dict:
     }
 
 
-def walk_study(robot: str, steps: float = 6, swing: str = "cubic", com: str = "preview"):
+def walk_study(
+    robot: str,
+    steps: float = 6,
+    swing: str = "cubic",
+    com: str = "preview",
+    speed: float | None = None,
+):
     """The [`WalkStudy`][] of a spec's `[study]` table (each argument checked)."""
     if robot not in WALKERS:
         raise ValueError(f"robot: expected one of {', '.join(WALKERS)}, got {robot!r}.")
@@ -192,4 +233,6 @@ def walk_study(robot: str, steps: float = 6, swing: str = "cubic", com: str = "p
         raise ValueError(f"swing: expected one of {', '.join(SWINGS)}, got {swing!r}.")
     if com not in COM_PLANS:
         raise ValueError(f"com: expected one of {', '.join(COM_PLANS)}, got {com!r}.")
-    return WalkStudy(walker(robot), int(steps), swing, com)
+    if speed is not None and not speed > 0:
+        raise ValueError(f"speed: a walking speed (m/s) is positive; got {speed}.")
+    return WalkStudy(walker(robot), int(steps), swing, com, speed)
