@@ -36,9 +36,11 @@ class RESULTS(dfx.RESULTS):  # pyright: ignore[reportGeneralTypeIssues]
         "energy, or choose states below it."
     )
     no_passive_motion = (
-        "No passive (zero-torque) motion between these states takes the requested time "
-        "within the searched energy range: the duration is longer than the slowest passive "
-        "motion found, or shorter than the fastest. Widen energy_range, or plan with torques."
+        "No passive (zero-torque) motion between these states that takes the requested "
+        "time was found: the Jacobi-metric search (passive_motion) found none on its branch "
+        "within the searched energy range (widen energy_range), or no start of the "
+        "shooting search (passive_bvp) converged (more starts, a wider spread). Or plan "
+        "with torques."
     )
     effort_limits_exceeded = (
         "The minimum-effort motion needs joint speeds or torques beyond the robot's velocity "

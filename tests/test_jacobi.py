@@ -58,18 +58,18 @@ def test_a_retimed_jacobi_geodesic_needs_no_torque_and_conserves_energy(passive)
     assert float(eff.peak_torque) < 1e-6 * float(jnp.max(jnp.abs(gravity)))
 
 
-def test_the_full_dynamics_released_from_the_same_state_follow_it(passive):
-    # An independent check: integrate q̈ = −M⁻¹(C q̇ + G) with diffrax (adaptive
-    # Dopri8) from the trajectory's initial state, and compare along the way.
-    H, geo, traj = passive
-    q0, qd0, _, _ = traj.derivatives(jnp.zeros(()))
+def _released(traj, points: int = 9):
+    """An independent check: `q̈ = −M⁻¹(C q̇ + G)` integrated by diffrax (adaptive
+    Dopri8, no code shared with gaitgeo's integrators) from the trajectory's initial
+    state; the positions it reaches and the trajectory's, at `points` times."""
 
     def field(t, y, args):
         q, qd = y
         rhs = -(gaitgeo.coriolis_torques(LEG, q, qd) + LEG.gravity_torques(q))
         return qd, jnp.linalg.solve(LEG.mass_matrix(q), rhs)
 
-    ts = jnp.linspace(0.0, traj.duration, 9)
+    q0, qd0, _, _ = traj.derivatives(jnp.zeros(()))
+    ts = jnp.linspace(0.0, traj.duration, points)
     sol = dfx.diffeqsolve(
         dfx.ODETerm(field),
         dfx.Dopri8(),
@@ -81,8 +81,13 @@ def test_the_full_dynamics_released_from_the_same_state_follow_it(passive):
         stepsize_controller=dfx.PIDController(rtol=1e-12, atol=1e-12),
         max_steps=10_000,
     )
-    planned = jax.vmap(traj.position)(ts)
-    np.testing.assert_allclose(sol.ys[0], planned, atol=1e-7)
+    return sol.ys[0], jax.vmap(traj.position)(ts)
+
+
+def test_the_full_dynamics_released_from_the_same_state_follow_it(passive):
+    H, geo, traj = passive
+    released, planned = _released(traj)
+    np.testing.assert_allclose(released, planned, atol=1e-7)
 
 
 def test_the_fixed_duration_search_recovers_the_energy(passive):
@@ -136,3 +141,102 @@ def test_command_line_plans_a_passive_motion(tmp_path, capsys):
     # --energy needs --timing passive: exit 2 before any work.
     assert cli.main(argv[:-6] + ["--energy", "1.0"]) == 2
     assert "--timing passive" in capsys.readouterr().err
+
+
+# -- passive motions of a given duration by shooting (any branch) ------------------------
+
+
+@pytest.fixture(scope="module")
+def shot(passive):
+    """The shooting search at the Jacobi motion's own duration (four starts)."""
+    H, geo, traj = passive
+    return gaitgeo.passive_bvp(LEG, QA, QB, float(traj.duration), starts=4)
+
+
+def test_shooting_finds_passive_motions_the_full_dynamics_follow(passive, shot):
+    H, geo, traj = passive
+    assert bool(shot.success), gaitgeo.RESULTS[shot.result]
+    assert bool(shot.converged[shot.index]) and float(shot.miss[shot.index]) < 1e-9
+    motion = shot.trajectory()
+    # Zero torque under the inverse dynamics, between the grid points too (the
+    # interpolant's error), against gravity torques of ~10 N m.
+    samples = motion.sample(101)
+    tau = jax.vmap(lambda q, qd, qdd: gaitgeo.inverse_dynamics(LEG, q, qd, qdd))(
+        samples.q, samples.qd, samples.qdd
+    )
+    assert float(jnp.max(jnp.abs(tau))) < 1e-5
+    np.testing.assert_allclose(samples.q[0], QA, atol=1e-14)
+    np.testing.assert_allclose(samples.q[-1], QB, atol=1e-9)
+    # Every converged start is a passive motion the independent integration follows.
+    for k in shot.distinct():
+        released, planned = _released(shot.trajectory(k))
+        np.testing.assert_allclose(released, planned, atol=1e-7)
+    # The Jacobi branch's motion (another method: a geodesic of the Jacobi metric,
+    # retimed) is among them.
+    ts = jnp.linspace(0.0, traj.duration, 9)
+    jacobi = jax.vmap(traj.position)(ts)
+    gaps = [
+        float(jnp.max(jnp.abs(jax.vmap(shot.trajectory(k).position)(ts) - jacobi)))
+        for k in shot.distinct()
+    ]
+    assert min(gaps) < 1e-6, gaps
+
+
+def test_shooting_continues_a_branch_in_the_duration_on_one_program(passive, shot):
+    H, geo, traj = passive
+    T = float(traj.duration)
+    # From the motion at T, the branch at 0.95 T, then from that one at 0.9 T: the
+    # Jacobi-metric search's motion. (Counted between two calls of the test's own: the
+    # module's fixtures trace outside its strict dtype promotion.)
+    near = gaitgeo.passive_bvp(LEG, QA, QB, 0.95 * T, starts=4, guess=shot.trajectory())
+    traces = TRACES["passive_bvp"]
+    nearer = gaitgeo.passive_bvp(LEG, QA, QB, 0.9 * T, starts=4, guess=near.trajectory(0))
+    assert TRACES["passive_bvp"] == traces  # new duration and guess: the same program
+    assert bool(near.converged[0]) and bool(nearer.converged[0]) and bool(nearer.success)
+    search = gaitgeo.passive_motion(LEG, QA, QB, 0.9 * T, method=FINE, tol=1e-11)
+    assert bool(search.success)
+    ts = jnp.linspace(0.0, 0.9 * T, 9)
+    np.testing.assert_allclose(
+        jax.vmap(nearer.trajectory(0).position)(ts),
+        jax.vmap(search.trajectory().position)(ts),
+        atol=1e-6,
+    )
+
+
+def test_the_passive_flow_calls_no_lapack_kernel():
+    # Two batched LAPACK kernels in flight at once deadlocked XLA's two-thread CPU pool
+    # in passive_bvp's program (tests/passive_bvp_lapack.py): the forward dynamics
+    # solve with M(q) by the written-out L D Lᵀ instead.
+    q = jnp.broadcast_to(QA, (64, 3))
+    hlo = jax.jit(jax.vmap(LEG.forward_dynamics)).lower(q, q).compile().as_text()
+    assert 'custom_call_target="lapack' not in hlo
+    np.testing.assert_allclose(
+        LEG.forward_dynamics(QA, QB),
+        jnp.linalg.solve(
+            LEG.mass_matrix(QA), -(gaitgeo.coriolis_torques(LEG, QA, QB) + LEG.gravity_torques(QA))
+        ),
+        rtol=1e-12,
+    )
+
+
+def test_shooting_reports_no_passive_motion_and_bad_inputs(shot):
+    R = gaitgeo.RESULTS
+    # 100 s: none of the starts converges (the flow over 100 s is chaotic).
+    slow = gaitgeo.passive_bvp(LEG, QA, QB, 100.0, starts=4)
+    assert slow.result == R.no_passive_motion and not bool(slow.success)
+    # Each start's miss is large or NaN (a start that diverged).
+    assert not bool(jnp.any(slow.converged)) and not bool(jnp.any(slow.miss <= 1e-9))
+    for kwargs, match in [
+        (dict(starts=0), "starts must be an integer"),
+        (dict(segments=2.5), "segments must be an integer"),
+        (dict(tol=0.0), "tol must be positive"),
+        (dict(guess="line"), "guess must be a trajectory"),
+    ]:
+        with pytest.raises((ValueError, TypeError), match=match):
+            gaitgeo.passive_bvp(LEG, QA, QB, 0.5, **kwargs)
+    with pytest.raises(ValueError, match=r"qb must have shape \(3,\)"):
+        gaitgeo.passive_bvp(LEG, QA, QB[:2], 0.5)
+    with pytest.raises(ValueError, match="duration must be positive"):
+        gaitgeo.passive_bvp(LEG, QA, QB, -1.0)
+    with pytest.raises(TypeError, match="robot model"):
+        gaitgeo.passive_bvp(LEG.metric, QA, QB, 0.5)

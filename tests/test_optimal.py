@@ -368,12 +368,15 @@ def test_optimality_study_measures_each_planner_against_its_own_optimum(tmp_path
     from gaitgeo.paper.optimality import PLANNERS, write_optimality
 
     changes = TRACES["energy_change"]
-    study = paper.optimality_study((0.5,), nodes=NODES)
+    # The Jacobi-metric search alone (passive_bvp is tests/test_jacobi.py's): no passive
+    # motion takes 0.5 s on its branch.
+    study = paper.optimality_study((0.5,), nodes=NODES, passive_starts=0)
     assert TRACES["energy_change"] <= changes + 1  # one program for its five planners
     ratio = study.ratio
+    assert study.passive_found == [""]
     for p in PLANNERS:
-        if p == paper.JACOBI:  # no passive motion takes 0.5 s on the branch searched
-            assert np.isnan(ratio[p]["torque_sq"][0])
+        if p == paper.JACOBI:  # none found: no motion, and never a ratio (zero over zero)
+            assert np.isnan(ratio[p]["torque_sq"][0]) and np.isnan(study.values[p]["work"][0])
             continue
         assert study.converged[p]["torque_sq"][0]
         assert ratio[p]["torque_sq"][0] >= 1.0  # the optimum was started from the planner
@@ -388,7 +391,7 @@ def test_optimality_study_measures_each_planner_against_its_own_optimum(tmp_path
     write_optimality(study, str(md), str(csv_path))
     plots.optimality(study, str(png))
     text = md.read_text()
-    assert "Verdict" in text and "n/a" in text and "x |" in text
+    assert "Verdict" in text and "none found" in text and "x |" in text
     rows = list(csv.DictReader(csv_path.open()))
     assert len(rows) == len(PLANNERS) * 3
     row = next(r for r in rows if r["planner"] == paper.CUBIC_R2R and r["measure"] == "torque_sq")

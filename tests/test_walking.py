@@ -8,7 +8,7 @@ import pytest
 
 import gaitgeo
 from gaitgeo._walking.planner import SPLIT_MARGIN, _contact_share, _split
-from gaitgeo._walking.preview import _gains, _preview_com, _system
+from gaitgeo._walking.preview import _gains, _system, preview_rollout
 from gaitgeo.models.floating import zmp_of
 
 DT = 0.005
@@ -105,14 +105,36 @@ def test_the_centre_of_mass_is_differentiable_in_the_height_and_step_length():
         assert float(grad[i]) == pytest.approx(float(fd), rel=1e-6)
 
 
+def test_the_centre_of_mass_is_smooth_in_the_sampling_step():
+    # A traced sampling step (a walk's time scale): where the horizon `preview / dt`
+    # crosses a half sample (137.5 here) a hard cut-off of the gains would jump; the
+    # smooth end weight keeps the plan continuously differentiable there.
+    _, _, ref = _walk()
+    f = ref.dtype
+    args = [jnp.asarray(x, f) for x in (0.7, gaitgeo.models.GRAVITY, 1.0, 1e-6)]
+
+    def sway(dt):
+        com = preview_rollout(ref, ref[0], *args, dt, jnp.asarray(1.6, f), window=161)
+        return jnp.mean(com.com[:, 1] ** 2) + jnp.mean(com.com[:, 0])
+
+    at = 1.6 / 137.5
+    h = 1e-9
+    # No jump: the change over 2h is h's order (a hard cut-off jumps by ~1e-5 here).
+    assert abs(float(sway(at + h) - sway(at - h))) < 1e-6
+    slope = jax.jvp(sway, (jnp.asarray(at, f),), (jnp.ones((), f),))[1]
+    h = 1e-7
+    fd = (sway(at + h) - sway(at - h)) / (2 * h)
+    assert float(slope) == pytest.approx(float(fd), rel=1e-5)
+
+
 def test_a_new_height_or_footstep_plan_reuses_the_compiled_rollout():
     _, _, ref = _walk()
     _, _, wider = _walk(length=0.25)
     gaitgeo.preview_com(ref, DT, 0.7)
-    compiled = _preview_com._cache_size()
+    compiled = preview_rollout._cache_size()
     for r, height in ((ref, 0.65), (wider, 0.8)):
         gaitgeo.preview_com(r, DT, height)
-    assert _preview_com._cache_size() == compiled
+    assert preview_rollout._cache_size() == compiled
 
 
 def test_the_papers_com_is_the_lipm_geodesic_over_each_stance_foot():

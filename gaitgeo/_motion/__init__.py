@@ -13,6 +13,9 @@ from .passive import jacobi_metric as jacobi_metric
 from .passive import passive_motion as passive_motion
 from .passive import passive_motion_program as passive_motion_program
 from .passive import solve_passive as solve_passive
+from .passive_bvp import FlowTrajectory as FlowTrajectory
+from .passive_bvp import PassiveBVP as PassiveBVP
+from .passive_bvp import passive_bvp as passive_bvp
 from .trajectory import AbstractTrajectory as AbstractTrajectory
 from .trajectory import CubicSpline as CubicSpline
 from .trajectory import GeodesicTrajectory as GeodesicTrajectory

@@ -15,6 +15,8 @@ The stages, each its own function, in three jitted programs (`_plan_keys`: 1–2
    torques, motor currents and the zero-moment point.
 """
 
+import math
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -126,7 +128,7 @@ class _Clock(eqx.Module):
     @staticmethod
     def of(dt: float, scale: Array, slowest: float = 1.0) -> "_Clock":
         """`scale` at least `slowest` (concrete) in every row."""
-        return _Clock(dt, scale, round(PREVIEW / (dt * slowest)))
+        return _Clock(dt, scale, math.ceil(PREVIEW / (dt * slowest) - 1e-9))
 
     @property
     def step(self) -> Array:

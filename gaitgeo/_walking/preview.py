@@ -10,6 +10,7 @@ from the discrete Riccati equation, iterated to its fixed point in JAX, so the C
 differentiable in the reference, the height and the weights."""
 
 import functools
+import math
 
 import jax
 import jax.numpy as jnp
@@ -86,7 +87,7 @@ def preview_com(
     (sampled every `dt` s) at COM height `height` (m), by preview control looking
     `preview` s ahead (Kajita 2003: 1.6 s, `Q_e = 1`, `R = 1e-6`). The reference is held
     at its last value beyond its end. Starts at rest at `start` (default: the
-    reference's first point). Compiled once per `round(preview / dt)` and reference
+    reference's first point). Compiled once per `⌈preview / dt⌉` and reference
     length (a new height, gravity, weight or plan reuses it), jittable, vmappable and
     differentiable in the reference, the height and `qe`, `r`."""
     ref = jnp.asarray(zmp_reference)
@@ -98,8 +99,20 @@ def preview_com(
     x0 = ref[0] if start is None else jnp.asarray(start, dtype)
     numbers = (height, gravity, qe, r, dt, preview)
     height, gravity, qe, r, dt_, preview_ = (jnp.asarray(x, dtype) for x in numbers)
-    window = round(preview / dt)
+    window = math.ceil(preview / dt - 1e-9)
     return preview_rollout(ref, x0, height, gravity, qe, r, dt_, preview_, window=window)
+
+
+def _horizon_weights(samples: Array, window: int) -> Array:
+    """The preview gains' weights `(window,)` for a horizon of `samples` (traced, not
+    necessarily whole) sampling steps: 1 for the first `⌊samples⌋`, 0 beyond, and the
+    gain at the fractional end weighted by a smooth step of the fraction (`3u² − 2u³`).
+    At a whole number of samples this is the usual horizon; between whole numbers the
+    COM is continuously differentiable in `dt` (a hard cut-off would jump where
+    `samples` crosses a half, a discontinuity a design optimiser over step durations
+    stalls on)."""
+    u = jnp.clip(samples - jnp.arange(window, dtype=samples.dtype), 0.0, 1.0)
+    return u * u * (3.0 - 2.0 * u)
 
 
 @functools.partial(jax.jit, static_argnames=("window",))
@@ -107,13 +120,13 @@ def preview_rollout(ref, x0, height, gravity, qe, r, dt, preview, *, window: int
     """The rollout of [`preview_com`][gaitgeo.preview_com], compiled once per
     `window` (the preview gains' samples, at least `preview / dt`) and reference
     length. Everything else is traced, the sampling step `dt` and the horizon
-    `preview` (s) too: the gains beyond `round(preview / dt)` samples are zero, so a
-    batch of walks whose rows sample at different steps shares the program and each
-    row looks exactly `preview` s ahead, as it would alone."""
+    `preview` (s) too: the gains beyond `preview / dt` samples are zero
+    ([`_horizon_weights`][]), so a batch of walks whose rows sample at different steps
+    shares the program and each row looks `preview` s ahead, as it would alone."""
     dtype = ref.dtype
     A, B, C = _system(dt, height, gravity, dtype)
     gi, gx, gd, _ = _gains(A, B, C, qe, r, window)
-    gd = jnp.where(jnp.arange(window, dtype=dtype) < jnp.round(preview / dt), gd, 0.0)
+    gd = gd * _horizon_weights(preview / dt, window)
     n = ref.shape[0]
     ahead = jnp.concatenate([ref, jnp.broadcast_to(ref[-1], (window, 2))])
     rows = jax.vmap(lambda k: jax.lax.dynamic_slice_in_dim(ahead, k + 1, window))(jnp.arange(n))

@@ -17,6 +17,7 @@ import jax.numpy as jnp
 
 from .._custom_types import Array, BoolScalar, Config, Matrix, Scalar, Velocity
 from .._geometry.lagrangian import lagrangian_inverse_dynamics
+from .._geometry.linalg import spd_solve
 from .._geometry.metric import Metric
 from .._trace import count_trace
 
@@ -130,6 +131,19 @@ class AbstractRobotModel(eqx.Module):
     def coriolis_torques(self, q: Config, qd: Velocity) -> Array:
         """`C(q, q̇) q̇`, the Coriolis and centrifugal torques."""
         return self.inverse_dynamics(q, qd, jnp.zeros_like(qd), gravity=False)
+
+    def forward_dynamics(
+        self, q: Config, qd: Velocity, tau: Array | None = None, *, gravity: bool = True
+    ) -> Array:
+        """`q̈ = M(q)⁻¹ (τ − C(q, q̇)q̇ − G(q))`, by the inverse dynamics at `q̈ = 0` and
+        a solve with `M` (`spd_solve`: `L D Lᵀ` written out for small `n`, no LAPACK
+        kernel, which under `vmap` could deadlock XLA's CPU pool when two run at once:
+        docs/DESIGN.md, "The two-device hang"); `tau=None` is zero torque (the passive
+        motion). Models with a faster recursion (a URDF tree's articulated-body
+        algorithm) override it."""
+        bias = self.inverse_dynamics(q, qd, jnp.zeros_like(qd), gravity=gravity)
+        rhs = -bias if tau is None else tau - bias
+        return spd_solve(self.mass_matrix(q), rhs)
 
 
 def inverse_dynamics(

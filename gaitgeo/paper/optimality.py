@@ -26,6 +26,7 @@ from .._ahead import CompileAhead
 from .._io import csv_cell
 from .._motion.measures import effort, integrate
 from .._motion.passive import passive_motion, passive_motion_program
+from .._motion.passive_bvp import passive_bvp
 from .._progress import advance, bar, close, note_on
 from .._solution import RESULTS
 from .._solve import solve_geodesic, solve_program
@@ -71,7 +72,11 @@ class OptimalityStudy:
     motion, e.g. no passive motion takes that long), `ratio` their quotient, and
     `converged[planner][measure]` whether the optimum's solve succeeded. `work[planner]` is
     the unsmoothed mechanical work and `energy_bound[planner]` its lower bound
-    `|ΔT + ΔV|`; `free[measure]` the optimum with free end velocities."""
+    `|ΔT + ΔV|`; `free[measure]` the optimum with free end velocities (the
+    passive motion's own value where one was found and is lower: a local optimum of
+    the free-end problem can lie above zero where a passive motion exists);
+    `passive_found[i]` how the passive motion at duration `i` was found (the
+    Jacobi-metric search or shooting), `""` where none was."""
 
     durations: np.ndarray
     nodes: int
@@ -82,21 +87,43 @@ class OptimalityStudy:
     free: dict = field(default_factory=dict)
     energy_bound: dict = field(default_factory=dict)
     work: dict = field(default_factory=dict)
-    passive_duration: float = float("nan")
+    passive_found: list = field(default_factory=list)
 
     @property
     def ratio(self) -> dict:
+        """`values / optimum`; NaN for the passive motion, whose value and optimum are
+        both zero but for rounding (the table shows its value instead)."""
         return {
-            p: {m: self.values[p][m] / self.optimum[p][m] for m in self.values[p]}
+            p: {
+                m: self.values[p][m] / self.optimum[p][m]
+                if p != JACOBI
+                else np.nan + self.values[p][m]
+                for m in self.values[p]
+            }
             for p in self.values
         }
 
 
-def _planners(leg, qa, qb, T, geo, passive):
+def _planners(qa, qb, T, geo, passive):
     out = planned_trajectories(qa, qb, T, geo)
     if passive is not None:
-        out[JACOBI] = passive.trajectory()
+        out[JACOBI] = passive
     return {k: out[k] for k in PLANNERS if k in out}
+
+
+def _passive(leg, qa, qb, T, guesses, starts: int):
+    """A passive motion that takes `T`, and how it was found: the Jacobi-metric search's
+    branch if it has one, else the shooting search (`passive_bvp`, `starts` starts)
+    from each of `guesses` in turn (`None` is the straight line) until one succeeds.
+    `(None, "")` when none finds one (or `starts` is 0: the Jacobi search alone)."""
+    jacobi = passive_motion(leg, qa, qb, T)
+    if jacobi.result == RESULTS.successful:
+        return jacobi.trajectory(), "Jacobi-metric search"
+    for guess in guesses if starts > 0 else ():
+        shot = passive_bvp(leg, qa, qb, T, starts=starts, guess=guess)
+        if shot.result == RESULTS.successful:
+            return shot.trajectory(), "shooting"
+    return None, ""
 
 
 def _measure(trajectory, e, m: str, samples: int) -> float:
@@ -198,6 +225,7 @@ def _empty_study(durations, nodes) -> OptimalityStudy:
         study.energy_bound[p] = nan.copy()
         study.work[p] = nan.copy()
     study.free = {m: nan.copy() for m in OPTIMALITY_COSTS}
+    study.passive_found = [""] * len(durations)
     return study
 
 
@@ -243,6 +271,7 @@ def optimality_study(
     nodes: int = 32,
     motor: MotorModel | None = None,
     samples: int = 401,
+    passive_starts: int = 8,
     progress: bool = False,
 ) -> OptimalityStudy:
     """Every planner as a multiple of the minimum-effort optimum with the same boundary
@@ -253,7 +282,12 @@ def optimality_study(
     Each duration's optima are started from every planner of their group and from the
     last duration's optimum with the same boundary conditions and measure (a warm
     start: the same polynomial in normalised time); the first duration's from the
-    default cubic. Ascending durations warm-start best."""
+    default cubic. Ascending durations warm-start best.
+
+    The Jacobi geodesic's row is a passive motion of each duration: the Jacobi-metric
+    search's where its branch reaches it, else `passive_bvp` with `passive_starts`
+    starts (0: the Jacobi search alone) from the free-end optimum and from the last
+    duration's passive motion."""
     leg = swing_leg() if leg is None else leg
     motor = MotorModel() if motor is None else motor
     qa = jnp.asarray(SWING_LEG_STATE_0 if qa is None else qa, dtype=float)
@@ -272,16 +306,12 @@ def optimality_study(
     }
     study = _empty_study(durations, nodes)
     last: dict = {}  # (group, measure) -> the last duration's _Best
+    passive = None  # the last duration's passive motion
     tick = bar(len(durations), "optimality study", progress, unit="duration")
     for i, T in enumerate(durations):
         note = f"{float(T):g} s"
         T = jnp.asarray(T)
         problem = _Problem(leg, qa, qb, T, nodes, motor, samples)
-        passive = passive_motion(leg, qa, qb, T)
-        study.passive_duration = float(passive.duration)  # the branch's fastest found
-        passive = passive if passive.result == RESULTS.successful else None
-        planners = _planners(leg, qa, qb, T, geo, passive)
-        efforts = {k: effort(leg, tr, samples=samples, motor=motor) for k, tr in planners.items()}
         ahead.wait()
         for m in _FREE_END_MEASURES:
             cost = costs[m]
@@ -291,6 +321,20 @@ def optimality_study(
             best = _best_of(problem, None, None, cost, m, [(name, _rescaled(previous, T))])
             last[("free", m)] = best
             study.free[m][i] = np.nan if best is None else best.value
+        note_on(tick, f"{note}: passive motion")
+        # Shooting from the free-end optimum (zero exactly on a passive motion: its
+        # nearest), then from the last duration's passive motion (its branch, continued).
+        free = last[("free", "torque_sq")]
+        guesses = [None if free is None else free.optimum.trajectory]
+        if passive is not None:
+            guesses.append(passive)
+        passive, study.passive_found[i] = _passive(leg, qa, qb, T, guesses, passive_starts)
+        planners = _planners(qa, qb, T, geo, passive)
+        efforts = {k: effort(leg, tr, samples=samples, motor=motor) for k, tr in planners.items()}
+        if passive is not None:  # a free-end motion too: the least effort is at most its own
+            for m in _FREE_END_MEASURES:
+                own = _measure(passive, efforts[JACOBI], m, samples)
+                study.free[m][i] = np.fmin(study.free[m][i], own)
         groups: dict[str, list[str]] = {}
         for k in planners:
             groups.setdefault(_GROUP[k], []).append(k)
@@ -323,16 +367,22 @@ def optimality_markdown(study: OptimalityStudy) -> str:
         f"minimum_effort`, {study.nodes} LGL nodes, best of several starts; a local optimum, "
         "so each ratio is a lower bound). Work is minimised and measured with the absolute "
         "value smoothed (ε = 0.01 W). Every value is measured the same way, by "
-        "`gaitgeo.effort` on 401 samples. 'n/a': no passive motion on the branch that "
-        "`gaitgeo.passive_motion` follows (the shortest Jacobi-metric path) takes that long; "
-        f"the one it finds lasts {study.passive_duration:.3g} s. The last row is the least "
-        "effort with the end velocities free.",
+        "`gaitgeo.effort` on 401 samples. The Jacobi geodesic is a passive motion (zero "
+        "torque: every passive motion is a geodesic of the Jacobi metric at its energy), "
+        "from the Jacobi-metric search's branch or else the shooting search "
+        "(`gaitgeo.passive_bvp`, started from the straight line and from the free-end "
+        "optimum); its row shows its own value, zero but for rounding, which is its "
+        "optimum too, and 'none found' where neither search finds one. The last row is "
+        "the least effort with the end velocities free.",
         "",
     ]
     for m in OPTIMALITY_COSTS:
         lines += [f"### {m}", "", f"| planner | {heads} |", "|---|" + "---|" * len(study.durations)]
         for p in PLANNERS:
-            cells = ["n/a" if not np.isfinite(r) else f"{r:.3f}x" for r in ratio[p][m]]
+            if p == JACOBI:
+                cells = [_passive_cell(study, m, i) for i in range(len(study.durations))]
+            else:
+                cells = ["n/a" if not np.isfinite(r) else f"{r:.3f}x" for r in ratio[p][m]]
             lines.append(f"| {p} | " + " | ".join(cells) + " |")
         opt_cells = []
         for g, p in (("rest to rest", GEODESIC_R2R), ("geodesic ends", GEODESIC)):
@@ -350,6 +400,15 @@ def optimality_markdown(study: OptimalityStudy) -> str:
     lines += ["### Verdict (computed from the tables above)", ""]
     lines += optimality_verdict(study)
     return "\n".join(lines) + "\n"
+
+
+def _passive_cell(study: OptimalityStudy, m: str, i: int) -> str:
+    """The passive motion's own value of measure `m` at duration `i`, and how it was
+    found; 'none found' without one."""
+    how = study.passive_found[i]
+    if not how:
+        return "none found"
+    return f"{study.values[JACOBI][m][i]:.1g} (passive, {'Jacobi' if 'Jacobi' in how else how})"
 
 
 def optimality_verdict(study: OptimalityStudy) -> list[str]:
@@ -374,9 +433,20 @@ def optimality_verdict(study: OptimalityStudy) -> list[str]:
     out.append(
         "- With the end velocities free, the least ∫τᵀτ dt is "
         + ", ".join(f"{v:.3g}" for v in free)
-        + f" N² m² s at {', '.join(f'{T:g}' for T in study.durations)} s: where it is near "
-        "zero, a passive motion between the states exists on another branch than the one "
-        "the Jacobi-metric search follows."
+        + f" N² m² s at {', '.join(f'{T:g}' for T in study.durations)} s: it is zero exactly "
+        "where a passive motion is the nearest optimum."
+    )
+    found = {
+        how: [f"{T:g}" for T, h in zip(study.durations, study.passive_found) if h == how]
+        for how in ("Jacobi-metric search", "shooting")
+    }
+    none = [f"{T:g}" for T, h in zip(study.durations, study.passive_found) if not h]
+    out.append(
+        "- Passive motions: "
+        + "; ".join(f"found by the {how} at {', '.join(ts)} s" for how, ts in found.items() if ts)
+        + ("; " if any(found.values()) and none else "")
+        + (f"none found at {', '.join(none)} s" if none else "")
+        + "."
     )
     w = np.array([study.work[p] for p in PLANNERS])
     b = np.array([study.energy_bound[p] for p in PLANNERS])
