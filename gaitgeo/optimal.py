@@ -165,6 +165,9 @@ class MechanicalWork(AbstractCost):
         return _integrand(0.0, 1.0, self.smoothing, n_joints, dtype)
 
 
+#: The Newton Hessians of `minimum_effort(..., hessian=...)`.
+HESSIANS = ("exact", "gauss-newton")
+
 #: Cost names accepted by `minimum_effort(..., cost=...)`.
 COSTS = {"torque_sq": TorqueSquared, "copper_loss": CopperLoss, "work": MechanicalWork}
 
@@ -274,6 +277,7 @@ class _Problem(eqx.Module):
     vb: Array
     duration: Array
     tr: dict
+    gauss_newton: bool = eqx.field(static=True, default=False)
 
     def positions(self, y: Array) -> Array:
         tr, T = self.tr, self.duration
@@ -310,14 +314,7 @@ class _Problem(eqx.Module):
         L = jnp.einsum("p,pkj,jl->pkl", self._scales(), tr["S"], tr["R"])  # (3, points, free)
         x = self.states(self.positions(y))
 
-        def local(xk, wk):
-            def grad_twice(z):  # the value and gradient ride along as the primal
-                value, grad = jax.value_and_grad(self.node_cost)(z, wk)
-                return grad, (value, grad)
-
-            hess, (value, grad) = jax.jacfwd(grad_twice, has_aux=True)(xk)
-            return value, grad, hess
-
+        local = self._gauss_newton_point if self.gauss_newton else self._exact_point
         f, g, h = jax.vmap(local)(x, tr["w"])  # (N,), (N, 3, n), (N, 3, n, 3, n)
         pinned = jnp.broadcast_to((1 - tr["free"])[:, None], y.shape)
         grad = jnp.einsum("pkj,kpa->ja", L, g) + pinned * y
@@ -326,6 +323,36 @@ class _Problem(eqx.Module):
         m, n = y.shape
         hess = hess.reshape(m * n, m * n) + jnp.diag(pinned.reshape(m * n))
         return jnp.sum(f) + self._pinned(y), grad, hess
+
+    def _exact_point(self, xk: Array, wk: Scalar):
+        """One point's cost, gradient and exact Hessian in `(q, q̇, q̈)`: forward over
+        reverse through the inverse dynamics (their second derivatives)."""
+
+        def grad_twice(z):  # the value and gradient ride along as the primal
+            value, grad = jax.value_and_grad(self.node_cost)(z, wk)
+            return grad, (value, grad)
+
+        hess, (value, grad) = jax.jacfwd(grad_twice, has_aux=True)(xk)
+        return value, grad, hess
+
+    def _gauss_newton_point(self, xk: Array, wk: Scalar):
+        """One point's cost, gradient and Gauss–Newton Hessian for a torque-squared
+        [`EffortIntegrand`][] `Σ aᵢτᵢ²` (no work term): `Jτᵀ 2a Jτ`, positive
+        semidefinite, from the first derivatives of the inverse dynamics only (`3n`
+        forward tangents), not their second. It leaves out `Σ 2aᵢτᵢ ∇²τᵢ`, which
+        vanishes only where the torques do: Newton with it converges linearly."""
+
+        def torque(z):
+            tau = self.model.inverse_dynamics(z[0], z[1], z[2])
+            return tau, tau
+
+        jt, tau = jax.jacfwd(torque, has_aux=True)(xk)  # (n, 3, n), (n,)
+        a = self.cost.torque_weights
+        scale = (self.duration / 2) * wk
+        value = scale * jnp.sum(a * tau**2)
+        grad = scale * jnp.einsum("i,ikj->kj", 2 * a * tau, jt)
+        hess = scale * jnp.einsum("ikj,i,ilm->kjlm", jt, 2 * a, jt)
+        return value, grad, hess
 
 
 def _reduced_gradient(y, problem: _Problem):
@@ -580,6 +607,7 @@ def minimum_effort(
     guess: AbstractTrajectory | None = None,
     rtol: float = 1e-12,
     max_steps: int = 256,
+    hessian: str = "exact",
 ) -> Optimum:
     """The motion from `qa` to `qb` in `duration` seconds of least effort, under the
     robot's full dynamics (gravity included).
@@ -601,6 +629,11 @@ def minimum_effort(
     - `rtol`: stop when the estimated cost gap is below `rtol` times the cost.
     - `max_steps`: Newton steps at most; running out gives
       `RESULTS.nonlinear_max_steps_reached`.
+    - `hessian`: `"exact"` (default: per-point Hessians through the inverse dynamics'
+      second derivatives, quadratic convergence) or `"gauss-newton"` (their first
+      derivatives only, `Jτᵀ 2a Jτ`: positive semidefinite, about 3× cheaper per step,
+      linear convergence, so more steps and a tighter `rtol` for the same accuracy;
+      for the torque-squared costs).
 
     **Returns:** an [`gaitgeo.optimal.Optimum`][]. Under `jax.vmap` every problem
     reports its own `result`; nothing raises for a problem that does not converge.
@@ -610,7 +643,7 @@ def minimum_effort(
     """
     return minimum_effort_program(
         model, qa, qb, duration, va=va, vb=vb, cost=cost, nodes=nodes, points=points,
-        guess=guess, rtol=rtol, max_steps=max_steps,
+        guess=guess, rtol=rtol, max_steps=max_steps, hessian=hessian,
     )()  # fmt: skip
 
 
@@ -628,6 +661,7 @@ def minimum_effort_program(
     guess: AbstractTrajectory | None = None,
     rtol: float = 1e-12,
     max_steps: int = 256,
+    hessian: str = "exact",
 ) -> Program:
     """The program that [`gaitgeo.optimal.minimum_effort`][] runs for these arguments
     (the same ones, with the same defaults), not run: `.compile()` compiles it ahead,
@@ -654,7 +688,19 @@ def minimum_effort_program(
             "the default)."
         )
     qa, qb, va, vb, duration = strong_types((qa, qb, va, vb, duration))
-    cost = _as_cost(cost, model).compiled_form(n, qa.dtype)
+    given = _as_cost(cost, model)
+    cost = given.compiled_form(n, qa.dtype)
+    if hessian not in HESSIANS:
+        raise ValueError(f"hessian must be one of {HESSIANS}, got {hessian!r}.")
+    if hessian == "gauss-newton" and not isinstance(
+        given, (TorqueSquared, CopperLoss, WeightedTorqueSquared)
+    ):
+        raise ValueError(
+            "hessian='gauss-newton' is for the torque-squared costs (torque_sq, "
+            f"copper_loss, WeightedTorqueSquared), got {type(given).__name__}: the "
+            "smoothed work's curvature through the powers τᵢq̇ᵢ, which Gauss–Newton leaves "
+            "out, is not small, and it did not converge in 512 steps."
+        )
     points = 2 * nodes if points is None else int(points)
     if points < nodes:
         raise ValueError(f"points={points} must be at least nodes={nodes}.")
@@ -667,7 +713,7 @@ def minimum_effort_program(
     va = jnp.zeros_like(qa) if va is None else va
     vb = jnp.zeros_like(qa) if vb is None else vb
     args = (model, cost, qa, qb, va, vb, duration, tr, q0, rtol, max_steps)
-    return Program(_minimum_effort, args)
+    return Program(_minimum_effort, args + (hessian == "gauss-newton",))
 
 
 def _values_at_nodes(guess, nodes: int, qa, qb, va, vb, duration) -> Array:
@@ -697,10 +743,12 @@ def _positions(trajectory: AbstractTrajectory, t: Array) -> Array:
 
 
 @eqx.filter_jit
-def _minimum_effort(model, cost, qa, qb, va, vb, duration, tr, q0, rtol, max_steps):
+def _minimum_effort(
+    model, cost, qa, qb, va, vb, duration, tr, q0, rtol, max_steps, gauss_newton=False
+):
     count_trace("minimum_effort")
     dtype = qa.dtype
-    problem = _Problem(model, cost, qa, qb, va, vb, duration, tr)
+    problem = _Problem(model, cost, qa, qb, va, vb, duration, tr, gauss_newton)
     t_nodes = (tr["x"] + 1) * (duration / 2)
     y0 = tr["R"].T @ (q0 - problem.positions(jnp.zeros((tr["R"].shape[1], qa.shape[0]), dtype)))
     solver = _DampedNewton(rtol=rtol, atol=0.0)

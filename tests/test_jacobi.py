@@ -229,7 +229,8 @@ def test_shooting_reports_no_passive_motion_and_bad_inputs(shot):
     for kwargs, match in [
         (dict(starts=0), "starts must be an integer"),
         (dict(segments=2.5), "segments must be an integer"),
-        (dict(tol=0.0), "tol must be positive"),
+        (dict(tol=0.0), "tol and accuracy must be positive"),
+        (dict(accuracy=-1.0), "tol and accuracy must be positive"),
         (dict(guess="line"), "guess must be a trajectory"),
     ]:
         with pytest.raises((ValueError, TypeError), match=match):

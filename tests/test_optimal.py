@@ -49,6 +49,13 @@ def test_single_link_rest_to_rest_has_the_closed_form_minimum():
     cubic = qa + (qb - qa) * (3 * s**2 - 2 * s**3)
     q = jax.vmap(opt.trajectory.position)(jnp.asarray(s * T))
     np.testing.assert_allclose(q[:, 0], cubic, atol=1e-12)
+    # τ = I q̈ is linear in the motion: the Gauss-Newton Hessian is the exact one, so
+    # it takes the same Newton steps to the same optimum.
+    gn = optimal.minimum_effort(
+        link, [qa], [qb], T, va=[0.0], vb=[0.0], nodes=8, hessian="gauss-newton"
+    )
+    assert float(gn.cost) == pytest.approx(float(opt.cost), rel=1e-12)
+    assert int(gn.iterations) == int(opt.iterations)
 
 
 def test_free_end_velocities_without_gravity_give_the_uniform_geodesic():
@@ -129,6 +136,27 @@ def test_free_end_velocities_and_mechanical_work_agree_with_ipopt(leg):
         leg, QA, QB, 0.5, va=ZERO, vb=ZERO, nodes=NODES, cost="work", guess=guess
     )
     assert float(again.cost) == pytest.approx(cost_w, rel=1e-6)
+
+
+def test_gauss_newton_reaches_the_exact_hessians_optimum(leg):
+    # The Gauss-Newton Hessian (first derivatives of the inverse dynamics only)
+    # converges to the exact one's optimum. Its decrement understates the distance to
+    # the optimum (linear convergence): at the default rtol it stops with a gradient of
+    # 1e-5 against the exact Hessian's 2e-10, so it is run tighter. (From the same start
+    # the two can reach different local optima: at 0.5 s, 12.64 against 11.23.)
+    kwargs = dict(va=ZERO, vb=ZERO, nodes=NODES)
+    exact = optimal.minimum_effort(leg, QA, QB, 1.0, **kwargs)
+    gn = optimal.minimum_effort(
+        leg, QA, QB, 1.0, hessian="gauss-newton", rtol=1e-16, max_steps=512, **kwargs
+    )
+    assert bool(exact.success) and bool(gn.success), int(gn.iterations)
+    assert float(gn.cost) == pytest.approx(float(exact.cost), rel=1e-12)
+    np.testing.assert_allclose(gn.q, exact.q, atol=1e-6)
+    assert float(gn.gradient_norm) < 1e-6
+    with pytest.raises(ValueError, match="hessian must be one of"):
+        optimal.minimum_effort(leg, QA, QB, 0.5, hessian="bfgs")
+    with pytest.raises(ValueError, match="torque-squared costs"):
+        optimal.minimum_effort(leg, QA, QB, 0.5, cost="work", hessian="gauss-newton")
 
 
 def test_copper_loss_is_the_torque_optimum_scaled():

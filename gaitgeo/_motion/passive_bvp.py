@@ -24,8 +24,10 @@ start's motion is returned, converged or not, and the one reported is the conver
 one of least mean kinetic energy within the model's limits.
 
 The result's code is `successful` when some start converged (every join and the end
-to `tol`) within the model's position and velocity limits, `joint_limits_exceeded` or
-`effort_limits_exceeded` when every converged motion leaves them (positions, speeds),
+to `tol`, the integrator's own error within `accuracy`) within the model's position
+and velocity limits, `discretisation_error` when every converged motion's integration
+error is above `accuracy`, `joint_limits_exceeded` or `effort_limits_exceeded` when
+every accurate motion leaves the limits (positions, speeds),
 and `no_passive_motion` when no start converged: that is evidence, not proof, that
 none exists (more starts, a wider `spread` or a `guess` may find one). Not
 differentiated (use [`gaitgeo.optimal.minimum_effort`][] with free end velocities for
@@ -217,9 +219,11 @@ class PassiveBVP(eqx.Module):
     - `t`: the grid's times (s), `(points,)`; `q`, `qd`, `qdd`: every start's states
       there, `(starts, points, n)` (converged or not).
     - `miss`: each start's largest miss at a join or at the end (rad), `(starts,)`;
-      `converged`: whether it is within the tolerance; `within_limits`: whether it is
-      converged and stays within the model's position and velocity limits; `iterations`: its
-      Levenberg–Marquardt steps.
+      `converged`: whether it is within the tolerance; `error`: the integrator's error
+      at the segments' ends, estimated by halving its step (rad); `within_limits`:
+      whether it is converged, accurate (`error <= accuracy`) and stays within the
+      model's position and velocity limits; `iterations`: its Levenberg–Marquardt
+      steps.
     - `index`: the start reported (converged, within the limits, least mean kinetic
       energy); `result` a [`gaitgeo.RESULTS`][] code and `success` whether it is
       `successful`.
@@ -232,6 +236,7 @@ class PassiveBVP(eqx.Module):
     qd: Array
     qdd: Array
     miss: Array
+    error: Array
     converged: Array
     within_limits: Array
     iterations: Array
@@ -315,8 +320,9 @@ def passive_bvp(
     starts: int = 8,
     spread: float = 1.0,
     segments: int = 32,
-    substeps: int = 8,
+    substeps: int = 32,
     tol: float = 1e-9,
+    accuracy: float = 1e-6,
     max_steps: int = 300,
     seed: int = 0,
     guess: AbstractTrajectory | None = None,
@@ -324,7 +330,11 @@ def passive_bvp(
     """The zero-torque motions from `qa` to `qb` that take exactly `duration` seconds
     (see the module notes): multiple shooting on the full dynamics from `starts`
     starts, `segments` segments of `substeps` RK4 steps each, converged when every join
-    and the end meet to `tol` rad, at most `max_steps` Levenberg–Marquardt steps.
+    and the end meet to `tol` rad, at most `max_steps` Levenberg–Marquardt steps. A
+    converged motion counts only if the integrator's error at the segments' ends
+    (estimated by halving its step) is at most `accuracy` rad: a discrete flow far from
+    the exact one is not a passive motion (`RESULTS.discretisation_error`: more
+    `substeps`).
 
     `guess`: a motion to start from instead of the straight line (any trajectory, run
     over `duration` and moved onto the ends), the first start as it is and the others
@@ -348,8 +358,11 @@ def passive_bvp(
     ):
         if int(value) != value or value < least:
             raise ValueError(f"{name} must be an integer >= {least}, got {value!r}.")
-    if not (tol > 0 and spread >= 0):
-        raise ValueError(f"tol must be positive and spread non-negative, got {tol}, {spread}.")
+    if not (tol > 0 and accuracy > 0 and spread >= 0):
+        raise ValueError(
+            f"tol and accuracy must be positive and spread non-negative, got {tol}, "
+            f"{accuracy}, {spread}."
+        )
     n = model.n_joints
     qa, qb = (jnp.asarray(x, duration.dtype) for x in (qa, qb))
     for name, x in (("qa", qa), ("qb", qb)):
@@ -368,12 +381,15 @@ def passive_bvp(
         bumps,
         int(segments),
         jnp.asarray(tol, duration.dtype),
+        jnp.asarray(accuracy, duration.dtype),
         int(max_steps),
     )
 
 
 @eqx.filter_jit
-def _passive_bvp(boundary: _Boundary, base: _Base, bumps, segments, tol, max_steps) -> PassiveBVP:
+def _passive_bvp(
+    boundary: _Boundary, base: _Base, bumps, segments, tol, accuracy, max_steps
+) -> PassiveBVP:
     count_trace("passive_bvp")
     model, T = boundary.model, boundary.duration
     # The solver's own tolerances sit below `tol`, which is checked on the residual.
@@ -389,25 +405,45 @@ def _passive_bvp(boundary: _Boundary, base: _Base, bumps, segments, tol, max_ste
     shots, iterations = jax.vmap(solve)(bumps)
     miss = jax.vmap(lambda s: _miss(_residual(s, boundary)))(shots)
     converged = jnp.isfinite(miss) & (miss <= tol)
+    error = jax.vmap(lambda s: _integration_error(boundary, s))(shots)
+    accurate = converged & (error <= accuracy)
     q, qd = jax.vmap(lambda s: _path(boundary, s))(shots)
     qdd = jax.vmap(jax.vmap(model.forward_dynamics))(q, qd)
     placed = jax.vmap(lambda q: jax.vmap(model.within_limits)(q).all())(q)
     speeds = jnp.all(jnp.abs(qd) <= model.velocity_limits.astype(qd.dtype), axis=(1, 2))
-    usable = converged & placed & speeds
+    usable = accurate & placed & speeds
     kinetic = jax.vmap(jax.vmap(model.kinetic_energy))(q, qd).mean(axis=1)
     # The least kinetic energy among the usable starts, else among the converged ones.
     index = jnp.argmin(jnp.where(usable, kinetic, jnp.where(converged, 1e300, jnp.inf)))
     result = RESULTS.where(jnp.any(converged), RESULTS.successful, RESULTS.no_passive_motion)
     result = RESULTS.where(
-        jnp.any(converged) & ~jnp.any(converged & placed),
-        RESULTS.joint_limits_exceeded,
-        result,
+        jnp.any(converged) & ~jnp.any(accurate), RESULTS.discretisation_error, result
     )
     result = RESULTS.where(
-        jnp.any(converged & placed) & ~jnp.any(usable), RESULTS.effort_limits_exceeded, result
+        jnp.any(accurate) & ~jnp.any(accurate & placed), RESULTS.joint_limits_exceeded, result
+    )
+    result = RESULTS.where(
+        jnp.any(accurate & placed) & ~jnp.any(usable), RESULTS.effort_limits_exceeded, result
     )
     t = jnp.linspace(0.0, 1.0, q.shape[1], dtype=T.dtype) * T
-    return PassiveBVP(t, q, qd, qdd, miss, converged, usable, iterations, index, result)
+    return PassiveBVP(t, q, qd, qdd, miss, error, converged, usable, iterations, index, result)
+
+
+def _integration_error(boundary: _Boundary, shots: _Shots) -> Scalar:
+    """The integrator's error at the segments' ends, estimated by integrating each
+    segment again at half the step from the same start (rad; velocities times the
+    segment's duration): the distance of the discrete passive motion from the exact
+    flow's, which the misses do not see."""
+    segments = shots.v.shape[0]
+    fine = _Boundary(
+        boundary.model, boundary.qa, boundary.qb, boundary.duration, 2 * boundary.substeps
+    )
+    starts = boundary.starts(shots)
+    coarse = jax.vmap(lambda q, v: _shoot(boundary, q, v, segments))(starts, shots.v)
+    halved = jax.vmap(lambda q, v: _shoot(fine, q, v, segments))(starts, shots.v)
+    span = boundary.duration / segments
+    gaps = (coarse[0] - halved[0], span * (coarse[1] - halved[1]))
+    return jnp.max(jnp.stack([jnp.max(jnp.abs(g)) for g in gaps]))
 
 
 def _path(boundary: _Boundary, shots: _Shots):

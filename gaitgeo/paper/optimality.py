@@ -76,7 +76,8 @@ class OptimalityStudy:
     passive motion's own value where one was found and is lower: a local optimum of
     the free-end problem can lie above zero where a passive motion exists);
     `passive_found[i]` how the passive motion at duration `i` was found (the
-    Jacobi-metric search or shooting), `""` where none was."""
+    Jacobi-metric search or shooting), `""` where none was, `INACCURATE` where
+    shooting converged only to motions its integrator does not resolve."""
 
     durations: np.ndarray
     nodes: int
@@ -92,7 +93,7 @@ class OptimalityStudy:
     @property
     def ratio(self) -> dict:
         """`values / optimum`; NaN for the passive motion, whose value and optimum are
-        both zero but for rounding (the table shows its value instead)."""
+        both near zero (the table shows its value instead)."""
         return {
             p: {
                 m: self.values[p][m] / self.optimum[p][m]
@@ -111,19 +112,28 @@ def _planners(qa, qb, T, geo, passive):
     return {k: out[k] for k in PLANNERS if k in out}
 
 
+#: `OptimalityStudy.passive_found` where shooting converged, but not accurately enough.
+INACCURATE = "inaccurate"
+
+
 def _passive(leg, qa, qb, T, guesses, starts: int):
     """A passive motion that takes `T`, and how it was found: the Jacobi-metric search's
     branch if it has one, else the shooting search (`passive_bvp`, `starts` starts)
     from each of `guesses` in turn (`None` is the straight line) until one succeeds.
-    `(None, "")` when none finds one (or `starts` is 0: the Jacobi search alone)."""
+    `(None, "")` when none finds one (or `starts` is 0: the Jacobi search alone), and
+    `(None, INACCURATE)` when shooting converged only to motions whose integration
+    error is above its accuracy."""
     jacobi = passive_motion(leg, qa, qb, T)
     if jacobi.result == RESULTS.successful:
         return jacobi.trajectory(), "Jacobi-metric search"
+    how = ""
     for guess in guesses if starts > 0 else ():
         shot = passive_bvp(leg, qa, qb, T, starts=starts, guess=guess)
         if shot.result == RESULTS.successful:
             return shot.trajectory(), "shooting"
-    return None, ""
+        if shot.result == RESULTS.discretisation_error:
+            how = INACCURATE
+    return None, how
 
 
 def _measure(trajectory, e, m: str, samples: int) -> float:
@@ -322,10 +332,11 @@ def optimality_study(
             last[("free", m)] = best
             study.free[m][i] = np.nan if best is None else best.value
         note_on(tick, f"{note}: passive motion")
-        # Shooting from the free-end optimum (zero exactly on a passive motion: its
-        # nearest), then from the last duration's passive motion (its branch, continued).
+        # Shooting from the straight line, from the free-end optimum (zero exactly on a
+        # passive motion: its nearest), then from the last duration's passive motion
+        # (its branch, continued).
         free = last[("free", "torque_sq")]
-        guesses = [None if free is None else free.optimum.trajectory]
+        guesses = [None] + ([] if free is None else [free.optimum.trajectory])
         if passive is not None:
             guesses.append(passive)
         passive, study.passive_found[i] = _passive(leg, qa, qb, T, guesses, passive_starts)
@@ -370,10 +381,13 @@ def optimality_markdown(study: OptimalityStudy) -> str:
         "`gaitgeo.effort` on 401 samples. The Jacobi geodesic is a passive motion (zero "
         "torque: every passive motion is a geodesic of the Jacobi metric at its energy), "
         "from the Jacobi-metric search's branch or else the shooting search "
-        "(`gaitgeo.passive_bvp`, started from the straight line and from the free-end "
-        "optimum); its row shows its own value, zero but for rounding, which is its "
-        "optimum too, and 'none found' where neither search finds one. The last row is "
-        "the least effort with the end velocities free.",
+        "(`gaitgeo.passive_bvp`, started from the straight line, the free-end optimum and "
+        "the last duration's passive motion); its row shows its own value, near zero, its "
+        "optimum too (the residual torque of its interpolated grid, largest for the "
+        "fastest swings), 'none found' where neither search finds one and 'none accurate' "
+        "where shooting converged only to motions its integrator does not resolve. The last row is "
+        "the least effort with the end velocities free (the passive motion's own where it "
+        "is lower than the free-end optimum found).",
         "",
     ]
     for m in OPTIMALITY_COSTS:
@@ -406,6 +420,8 @@ def _passive_cell(study: OptimalityStudy, m: str, i: int) -> str:
     """The passive motion's own value of measure `m` at duration `i`, and how it was
     found; 'none found' without one."""
     how = study.passive_found[i]
+    if how == INACCURATE:
+        return "none accurate"
     if not how:
         return "none found"
     return f"{study.values[JACOBI][m][i]:.1g} (passive, {'Jacobi' if 'Jacobi' in how else how})"
@@ -440,17 +456,26 @@ def optimality_verdict(study: OptimalityStudy) -> list[str]:
         how: [f"{T:g}" for T, h in zip(study.durations, study.passive_found) if h == how]
         for how in ("Jacobi-metric search", "shooting")
     }
-    none = [f"{T:g}" for T, h in zip(study.durations, study.passive_found) if not h]
-    out.append(
-        "- Passive motions: "
-        + "; ".join(f"found by the {how} at {', '.join(ts)} s" for how, ts in found.items() if ts)
-        + ("; " if any(found.values()) and none else "")
-        + (f"none found at {', '.join(none)} s" if none else "")
-        + "."
-    )
-    w = np.array([study.work[p] for p in PLANNERS])
-    b = np.array([study.energy_bound[p] for p in PLANNERS])
-    r = np.array([ratio[p]["work"] for p in PLANNERS])
+    missing = {
+        what: [f"{T:g}" for T, h in zip(study.durations, study.passive_found) if h == how]
+        for what, how in (
+            ("none found", ""),
+            (
+                "shooting converged, but no motion's integration error is within its "
+                "accuracy (more substeps),",
+                INACCURATE,
+            ),
+        )
+    }
+    parts = [f"found by the {how} at {', '.join(ts)} s" for how, ts in found.items() if ts]
+    parts += [f"{what} at {', '.join(ts)} s" for what, ts in missing.items() if ts]
+    out.append("- Passive motions: " + "; ".join(parts) + ".")
+    # The passive motion conserves energy: its bound is zero and its work the
+    # interpolant's residual, not a planner's.
+    planners = [p for p in PLANNERS if p != JACOBI]
+    w = np.array([study.work[p] for p in planners])
+    b = np.array([study.energy_bound[p] for p in planners])
+    r = np.array([ratio[p]["work"] for p in planners])
     ok = np.isfinite(w) & np.isfinite(b)
     out.append(
         f"- Mechanical work (unsmoothed): every planner is within "
