@@ -41,7 +41,7 @@ test-slow: $(STAMP)
 	$(PY) -m pytest -q -n 2 --dist loadfile -m slow
 
 # The notebooks' stored computations done again (`make test` reads them): 03's two design
-# studies and 04's Talos swing (a minute each), 06's and 07's studies (benchmarks/
+# studies and 04's Talos swing (a minute each), 05's optimality study (2 minutes), 06's and 07's studies (benchmarks/
 # clearance_study.py and walking_study.py, 15-20 minutes each on two cores).
 notebooks-run: $(STAMP)
 	cd notebooks && GAITGEO_NOTEBOOK_RUN=1 MPLBACKEND=Agg ../$(VENV)/bin/jupyter-execute *.ipynb

@@ -146,11 +146,18 @@ def test_command_line_plans_a_passive_motion(tmp_path, capsys):
 # -- passive motions of a given duration by shooting (any branch) ------------------------
 
 
+#: The shooting search's settings in these tests, one compiled program: four starts (bent
+#: by 0.2 rad: far-flung starts that do not converge run all 300 steps) and
+#: a grid of 32 segments of 8 RK4 steps (256 steps over the Jacobi motion;
+#: the defaults' 32 × 32 are for swings of seconds).
+SHOOTING = dict(starts=4, spread=0.2, segments=32, substeps=8)
+
+
 @pytest.fixture(scope="module")
 def shot(passive):
-    """The shooting search at the Jacobi motion's own duration (four starts)."""
+    """The shooting search at the Jacobi motion's own duration."""
     H, geo, traj = passive
-    return gaitgeo.passive_bvp(LEG, QA, QB, float(traj.duration), starts=4)
+    return gaitgeo.passive_bvp(LEG, QA, QB, float(traj.duration), **SHOOTING)
 
 
 def test_shooting_finds_passive_motions_the_full_dynamics_follow(passive, shot):
@@ -188,9 +195,9 @@ def test_shooting_continues_a_branch_in_the_duration_on_one_program(passive, sho
     # From the motion at T, the branch at 0.95 T, then from that one at 0.9 T: the
     # Jacobi-metric search's motion. (Counted between two calls of the test's own: the
     # module's fixtures trace outside its strict dtype promotion.)
-    near = gaitgeo.passive_bvp(LEG, QA, QB, 0.95 * T, starts=4, guess=shot.trajectory())
+    near = gaitgeo.passive_bvp(LEG, QA, QB, 0.95 * T, guess=shot.trajectory(), **SHOOTING)
     traces = TRACES["passive_bvp"]
-    nearer = gaitgeo.passive_bvp(LEG, QA, QB, 0.9 * T, starts=4, guess=near.trajectory(0))
+    nearer = gaitgeo.passive_bvp(LEG, QA, QB, 0.9 * T, guess=near.trajectory(0), **SHOOTING)
     assert TRACES["passive_bvp"] == traces  # new duration and guess: the same program
     assert bool(near.converged[0]) and bool(nearer.converged[0]) and bool(nearer.success)
     search = gaitgeo.passive_motion(LEG, QA, QB, 0.9 * T, method=FINE, tol=1e-11)
@@ -222,7 +229,7 @@ def test_the_passive_flow_calls_no_lapack_kernel():
 def test_shooting_reports_no_passive_motion_and_bad_inputs(shot):
     R = gaitgeo.RESULTS
     # 100 s: none of the starts converges (the flow over 100 s is chaotic).
-    slow = gaitgeo.passive_bvp(LEG, QA, QB, 100.0, starts=4)
+    slow = gaitgeo.passive_bvp(LEG, QA, QB, 100.0, **SHOOTING)
     assert slow.result == R.no_passive_motion and not bool(slow.success)
     # Each start's miss is large or NaN (a start that diverged).
     assert not bool(jnp.any(slow.converged)) and not bool(jnp.any(slow.miss <= 1e-9))

@@ -4,6 +4,7 @@ optimal-control solver (CasADi + IPOPT), implicit gradients, batching and bad in
 import csv
 import functools
 import inspect
+import json
 
 import equinox as eqx
 import jax
@@ -420,6 +421,9 @@ def test_optimality_study_measures_each_planner_against_its_own_optimum(tmp_path
     plots.optimality(study, str(png))
     text = md.read_text()
     assert "Verdict" in text and "none found" in text and "x |" in text
+    # What notebook 05 reads back (benchmarks/results/notebook05_optimality.json).
+    again = paper.OptimalityStudy.from_dict(json.loads(json.dumps(study.to_dict())))
+    assert paper.optimality_markdown(again) == paper.optimality_markdown(study)
     rows = list(csv.DictReader(csv_path.open()))
     assert len(rows) == len(PLANNERS) * 3
     row = next(r for r in rows if r["planner"] == paper.CUBIC_R2R and r["measure"] == "torque_sq")

@@ -270,7 +270,7 @@ def _bumps(n: int, starts: int, spread: float, seed: int) -> np.ndarray:
     """Each start's half-sine bump amplitude `(starts, n)` (rad): none for the first,
     then seeded normal draws of scale `spread`, in pairs of opposite sign."""
     rng = np.random.default_rng(seed)
-    draws = spread * rng.normal(size=((starts - 1 + 1) // 2, n))
+    draws = spread * rng.normal(size=(starts // 2, n))  # ⌈(starts − 1) / 2⌉ pairs
     signed = np.stack([draws, -draws], axis=1).reshape(-1, n)[: starts - 1]
     return np.concatenate([np.zeros((1, n)), signed])
 

@@ -90,6 +90,31 @@ class OptimalityStudy:
     work: dict = field(default_factory=dict)
     passive_found: list = field(default_factory=list)
 
+    def to_dict(self) -> dict:
+        """The study as plain lists and numbers (for JSON; NaN where no value)."""
+        return {
+            "durations": np.asarray(self.durations).tolist(),
+            "nodes": int(self.nodes),
+            **{
+                name: _lists(getattr(self, name))
+                for name in ("values", "optimum", "converged", "starts", "free")
+            },
+            "energy_bound": _lists(self.energy_bound),
+            "work": _lists(self.work),
+            "passive_found": list(self.passive_found),
+        }
+
+    @classmethod
+    def from_dict(cls, data: dict) -> "OptimalityStudy":
+        """The study `to_dict` wrote."""
+        study = cls(np.asarray(data["durations"], float), int(data["nodes"]))
+        for name in ("values", "optimum", "free", "energy_bound", "work"):
+            setattr(study, name, _arrays(data[name], float))
+        study.converged = _arrays(data["converged"], bool)
+        study.starts = {p: dict(by) for p, by in data["starts"].items()}
+        study.passive_found = list(data["passive_found"])
+        return study
+
     @property
     def ratio(self) -> dict:
         """`values / optimum`; NaN for the passive motion, whose value and optimum are
@@ -98,11 +123,25 @@ class OptimalityStudy:
             p: {
                 m: self.values[p][m] / self.optimum[p][m]
                 if p != JACOBI
-                else np.nan + self.values[p][m]
+                else np.full_like(self.values[p][m], np.nan)
                 for m in self.values[p]
             }
             for p in self.values
         }
+
+
+def _lists(tree):
+    """Nested dicts of arrays as nested dicts of lists."""
+    if isinstance(tree, dict):
+        return {k: _lists(v) for k, v in tree.items()}
+    return np.asarray(tree).tolist() if isinstance(tree, np.ndarray) else list(tree)
+
+
+def _arrays(tree, dtype):
+    """`_lists`'s inverse: the leaves (lists) as arrays of `dtype`."""
+    if isinstance(tree, dict):
+        return {k: _arrays(v, dtype) for k, v in tree.items()}
+    return np.asarray(tree, dtype)
 
 
 def _planners(qa, qb, T, geo, passive):
@@ -121,19 +160,20 @@ def _passive(leg, qa, qb, T, guesses, starts: int):
     branch if it has one, else the shooting search (`passive_bvp`, `starts` starts)
     from each of `guesses` in turn (`None` is the straight line) until one succeeds.
     `(None, "")` when none finds one (or `starts` is 0: the Jacobi search alone), and
-    `(None, INACCURATE)` when shooting converged only to motions whose integration
-    error is above its accuracy."""
+    `(None, INACCURATE)` as soon as a search converged only to motions whose
+    integration error is above its accuracy."""
     jacobi = passive_motion(leg, qa, qb, T)
     if jacobi.result == RESULTS.successful:
         return jacobi.trajectory(), "Jacobi-metric search"
-    how = ""
     for guess in guesses if starts > 0 else ():
         shot = passive_bvp(leg, qa, qb, T, starts=starts, guess=guess)
         if shot.result == RESULTS.successful:
             return shot.trajectory(), "shooting"
         if shot.result == RESULTS.discretisation_error:
-            how = INACCURATE
-    return None, how
+            # Passive motions exist there but outrun the integrator: more starts would
+            # find more of them, not resolve them (that needs more substeps).
+            return None, INACCURATE
+    return None, ""
 
 
 def _measure(trajectory, e, m: str, samples: int) -> float:
@@ -281,7 +321,7 @@ def optimality_study(
     nodes: int = 32,
     motor: MotorModel | None = None,
     samples: int = 401,
-    passive_starts: int = 8,
+    passive_starts: int = 4,
     progress: bool = False,
 ) -> OptimalityStudy:
     """Every planner as a multiple of the minimum-effort optimum with the same boundary
@@ -296,8 +336,8 @@ def optimality_study(
 
     The Jacobi geodesic's row is a passive motion of each duration: the Jacobi-metric
     search's where its branch reaches it, else `passive_bvp` with `passive_starts`
-    starts (0: the Jacobi search alone) from the free-end optimum and from the last
-    duration's passive motion."""
+    starts (0: the Jacobi search alone) from the straight line, the free-end optimum
+    and the last duration's passive motion, in turn."""
     leg = swing_leg() if leg is None else leg
     motor = MotorModel() if motor is None else motor
     qa = jnp.asarray(SWING_LEG_STATE_0 if qa is None else qa, dtype=float)
