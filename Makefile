@@ -6,7 +6,7 @@ STAMP := $(VENV)/.installed
 # Package downloads resume and retry: a dropped connection to the index is not a failed build.
 PIP_NET := --retries 10 --timeout 60 --resume-retries 20
 
-.PHONY: demo test test-slow lint docs notebooks-run bench bench-quick clean
+.PHONY: demo test test-slow lint docs notebooks-run bench bench-quick crocoddyl-env clean
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -46,13 +46,23 @@ test-slow: $(STAMP)
 notebooks-run: $(STAMP)
 	cd notebooks && GAITGEO_NOTEBOOK_RUN=1 MPLBACKEND=Agg ../$(VENV)/bin/jupyter-execute *.ipynb
 
-bench: $(STAMP)
+# Crocoddyl's own environment, for the optimal-control benchmark's second reference
+# (benchmarks/crocoddyl_reference.py: crocoddyl 3.1.0 with its Pinocchio 3.8; the PyPI
+# pair crocoddyl 3.2.1 + Pinocchio 4.1 computes wrong forward dynamics).
+CROCODDYL_ENV := .venv-crocoddyl
+crocoddyl-env: $(CROCODDYL_ENV)/.installed
+$(CROCODDYL_ENV)/.installed: benchmarks/crocoddyl-requirements.txt
+	test -x $(CROCODDYL_ENV)/bin/python || $(PYTHON) -m venv $(CROCODDYL_ENV)
+	$(CROCODDYL_ENV)/bin/python -m pip install -q $(PIP_NET) -r benchmarks/crocoddyl-requirements.txt
+	touch $@
+
+bench: $(STAMP) crocoddyl-env
 	$(PY) benchmarks/bvp_throughput.py
 	$(PY) benchmarks/energy_methods.py
 	$(PY) benchmarks/sweep_scaling.py
 	$(PY) benchmarks/design_study.py
 	$(PY) benchmarks/urdf_rhs.py
-	$(PY) benchmarks/optimal_control.py
+	$(PY) benchmarks/optimal_control.py --crocoddyl-python $(CROCODDYL_ENV)/bin/python
 	$(PY) benchmarks/clearance.py
 	$(PY) benchmarks/soak.py
 

@@ -25,10 +25,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import _progress
+from . import _progress, optimal
 from ._geometry.metric import Metric
 from ._io import atomic_savez, atomic_write, fingerprint, is_stale_tmp, write_csv
-from ._sharding import padded_rows, row_sharding
+from ._sharding import map_rows, padded_rows, row_sharding
 from ._solution import RESULT_NAMES as RESULT_NAMES
 from ._solution import result_code
 from ._solve import solve_geodesic, with_constraints
@@ -172,8 +172,48 @@ class _ChunkSolver(eqx.Module):
         return jax.vmap(self.one, in_axes=in_axes)(params, qa, qb)
 
 
+class _EffortChunkSolver(eqx.Module):
+    """A chunk of least-effort problems: each row's rest-to-rest motion of least effort
+    in its duration ([`gaitgeo.optimal.solve_with`][]), each device's rows one after
+    another (`map_rows`: each row's Newton loop stops on its own), the chunk's rows
+    split over `devices`."""
+
+    options: optimal.EffortOptions
+    path_nodes: int = eqx.field(static=True)
+    batched_params: bool = eqx.field(static=True)
+    devices: tuple = eqx.field(static=True)
+
+    def one(self, shared, row):
+        model, options = shared  # with a grid, the models' non-array part
+        row_model, qa, qb, duration = row
+        model = eqx.combine(row_model, model) if self.batched_params else model
+        zero = jnp.zeros_like(qa)
+        opt = optimal.solve_with(model, options, qa, qb, duration, zero, zero)
+        out = {
+            "duration": duration,
+            "cost": opt.cost,
+            "iterations": jnp.asarray(opt.iterations, jnp.int32),
+            "coarse_iterations": jnp.asarray(opt.coarse_iterations, jnp.int32),
+            "gradient_norm": opt.gradient_norm,
+            "result": result_code(opt.result),
+            "success": opt.success,
+        }
+        if self.path_nodes:
+            t = jnp.linspace(0.0, 1.0, self.path_nodes, dtype=qa.dtype) * duration
+            out["path"] = jax.vmap(opt.trajectory.position)(t)
+        return out
+
+    def __call__(self, params, qa, qb, duration):
+        if self.batched_params:  # each row's model arrays, split over the rows
+            arrays, static = eqx.partition(params, eqx.is_array)
+            return map_rows(
+                self.one, (static, self.options), (arrays, qa, qb, duration), self.devices
+            )
+        return map_rows(self.one, (params, self.options), (None, qa, qb, duration), self.devices)
+
+
 @eqx.filter_jit
-def _run_chunk(solver: _ChunkSolver, params, qa, qb):
+def _run_chunk(solver: _ChunkSolver | _EffortChunkSolver, params, qa, qb, *extra):
     """The chunk program: one module-level compiled function, so every sweep of the same
     metric function, method and chunk shape reuses it (a `jit` of a lambda built per
     sweep would compile anew each call). With several devices the inputs arrive split
@@ -182,18 +222,18 @@ def _run_chunk(solver: _ChunkSolver, params, qa, qb):
     (`shard_map` would let each device stop on its own rows, but lineax's structure
     checks fail under it in this JAX version.)"""
     count_trace("sweep_chunk")
-    return solver(params, qa, qb)
+    return solver(params, qa, qb, *extra)
 
 
 # -- the sweep -------------------------------------------------------------------------
 
 
-def _fingerprint(metric, qa, qb, grid, method, chunk_size, path_nodes) -> str:
+def _fingerprint(metric, qa, qb, grid, method) -> tuple:
+    """What a geodesic sweep's checkpoint is fingerprinted by, besides the options."""
     fn = f"{metric.fn.__module__}.{getattr(metric.fn, '__qualname__', metric.fn)}"
-    options = f"v{_FORMAT_VERSION}|{chunk_size}|{path_nodes}|{qa.dtype}"
     # The method's arrays too: a constrained method's obstacles and heights print alike.
     leaves = jax.tree.leaves((metric.params, grid, eqx.filter(method, eqx.is_array)))
-    return fingerprint(options, fn, repr(method), qa, qb, *leaves)
+    return (f"v{_FORMAT_VERSION}|{qa.dtype}", fn, repr(method), qa, qb, *leaves)
 
 
 class SweepCheckpointError(RuntimeError):
@@ -254,11 +294,19 @@ def _load_part(path):
         return None
 
 
+#: The planners of `sweep(..., planner=...)`.
+PLANNERS = ("geodesic", "least-effort")
+
+
 def sweep(
     metric_or_model,
     qa,
     qb,
     *,
+    planner: str = "geodesic",
+    duration=None,
+    cost: str | optimal.AbstractCost = "torque_sq",
+    nodes: int = 32,
     method=None,
     constraints=None,
     params_grid=None,
@@ -271,12 +319,28 @@ def sweep(
     process_index: int | None = None,
     process_count: int | None = None,
 ) -> SweepResult:
-    """Solve many geodesic boundary value problems, in fixed-size chunks.
+    """Plan many motions between boundary configurations, in fixed-size chunks:
+    geodesics of the kinetic-energy metric (default), or the rest-to-rest motions of
+    least effort in given durations.
 
     **Arguments:**
 
-    - `metric_or_model`: a [`gaitgeo.Metric`][] or a model with `.metric`.
+    - `metric_or_model`: a [`gaitgeo.Metric`][] or a model with `.metric` (a robot
+        model, [`gaitgeo.AbstractRobotModel`][], for `planner="least-effort"`).
     - `qa`, `qb`: boundary configurations, shape `(rows, n)` each.
+    - `planner`: `"geodesic"` (default: the geodesic between each pair, with the
+        columns below) or `"least-effort"`: each pair's rest-to-rest motion of least
+        `cost` in its `duration`, under the full dynamics
+        ([`gaitgeo.optimal.minimum_effort`][] at `nodes`, from its default coarse
+        levels; each device's rows one after another, each stopping on its own), with
+        columns `duration`, `cost`, `iterations`, `coarse_iterations`,
+        `gradient_norm`, `result`, `result_name`, `success` and `path` (positions at
+        `path_nodes` equally spaced times). `method` and `constraints` are the
+        geodesic planner's; `params_grid` is then a list of robot models of one kind.
+    - `duration`: seconds, a scalar or one per pair `(pairs,)`; for
+        `planner="least-effort"` only.
+    - `cost`, `nodes`: the least-effort planner's integrand and collocation nodes, as
+        for [`gaitgeo.optimal.minimum_effort`][].
     - `method`: any gaitgeo solver (default: [`gaitgeo.solve_geodesic`][]'s).
     - `constraints`: constraints every row's path keeps (a swing foot's clearance,
         obstacles, joint limits), as for [`gaitgeo.solve_geodesic`][]: solved by
@@ -301,13 +365,23 @@ def sweep(
 
     Rows that fail do not abort the sweep: each carries its `result` code.
     """
+    if planner not in PLANNERS:
+        raise ValueError(f"planner must be one of {PLANNERS}, got {planner!r}.")
     metric = as_metric(metric_or_model)
-    method = with_constraints(method, constraints)
     qa, qb = _check_pairs(metric, qa, qb, path_nodes)
-    grid, n_sets = _param_sets(params_grid)
-    n_pairs = qa.shape[0]
-    rows = n_pairs * n_sets
     devices = list(jax.local_devices() if devices is None else devices)
+    n_pairs = qa.shape[0]
+    if planner == "least-effort":
+        setup = _effort_setup(
+            metric_or_model, qa, qb, duration, cost, nodes, method, constraints, params_grid,
+            path_nodes, devices,
+        )  # fmt: skip
+    else:
+        setup = _geodesic_setup(metric, qa, qb, duration, method, constraints, params_grid)
+    solver, params, grid, n_sets, extra, key = setup
+    if planner != "least-effort":
+        solver = _ChunkSolver(metric, solver, int(path_nodes), grid is not None)
+    rows = n_pairs * n_sets
     chunk = _chunk_size(chunk_size, rows, len(devices))
     pidx = jax.process_index() if process_index is None else process_index
     pcount = jax.process_count() if process_count is None else process_count
@@ -322,19 +396,11 @@ def sweep(
             "param_sets": n_sets,
             "chunk_size": chunk,
             "chunks": n_chunks,
-            "fingerprint": _fingerprint(metric, qa, qb, grid, method, chunk, path_nodes),
+            "fingerprint": fingerprint(f"{planner}|{chunk}|{path_nodes}", *key),
         }
         done = _resume(checkpoint_dir, manifest, resume, mine)
     chunks = _Chunks(
-        _ChunkSolver(metric, method, int(path_nodes), grid is not None),
-        qa,
-        qb,
-        metric.params,
-        grid,
-        n_sets,
-        chunk,
-        rows,
-        row_sharding(devices),
+        solver, qa, qb, extra, params, grid, n_sets, chunk, rows, row_sharding(devices)
     )
     bar = _progress.bar(sum(chunks.rows_of(k) for k in mine), "sweep", progress, unit="rows")
     try:
@@ -342,6 +408,78 @@ def sweep(
     finally:
         _progress.close(bar)
     return _assemble([parts[k] for k in sorted(parts)], _joint_names(metric_or_model, qa.shape[1]))
+
+
+def _geodesic_setup(metric, qa, qb, duration, method, constraints, params_grid):
+    """The geodesic planner's `(method, params, grid, sets, per-pair inputs,
+    fingerprint data)`."""
+    if duration is not None:
+        raise ValueError(
+            "duration is for planner='least-effort': a geodesic's timing is chosen after "
+            "its path (gaitgeo.time_parametrize)."
+        )
+    method = with_constraints(method, constraints)
+    grid, n_sets = _param_sets(params_grid)
+    key = _fingerprint(metric, qa, qb, grid, method)
+    return method, metric.params, grid, n_sets, (), key
+
+
+def _effort_setup(
+    model, qa, qb, duration, cost, nodes, method, constraints, params_grid, path_nodes, devices
+):
+    """The least-effort planner's `(chunk solver, model, stacked models, sets, (durations,),
+    fingerprint data)`, every input checked before anything compiles."""
+    if not isinstance(model, AbstractRobotModel):
+        raise TypeError(
+            "planner='least-effort' needs a robot model (gaitgeo.AbstractRobotModel) for "
+            f"its dynamics, got {type(model).__name__}."
+        )
+    if method is not None or constraints is not None:
+        raise ValueError(
+            "method and constraints are the geodesic planner's; planner='least-effort' "
+            "checks the robot's limits on each optimum (its result code) but enforces none."
+        )
+    if duration is None:
+        raise ValueError("planner='least-effort' needs a duration (s): a scalar or one per pair.")
+    durations = np.broadcast_to(np.asarray(duration, qa.dtype), (qa.shape[0],)).copy()
+    bad = ~(np.isfinite(durations) & (durations > 0))
+    if bad.any():
+        i = int(np.argmax(bad))
+        raise ValueError(f"duration must be positive and finite; pair {i} has {durations[i]}.")
+    if params_grid is not None and not (
+        isinstance(params_grid, list | tuple)
+        and all(isinstance(m, type(model)) for m in params_grid)
+    ):
+        raise TypeError(
+            f"with planner='least-effort', params_grid is a list of {type(model).__name__} "
+            "models (one per parameter set)."
+        )
+    # The options checked on the first pair, as every row will be prepared.
+    zero = np.zeros(qa.shape[1], qa.dtype)
+    optimal.minimum_effort_program(
+        model, qa[0], qb[0], durations[0], va=zero, vb=zero, cost=cost, nodes=nodes
+    )
+    options = optimal.EffortOptions(cost, int(nodes), None, "auto", (), 1e-12, 256)
+    grid, n_sets = (None, 1) if params_grid is None else _stack_models(params_grid)
+    solver = _EffortChunkSolver(options, int(path_nodes), grid is not None, tuple(devices))
+    leaves = jax.tree.leaves(eqx.filter((model, grid), eqx.is_array))
+    key = (repr(options), type(model).__qualname__, qa, qb, durations, *leaves)
+    return solver, model, grid, n_sets, (durations,), key
+
+
+def _stack_models(models):
+    """A list of models of one structure as one model whose array leaves have a leading
+    axis of one entry per model, and how many."""
+    arrays, static = zip(*(eqx.partition(m, eqx.is_array) for m in models))
+    if len({jax.tree.structure(a) for a in arrays}) != 1 or not all(
+        eqx.tree_equal(static[0], other) for other in static[1:]
+    ):
+        raise ValueError(
+            "params_grid's models differ in structure or in a non-array field (a Python "
+            "float or name): give models of one kind that differ only in array parameters."
+        )
+    stacked = jax.tree.map(lambda *x: jnp.stack(x), *arrays)
+    return eqx.combine(stacked, static[0]), len(models)
 
 
 def _check_pairs(metric, qa, qb, path_nodes):
@@ -403,9 +541,10 @@ class _Chunks:
     """The sweep cut into chunks of `chunk` rows: each chunk's inputs, placed on the
     devices, and its outputs brought back to the host as a part."""
 
-    solver: _ChunkSolver
+    solver: _ChunkSolver | _EffortChunkSolver
     qa: np.ndarray
     qb: np.ndarray
+    extra: tuple  # per-pair inputs besides qa, qb (the least-effort durations)
     params: object
     grid: object
     n_sets: int
@@ -428,7 +567,8 @@ class _Chunks:
                 lambda x: jax.device_put(x[pset], self.sharding) if eqx.is_array(x) else x,
                 self.grid,
             )
-        return _run_chunk(self.solver, p, a, b)
+        extra = tuple(jax.device_put(x[pair], self.sharding) for x in self.extra)
+        return _run_chunk(self.solver, p, a, b, *extra)
 
     def part(self, k: int, out) -> dict:
         """Chunk `k`'s outputs on the host, without its padding, with row indices."""
@@ -470,7 +610,11 @@ _ORDER = (
     "length",
     "energy",
     "endpoint_error",
+    "duration",
+    "cost",
     "iterations",
+    "coarse_iterations",
+    "gradient_norm",
     "clearance",
     "clearance_s",
     "result",

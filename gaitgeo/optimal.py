@@ -65,6 +65,10 @@ __all__ = [
     "minimum_effort",
     "minimum_effort_program",
     "minimum_effort_batch",
+    "halving",
+    "restart_ladders",
+    "EffortOptions",
+    "solve_with",
 ]
 
 
@@ -173,6 +177,9 @@ COSTS = {"torque_sq": TorqueSquared, "copper_loss": CopperLoss, "work": Mechanic
 
 
 def _as_cost(cost, model) -> AbstractCost:
+    """`cost` as an [`AbstractCost`][gaitgeo.optimal.AbstractCost]: a name of
+    [`COSTS`][gaitgeo.optimal.COSTS] (copper loss through the model's motors where it
+    has them), or the cost itself."""
     if isinstance(cost, AbstractCost):
         return cost
     if cost == "copper_loss" and isinstance(model, ActuatedModel):
@@ -430,7 +437,8 @@ class _DampedNewton(optx.AbstractRootFinder):
     definite; the step is kept only if `J` falls, and `μ` follows the gain ratio
     (Nielsen's rule). It stops when the Hessian at the current point is positive
     definite and the Newton decrement `½ gᵀH⁻¹g` is below `rtol (|J| + 1e-6 |J0|) +
-    atol`, `J0` the first guess's cost. Needs `args` to be a `_Problem`, for the exact
+    atol`, `J0` the first guess's cost (or `options["initial"]`: in a nested
+    iteration, the first level's). Needs `args` to be a `_Problem`, for the exact
     structured Hessian.
 
     (Cholesky factorisations, not one eigendecomposition per step as the exact
@@ -447,7 +455,7 @@ class _DampedNewton(optx.AbstractRootFinder):
         nan = jnp.asarray(jnp.nan, dtype)
         false = jnp.array(False)
         return _NewtonState(
-            initial=nan,
+            initial=jnp.asarray(options.get("initial", nan), dtype),
             value=nan,
             grad=jnp.zeros_like(y),
             hess=jnp.eye(m, dtype=dtype),
@@ -476,7 +484,7 @@ class _DampedNewton(optx.AbstractRootFinder):
         predicted = -(gs @ s + 0.5 * s @ (hs @ s))
         y_new = y + (s / d).reshape(y.shape)
         value, grad, hess = args.value_grad_hess(y_new)
-        initial = jnp.where(first, value, state.initial)
+        initial = jnp.where(first & jnp.isnan(state.initial), value, state.initial)
         actual = state.value - value
         rounding = 1e4 * jnp.finfo(value.dtype).eps * scale  # J's own evaluation noise
         finite = jnp.isfinite(value) & jnp.all(jnp.isfinite(s))
@@ -543,7 +551,9 @@ class Optimum(eqx.Module):
     - `cost`: the minimised integral, by the collocation's quadrature.
     - `result`: a [`gaitgeo.RESULTS`][] code. `successful` means Newton converged
       (decrement test) and the motion stays within the model's limits.
-    - `iterations`: damped Newton steps taken (accepted or not).
+    - `iterations`: damped Newton steps taken (accepted or not) at `nodes`;
+      `coarse_iterations`: those taken on the coarse levels before (`coarse=`), each
+      a fraction of a step at `nodes` (zero without coarse levels).
     - `gradient_norm`: `‖∇J‖∞` in the free coordinates at the solution (the KKT
       residual of the reduced problem, in cost units per rad).
     - `trajectory`: the motion as a [`gaitgeo.AbstractTrajectory`][] for
@@ -558,6 +568,7 @@ class Optimum(eqx.Module):
     cost: Scalar
     result: RESULTS
     iterations: Array
+    coarse_iterations: Array
     gradient_norm: Scalar
     trajectory: CollocationTrajectory
 
@@ -605,6 +616,7 @@ def minimum_effort(
     nodes: int = 32,
     points: int | None = None,
     guess: AbstractTrajectory | None = None,
+    coarse: tuple[int, ...] | str = "auto",
     rtol: float = 1e-12,
     max_steps: int = 256,
     hessian: str = "exact",
@@ -626,6 +638,15 @@ def minimum_effort(
     - `guess`: a trajectory to start Newton from (projected onto the boundary
       conditions); by default the cubic through the end states (the straight line at
       constant speed for a free end velocity).
+    - `coarse`: node counts solved first, in increasing order, each from the last's
+      optimum (nested iteration; the guess starts the first). `"auto"` (default) halves
+      down to 8 nodes from the default start ([`halving`][gaitgeo.optimal.halving]:
+      `(8, 16)` at 32 nodes, none below 16) and solves a given `guess` at `nodes`
+      only, as `()` does. A coarse step is cheaper (a step
+      at 16 nodes costs ~1/3 of one at 32), and its optimum starts the next level
+      near a minimum, so the costly steps at `nodes` are fewer (half as many on the
+      benchmark's problems). It can lead to a different local minimum than the direct
+      solve from the guess; on the benchmark's problems it was more often lower.
     - `rtol`: stop when the estimated cost gap is below `rtol` times the cost.
     - `max_steps`: Newton steps at most; running out gives
       `RESULTS.nonlinear_max_steps_reached`.
@@ -643,7 +664,7 @@ def minimum_effort(
     """
     return minimum_effort_program(
         model, qa, qb, duration, va=va, vb=vb, cost=cost, nodes=nodes, points=points,
-        guess=guess, rtol=rtol, max_steps=max_steps, hessian=hessian,
+        guess=guess, coarse=coarse, rtol=rtol, max_steps=max_steps, hessian=hessian,
     )()  # fmt: skip
 
 
@@ -659,6 +680,7 @@ def minimum_effort_program(
     nodes: int = 32,
     points: int | None = None,
     guess: AbstractTrajectory | None = None,
+    coarse: tuple[int, ...] | str = "auto",
     rtol: float = 1e-12,
     max_steps: int = 256,
     hessian: str = "exact",
@@ -704,16 +726,63 @@ def minimum_effort_program(
     points = 2 * nodes if points is None else int(points)
     if points < nodes:
         raise ValueError(f"points={points} must be at least nodes={nodes}.")
-    # The guess enters as its values at the nodes (one compiled program for every kind
-    # of guess trajectory).
-    q0 = _values_at_nodes(guess, nodes, qa, qb, va, vb, duration)
+    coarse = _check_coarse(coarse, nodes, need, guess is not None)
+    # The guess enters as its values at the first level's nodes (one compiled program
+    # for every kind of guess trajectory).
+    q0 = _values_at_nodes(guess, (coarse + (nodes,))[0], qa, qb, va, vb, duration)
     # The end conditions enter as data: one compiled program for every one of them.
-    consts = _transcription(nodes, points, va is not None, vb is not None)
-    tr = {k: jnp.asarray(v, qa.dtype) for k, v in consts.items()}
+    levels = _levels(coarse, nodes, points, va is not None, vb is not None, qa.dtype)
     va = jnp.zeros_like(qa) if va is None else va
     vb = jnp.zeros_like(qa) if vb is None else vb
-    args = (model, cost, qa, qb, va, vb, duration, tr, q0, rtol, max_steps)
+    args = (model, cost, qa, qb, va, vb, duration, levels, q0, rtol, max_steps)
     return Program(_minimum_effort, args + (hessian == "gauss-newton",))
+
+
+def halving(nodes: int, smallest: int = 8) -> tuple[int, ...]:
+    """The default coarse levels below `nodes`: `nodes // 2`, `nodes // 4`, … down to
+    `smallest` (`(8, 16)` at 32 nodes, `(8,)` at 16, none below 16)."""
+    levels, c = [], nodes // 2
+    while c >= smallest:
+        levels.insert(0, c)
+        c //= 2
+    return tuple(levels)
+
+
+def _check_coarse(coarse, nodes: int, need: int, guessed: bool) -> tuple[int, ...]:
+    """The coarse node counts as a strictly increasing tuple of ints in `[need, nodes)`
+    (`"auto"`: [`halving`][gaitgeo.optimal.halving] from the default start, none from
+    a given guess)."""
+    if isinstance(coarse, str):
+        if coarse != "auto":
+            raise ValueError(f"coarse must be 'auto' or a tuple of node counts, got {coarse!r}.")
+        return () if guessed else halving(nodes, max(8, need))
+    try:
+        levels = tuple(int(c) for c in coarse)
+    except TypeError:
+        raise TypeError(f"coarse must be a sequence of node counts, got {coarse!r}.") from None
+    if any(b <= a for a, b in zip(levels, levels[1:])) or any(
+        not need <= c < nodes for c in levels
+    ):
+        raise ValueError(
+            f"coarse={levels} must be node counts in increasing order, each at least "
+            f"{need} (for these boundary conditions) and below nodes={nodes}; for example "
+            f"{tuple(c for c in (8, 16, 32) if need <= c < nodes)}."
+        )
+    return levels
+
+
+def _levels(coarse, nodes, points, fix_a, fix_b, dtype) -> tuple[dict, ...]:
+    """Each level's transcription (as arrays), coarse to fine: a coarse level of `c`
+    nodes has `points · c / nodes` quadrature points (rounded up); from the second
+    level on, `"up"` prolongs the previous level's nodal values to its own nodes."""
+    out, previous = [], None
+    for c in coarse + (nodes,):
+        consts = dict(_transcription(c, max(c, -(-points * c // nodes)), fix_a, fix_b))
+        if previous is not None:
+            consts["up"] = _prolongation(previous, c)
+        out.append({k: jnp.asarray(v, dtype) for k, v in consts.items()})
+        previous = c
+    return tuple(out)
 
 
 def _values_at_nodes(guess, nodes: int, qa, qb, va, vb, duration) -> Array:
@@ -742,35 +811,62 @@ def _positions(trajectory: AbstractTrajectory, t: Array) -> Array:
     return jax.vmap(trajectory.position)(t)
 
 
-@eqx.filter_jit
-def _minimum_effort(
-    model, cost, qa, qb, va, vb, duration, tr, q0, rtol, max_steps, gauss_newton=False
-):
-    count_trace("minimum_effort")
-    dtype = qa.dtype
-    problem = _Problem(model, cost, qa, qb, va, vb, duration, tr, gauss_newton)
-    t_nodes = (tr["x"] + 1) * (duration / 2)
-    y0 = tr["R"].T @ (q0 - problem.positions(jnp.zeros((tr["R"].shape[1], qa.shape[0]), dtype)))
+def _prolongation(coarse: int, fine: int) -> np.ndarray:
+    """`(fine, coarse)`: the values at `fine` LGL nodes of the polynomial through values
+    at `coarse` ones (exact: a polynomial of lower degree is one of higher degree)."""
+    x_fine = lgl_nodes(fine)[0]
+    vinv = np.linalg.inv(np.polynomial.legendre.legvander(lgl_nodes(coarse)[0], coarse - 1))
+    return np.polynomial.legendre.legvander(x_fine, coarse - 1) @ vinv
+
+
+def _solve_level(problem: _Problem, q0: Array, rtol, max_steps, initial=None):
+    """Damped Newton on one level's problem from the nodal values `q0`: the root find's
+    solution (its `value` the free coordinates). `initial`: the cost that the
+    convergence test's floor is relative to (by default the start's own; a finer
+    level keeps the first level's, since its start may already cost ~0)."""
+    tr = problem.tr
+    zero = jnp.zeros((tr["R"].shape[1], problem.qa.shape[0]), problem.qa.dtype)
+    y0 = tr["R"].T @ (q0 - problem.positions(zero))
     solver = _DampedNewton(rtol=rtol, atol=0.0)
     # One more step than Newton steps: the first only evaluates the guess (_NewtonState).
-    sol = optx.root_find(
-        _reduced_gradient, solver, y0, problem, max_steps=max_steps + 1, throw=False
+    options = {} if initial is None else {"initial": initial}
+    return optx.root_find(
+        _reduced_gradient, solver, y0, problem, options, max_steps=max_steps + 1, throw=False
     )
+
+
+@eqx.filter_jit
+def _minimum_effort(
+    model, cost, qa, qb, va, vb, duration, levels, q0, rtol, max_steps, gauss_newton=False
+):
+    """`levels`: the transcription of each node count, coarse to fine, with `"up"` (from
+    the second on) prolonging the previous level's nodal values; `q0` the guess at the
+    first level's nodes. Each coarse optimum (converged or not) starts the next level;
+    only the last is differentiated (its implicit adjoint does not depend on its start)."""
+    count_trace("minimum_effort")
+    coarse_steps, initial = jnp.array(0), None
+    for tr, finer in zip(levels[:-1], levels[1:]):
+        problem = _Problem(model, cost, qa, qb, va, vb, duration, tr, gauss_newton)
+        sol = _solve_level(problem, q0, rtol, max_steps, initial)
+        q0 = finer["up"] @ jax.lax.stop_gradient(problem.positions(sol.value))
+        coarse_steps = coarse_steps + sol.stats["num_steps"] - 1
+        initial = jax.lax.stop_gradient(sol.state.initial)
+    tr = levels[-1]
+    problem = _Problem(model, cost, qa, qb, va, vb, duration, tr, gauss_newton)
+    sol = _solve_level(problem, q0, rtol, max_steps, initial)
     y = sol.value
     q = problem.positions(y)
     s = 2 / duration
     qd, qdd = s * (tr["D"] @ q), s**2 * (tr["D"] @ (tr["D"] @ q))
     torque = jax.vmap(model.inverse_dynamics)(q, qd, qdd)
     value = problem.objective(y)
-    state = sol.state
     result = RESULTS.promote(sol.result)
     finite = jnp.isfinite(value) & jnp.all(jnp.isfinite(q))
     result = RESULTS.where(finite, result, RESULTS.nonlinear_divergence)
     limits = _limits_result(model, q, qd, torque)
     result = RESULTS.where(result == RESULTS.successful, limits, result)
-    traj = CollocationTrajectory(tr["Vinv"] @ q, duration)
     return Optimum(
-        t=t_nodes,
+        t=(tr["x"] + 1) * (duration / 2),
         q=q,
         qd=qd,
         qdd=qdd,
@@ -778,8 +874,9 @@ def _minimum_effort(
         cost=value,
         result=result,
         iterations=sol.stats["num_steps"] - 1,
-        gradient_norm=jnp.max(jnp.abs(jax.lax.stop_gradient(state.grad))),
-        trajectory=traj,
+        coarse_iterations=coarse_steps,
+        gradient_norm=jnp.max(jnp.abs(jax.lax.stop_gradient(sol.state.grad))),
+        trajectory=CollocationTrajectory(tr["Vinv"] @ q, duration),
     )
 
 
@@ -874,6 +971,8 @@ def minimum_effort_batch(
     cost: str | AbstractCost = "torque_sq",
     nodes: int = 32,
     points: int | None = None,
+    coarse: tuple[int, ...] | str = "auto",
+    restarts: tuple[tuple[int, ...], ...] = (),
     rtol: float = 1e-12,
     max_steps: int = 256,
     devices=None,
@@ -884,9 +983,13 @@ def minimum_effort_batch(
 
     `qa`, `qb` are `(rows, n)`; `duration` a scalar or `(rows,)`; `va`, `vb` `None`
     (free), one `(n,)` for every problem or `(rows, n)`. The other arguments are
-    [`minimum_effort`][]'s, and every problem starts from its default cubic. Returns
-    an [`Optimum`][] whose fields have a leading axis of `rows`, each problem with its
-    own `result`; nothing raises for a problem that does not converge.
+    [`minimum_effort`][]'s, and every problem starts from its default cubic.
+    `restarts`: more coarse ladders (each as `coarse`) to solve every problem from,
+    keeping its lowest successful optimum (multi-start; for example
+    [`restart_ladders(nodes)`][gaitgeo.optimal.restart_ladders]); `iterations` and
+    `coarse_iterations` then count every start's steps. Returns an [`Optimum`][] whose
+    fields have a leading axis of `rows`, each problem with its own `result`; nothing
+    raises for a problem that does not converge.
 
     Why not `jax.vmap(minimum_effort)`: under `vmap` every problem runs as many Newton
     steps as the slowest (at 32 nodes a mean of 78 against a maximum of 209 on 64 of
@@ -906,12 +1009,14 @@ def minimum_effort_batch(
     """
     qa, qb, duration, va, vb = _batch_rows(qa, qb, duration, va, vb)
     rows = qa.shape[0]
+    restarts = _check_restarts(restarts, int(nodes))
     # The first problem prepared as every one will be: the model's and the options'
-    # errors (nodes, points, cost) before anything compiles.
-    minimum_effort_program(
-        model, qa[0], qb[0], duration[0], va=_first(va), vb=_first(vb), cost=cost,
-        nodes=nodes, points=points, rtol=rtol, max_steps=max_steps,
-    )  # fmt: skip
+    # errors (nodes, points, cost, coarse levels) before anything compiles.
+    for ladder in (coarse, *restarts):
+        minimum_effort_program(
+            model, qa[0], qb[0], duration[0], va=_first(va), vb=_first(vb), cost=cost,
+            nodes=nodes, points=points, coarse=ladder, rtol=rtol, max_steps=max_steps,
+        )  # fmt: skip
     for name, v in (("va", va), ("vb", vb)):
         _check_speeds(name, v, model)
     devices = list(jax.local_devices() if devices is None else devices)
@@ -924,17 +1029,51 @@ def minimum_effort_batch(
     batch = jax.tree.map(lambda x: x[pad], (qa, qb, duration, va, vb))
     if len(devices) > 1:
         batch = jax.device_put(batch, row_sharding(devices))
-    options = _BatchOptions(cost, int(nodes), points, float(rtol), int(max_steps))
+    coarse = coarse if isinstance(coarse, str) else tuple(int(c) for c in coarse)
+    options = EffortOptions(cost, int(nodes), points, coarse, restarts, float(rtol), int(max_steps))
     out = _minimum_effort_rows(model, options, batch, tuple(devices))
     return jax.tree.map(lambda x: x[:rows], out)
 
 
-class _BatchOptions(eqx.Module):
-    """What every problem of a batch shares, besides the model."""
+def restart_ladders(nodes: int) -> tuple[tuple[int, ...], ...]:
+    """Coarse ladders for `minimum_effort_batch(..., restarts=...)` besides the default
+    halving: the direct solve and nested iterations from 5 and 6 nodes, doubling
+    (`((), (5, 10, 20), (6, 12, 24))` at 32 nodes). Each leads Newton's first, coarse
+    steps through a different basin; on the benchmark's problems the four together
+    reached a lower optimum than the default alone on about a third of them."""
+    ladders = [()]
+    for first in (5, 6):
+        levels, c = [], first
+        while c < nodes:
+            levels.append(c)
+            c *= 2
+        if levels and tuple(levels) != halving(nodes):
+            ladders.append(tuple(levels))
+    return tuple(ladders)
+
+
+def _check_restarts(restarts, nodes: int) -> tuple[tuple[int, ...], ...]:
+    """`restarts` as a tuple of ladders (each then checked as `coarse` is)."""
+    try:
+        return tuple(tuple(int(c) for c in ladder) for ladder in restarts)
+    except TypeError:
+        raise TypeError(
+            "restarts must be a sequence of coarse ladders (tuples of node counts), "
+            f"for example optimal.restart_ladders({nodes}); got {restarts!r}."
+        ) from None
+
+
+class EffortOptions(eqx.Module):
+    """What the problems of a batch share besides the model: [`minimum_effort`][]'s
+    options (the cost, `nodes`, `points`, `coarse`, `rtol`, `max_steps`) and the
+    batch's `restarts`, for [`solve_with`][gaitgeo.optimal.solve_with] (the batch
+    planner, the least-effort sweep)."""
 
     cost: str | AbstractCost
     nodes: int = eqx.field(static=True)
     points: int | None = eqx.field(static=True)
+    coarse: tuple[int, ...] | str = eqx.field(static=True)
+    restarts: tuple[tuple[int, ...], ...] = eqx.field(static=True)
     rtol: float = eqx.field(static=True)
     max_steps: int = eqx.field(static=True)
 
@@ -942,15 +1081,52 @@ class _BatchOptions(eqx.Module):
 def _solve_one(shared, row) -> Optimum:
     """One problem of a batch (`row`) under the batch's `(model, options)`."""
     model, options = shared
-    qa, qb, duration, va, vb = row
-    return minimum_effort(
-        model, qa, qb, duration, va=va, vb=vb, cost=options.cost, nodes=options.nodes,
-        points=options.points, rtol=options.rtol, max_steps=options.max_steps,
-    )  # fmt: skip
+    return solve_with(model, options, *row)
+
+
+def solve_with(model, options: EffortOptions, qa, qb, duration, va, vb) -> Optimum:
+    """One problem under a batch's options, inside a traced function: solved from
+    `options.coarse` and from every ladder of `options.restarts`, keeping the lowest
+    successful optimum (the first where none succeeds), its steps those of them all.
+    `va`, `vb`: `None` for a free end."""
+    optima = [
+        minimum_effort(
+            model,
+            qa,
+            qb,
+            duration,
+            va=va,
+            vb=vb,
+            cost=options.cost,
+            nodes=options.nodes,
+            points=options.points,
+            coarse=ladder,
+            rtol=options.rtol,
+            max_steps=options.max_steps,
+        )  # fmt: skip
+        for ladder in (options.coarse, *options.restarts)
+    ]
+    return _lowest(optima)
+
+
+def _lowest(optima: list[Optimum]) -> Optimum:
+    """The lowest-cost successful optimum of several solves of one problem (the first
+    where none succeeds), with `iterations` and `coarse_iterations` summed over all."""
+    if len(optima) == 1:
+        return optima[0]
+    costs = jnp.stack([jnp.where(o.success, o.cost, jnp.inf) for o in optima])
+    best = jnp.argmin(costs)  # 0 where every cost is inf
+    stacked = jax.tree.map(lambda *x: jnp.stack(x), *optima)
+    chosen = jax.tree.map(lambda x: x[best], stacked)
+    return eqx.tree_at(
+        lambda o: (o.iterations, o.coarse_iterations),
+        chosen,
+        (stacked.iterations.sum(), stacked.coarse_iterations.sum()),
+    )
 
 
 @eqx.filter_jit
-def _minimum_effort_rows(model, options: _BatchOptions, batch, devices: tuple) -> Optimum:
+def _minimum_effort_rows(model, options: EffortOptions, batch, devices: tuple) -> Optimum:
     count_trace("minimum_effort_batch")
     # Each device solves its rows one after another, each stopping on its own.
     return map_rows(_solve_one, (model, options), batch, devices)

@@ -12,6 +12,7 @@ from gaitgeo._geometry.lagrangian import lagrangian_inverse_dynamics
 from gaitgeo.models import PlanarChain, paper_swing_leg_metric, swing_foot_state, swing_leg
 
 pin = pytest.importorskip("pinocchio")
+from pinocchio_chain import pinocchio_chain  # noqa: E402
 
 
 def random_chain(rng, n, inertia=True):
@@ -22,26 +23,6 @@ def random_chain(rng, n, inertia=True):
         rng.uniform(0.001, 0.05, n) if inertia else None,
         gravity=9.81,
     )
-
-
-def pinocchio_chain(chain):
-    """The same planar chain in Pinocchio: revolute joints about y, links along −z."""
-    model = pin.Model()
-    model.gravity = pin.Motion(np.array([0.0, 0.0, -float(chain.gravity), 0.0, 0.0, 0.0]))
-    parent = 0
-    lengths = np.asarray(chain.lengths)
-    for i in range(chain.n_joints):
-        offset = np.zeros(3) if i == 0 else np.array([0.0, 0.0, -lengths[i - 1]])
-        jid = model.addJoint(parent, pin.JointModelRY(), pin.SE3(np.eye(3), offset), f"j{i}")
-        iyy = float(chain.inertias[i])
-        inertia = pin.Inertia(
-            float(chain.masses[i]),
-            np.array([0.0, 0.0, -float(chain.com_offsets[i])]),
-            np.diag([iyy, iyy, 1e-3]),
-        )
-        model.appendBodyToJoint(jid, inertia, pin.SE3.Identity())
-        parent = jid
-    return model, model.createData()
 
 
 @pytest.mark.parametrize("n", [3, 5])

@@ -13,8 +13,10 @@ import numpy as np
 import pytest
 
 import gaitgeo
-from gaitgeo import _sweep, cli
+from gaitgeo import _sweep, cli, optimal
 from gaitgeo._io import tmp_suffix
+from gaitgeo._trace import TRACES
+from gaitgeo.models import SWING_LEG_STATE_0, SWING_LEG_STATE_1, get_model, swing_leg
 
 LIPM = gaitgeo.models.lipm2d()
 METHOD = gaitgeo.Shooting()
@@ -70,6 +72,59 @@ def test_sweep_rows_padding_failures_and_a_single_compilation(monkeypatch):
     assert res["path"].shape == (11, 5, 2)
     np.testing.assert_allclose(res["path"][ok, 0], qa[ok], atol=1e-12)
     np.testing.assert_allclose(res["path"][ok, -1], qb[ok], atol=1e-8)
+
+
+def test_least_effort_sweep_equals_the_batch_planner_row_by_row(tmp_path):
+    leg = swing_leg()
+    rng = np.random.default_rng(3)
+    qa = SWING_LEG_STATE_0 + 0.05 * rng.normal(size=(5, 3))
+    qb = SWING_LEG_STATE_1 + 0.05 * rng.normal(size=(5, 3))
+    T = rng.uniform(0.4, 0.8, 5)
+    kw = dict(planner="least-effort", nodes=12, chunk_size=2, progress=False)
+    before = TRACES["sweep_chunk"]
+    res = gaitgeo.sweep(leg, qa, qb, duration=T, path_nodes=4, checkpoint_dir=tmp_path, **kw)
+    zero = np.zeros(3)
+    ref = optimal.minimum_effort_batch(leg, qa, qb, T, va=zero, vb=zero, nodes=12)
+    np.testing.assert_allclose(res["cost"], np.asarray(ref.cost), rtol=1e-12)
+    np.testing.assert_array_equal(res["iterations"], np.asarray(ref.iterations))
+    assert res.success.all() and res.counts() == {"successful": 5}
+    np.testing.assert_array_equal(res["duration"], T)
+    assert res["path"].shape == (5, 4, 3)
+    np.testing.assert_allclose(res["path"][:, 0], qa, atol=1e-12)
+    np.testing.assert_allclose(res["path"][:, -1], qb, atol=1e-12)
+    # Other durations, and a resume of the finished sweep: the same compiled program.
+    gaitgeo.sweep(leg, qa, qb, duration=0.5 * T + 0.2, path_nodes=4, **kw)
+    again = gaitgeo.sweep(
+        leg, qa, qb, duration=T, path_nodes=4, checkpoint_dir=tmp_path, resume=True, **kw
+    )
+    np.testing.assert_array_equal(again["cost"], res["cost"])
+    assert TRACES["sweep_chunk"] - before == 1
+    # A grid of models: pair-major rows, each row the solve of its own model.
+    legs = [get_model("swing-leg", m3=m) for m in (3.0, 5.0)]
+    grid = gaitgeo.sweep(leg, qa[:2], qb[:2], duration=0.6, params_grid=legs, **kw)
+    np.testing.assert_array_equal(grid["param_set"], [0, 1, 0, 1])
+    one = optimal.minimum_effort(legs[1], qa[1], qb[1], 0.6, va=zero, vb=zero, nodes=12)
+    assert grid["cost"][3] == pytest.approx(float(one.cost), rel=1e-12)
+
+
+def test_least_effort_sweep_refuses_what_it_cannot_plan():
+    leg = swing_leg()
+    qa, qb = SWING_LEG_STATE_0[None], SWING_LEG_STATE_1[None]
+    kw = dict(planner="least-effort", progress=False)
+    with pytest.raises(TypeError, match="robot model"):
+        gaitgeo.sweep(leg.metric, qa, qb, duration=0.5, **kw)
+    with pytest.raises(ValueError, match="needs a duration"):
+        gaitgeo.sweep(leg, qa, qb, **kw)
+    with pytest.raises(ValueError, match="pair 1 has -0.5"):
+        gaitgeo.sweep(leg, np.repeat(qa, 2, 0), np.repeat(qb, 2, 0), duration=[0.5, -0.5], **kw)
+    with pytest.raises(ValueError, match="geodesic planner's"):
+        gaitgeo.sweep(leg, qa, qb, duration=0.5, method=gaitgeo.Shooting(), **kw)
+    with pytest.raises(ValueError, match="planner='least-effort'"):
+        gaitgeo.sweep(leg, qa, qb, duration=0.5, progress=False)
+    with pytest.raises(ValueError, match="planner must be one of"):
+        gaitgeo.sweep(leg, qa, qb, planner="fastest", progress=False)
+    with pytest.raises(TypeError, match="list of PlanarChain"):
+        gaitgeo.sweep(leg, qa, qb, duration=0.5, params_grid={"masses": np.ones((2, 3))}, **kw)
 
 
 def test_params_grid_crosses_pairs_with_parameter_sets():
