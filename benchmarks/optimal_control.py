@@ -303,10 +303,11 @@ def main(argv=None):
         help="largest batch run at 64 nodes (1024 rows there take ~10 min on 2 cores)",
     )
     ap.add_argument("--layouts", nargs="+", choices=LAYOUTS, default=list(LAYOUTS[:3]))
+    ap.add_argument("--max-rows-multistart", type=int, default=64)
     ap.add_argument("--one-device", nargs="*", choices=LAYOUTS, default=["nested"])
     ap.add_argument("--ipopt-rows", type=int, default=16)
     ap.add_argument("--quality-nodes", type=int, nargs="*", default=[16, 32])
-    ap.add_argument("--repeats", type=int, default=2)
+    ap.add_argument("--repeats", type=int, default=1)
     ap.add_argument(
         "--crocoddyl-python",
         default=None,
@@ -378,6 +379,8 @@ def speed(leg, nodes, qa, qb, T, args, devices) -> dict:
         if nodes >= 64 and b > args.max_rows_64:
             print(f"nodes {nodes}, batch {b}: skipped (--max-rows-64)", flush=True)
             continue
+        if layout == "multistart" and b > args.max_rows_multistart:
+            continue  # four solves a problem: the quality rows, not the largest batch
         rows = (qa[:b], qb[:b], T[:b])
         one = None
         if len(devices) > 1 and layout in args.one_device:

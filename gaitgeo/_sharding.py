@@ -19,6 +19,14 @@ chunks, and the process stops with every thread idle (native stacks: docs/DESIGN
 pool the FFI kernels use. The remedy that costs least is a pool with more workers
 than the devices can block at once: [`use_cpu_devices`][] sizes it at twice the device
 count, through the `NPROC` variable that XLA reads when it creates its CPU client.
+
+The LAPACK routines themselves run on scipy's OpenBLAS (jaxlib calls it), which starts
+its own threads, one per core, for a large enough factorisation. With one device per
+core every core is busy already, and each device's OpenBLAS threads then compete for
+them: at 64 nodes `optimal.minimum_effort_batch` on two devices ran at 0.62x one
+device's speed, and at 1.63x it with OpenBLAS on one thread per call. So
+[`use_cpu_devices`][] also sets `OPENBLAS_NUM_THREADS=1` (unless the user set it),
+which OpenBLAS reads when it loads: scipy's LAPACK is loaded on the first LAPACK call.
 """
 
 import os
@@ -44,7 +52,10 @@ def use_cpu_devices(count: int | None = None) -> int:
     Call it first, before anything creates a JAX array: both settings take effect when
     JAX creates its CPU client. Afterwards it raises `RuntimeError`, unless the client
     already has `count` devices and a pool large enough (then it does nothing). An
-    `NPROC` that the user set is kept if it is large enough.
+    `NPROC` that the user set is kept if it is large enough. With several devices it
+    also asks OpenBLAS (the LAPACK behind jaxlib's) for one thread per call
+    (`OPENBLAS_NUM_THREADS=1`, where the user has not set it): the devices keep the
+    cores busy, and OpenBLAS's own threads on top of them oversubscribe the cores.
     """
     count = int(count or os.cpu_count() or 1)
     if count < 1:
@@ -65,6 +76,8 @@ def use_cpu_devices(count: int | None = None) -> int:
             f"process already has {have} CPU device(s) with an intra-op pool of {pool} "
             f"thread(s). Call it at the top of the script or notebook, before any array."
         ) from None
+    if count > 1:
+        os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # read when OpenBLAS loads
     return count
 
 

@@ -997,11 +997,11 @@ def minimum_effort_batch(
     problem (batched small Cholesky factorisations and Hessian assemblies); here a
     `lax.map` over each device's problems lets each stop on its own (`jax.shard_map`:
     the devices do not wait for each other either). On a GPU, `vmap` is the better
-    layout. On CPU, large problems are better on fewer devices: from ~64 nodes each
-    Newton step's Cholesky factorisations are large enough that LAPACK spreads them
-    over XLA's intra-op pool (one device kept 1.87 of 2 cores busy at 64 nodes on the
-    paper's leg, and two devices took 16.3 s against its 11.1 s; at 32 nodes two
-    devices took 0.58 s against 0.76 s): pass `devices=jax.devices()[:1]` there.
+    layout. From ~64 nodes each Newton step's Cholesky factorisations are large enough
+    that OpenBLAS (jaxlib's LAPACK) starts threads of its own, which oversubscribe the
+    cores that the devices already keep busy (two devices ran at 0.62x one device's
+    speed at 64 nodes): `gaitgeo.use_cpu_devices()` asks OpenBLAS for one thread per
+    call, and then two devices run at 1.63x one.
 
     Compiled once per (model structure, cost kind, end conditions, shapes, options,
     devices). Differentiable as `minimum_effort` is (implicitly); under a

@@ -62,6 +62,22 @@ def test_use_cpu_devices_after_the_client_exists():
         gaitgeo.use_cpu_devices(-1)
 
 
+def test_use_cpu_devices_gives_openblas_one_thread_per_call_unless_told():
+    # Two devices each running OpenBLAS's own threads oversubscribed the cores (64
+    # nodes: 0.62x one device's speed); the variable is read when scipy's OpenBLAS loads.
+    code = (
+        "import os, sys, gaitgeo; gaitgeo.use_cpu_devices(2); "
+        "import jax.numpy as jnp; jnp.linalg.cholesky(jnp.eye(2)).block_until_ready(); "
+        "print(os.environ['OPENBLAS_NUM_THREADS'], 'scipy.linalg' in sys.modules)"
+    )
+    env = {k: v for k, v in os.environ.items() if k != "OPENBLAS_NUM_THREADS"}
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env)
+    assert run.stdout.split() == ["1", "True"], run.stderr  # set, then OpenBLAS loaded
+    env["OPENBLAS_NUM_THREADS"] = "3"
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env)
+    assert run.stdout.split() == ["3", "True"], run.stderr  # the user's choice kept
+
+
 def test_mapping_guard_frees_compiled_programs_before_the_limit():
     # The guard's threshold set to 1.5% of vm.max_map_count (~1,000 mappings of the
     # default 65,530): 8 programs of ~60 kernels (~180 mappings each) would pass it

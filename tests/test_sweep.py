@@ -127,6 +127,32 @@ def test_least_effort_sweep_refuses_what_it_cannot_plan():
         gaitgeo.sweep(leg, qa, qb, duration=0.5, params_grid={"masses": np.ones((2, 3))}, **kw)
 
 
+def test_cli_least_effort_sweep(tmp_path, capsys):
+    rng = np.random.default_rng(4)
+    qa = SWING_LEG_STATE_0 + 0.05 * rng.normal(size=(3, 3))
+    qb = SWING_LEG_STATE_1 + 0.05 * rng.normal(size=(3, 3))
+    src, out = tmp_path / "pairs.csv", tmp_path / "effort.csv"
+    write_pairs_csv(src, qa, qb, joints=("hip", "knee", "ankle"))
+    args = ["sweep", str(src), "--model", "swing-leg", "--out", str(out), "--no-progress"]
+    effort = ["--planner", "least-effort", "--nodes", "12"]
+    assert cli.main([*args, *effort, "--duration", "0.5"]) == 0
+    with open(out) as f:
+        rows = list(csv.DictReader(f))
+    zero = np.zeros(3)
+    ref = optimal.minimum_effort_batch(swing_leg(), qa, qb, 0.5, va=zero, vb=zero, nodes=12)
+    np.testing.assert_allclose([float(r["cost"]) for r in rows], np.asarray(ref.cost), rtol=1e-12)
+    assert [r["id"] for r in rows] == ["p0", "p1", "p2"]
+    capsys.readouterr()
+    cases = {
+        (*effort,): "needs --duration SECONDS",
+        (*effort, "--duration", "0.5", "--method", "shooting"): "the geodesic planner's",
+        ("--duration", "0.5"): "--duration is for --planner least-effort",
+    }
+    for extra, message in cases.items():
+        assert cli.main([*args, "--overwrite", *extra]) == 2
+        assert message in capsys.readouterr().err, extra
+
+
 def test_params_grid_crosses_pairs_with_parameter_sets():
     qa, qb = lipm_pairs(5, seed=1)
     masses = [1.0, 4.0]

@@ -36,7 +36,9 @@ from .constraints import (
 FORMATS = (".csv", ".npz", ".parquet")
 
 HELP = """\
-Solve one geodesic boundary value problem per input row, in fixed-size chunks.
+Solve one geodesic boundary value problem per input row, in fixed-size chunks (or, with
+--planner least-effort, find each row's rest-to-rest motion of least effort in
+--duration seconds).
 
 INPUT is a CSV or NPZ file. CSV columns: start_<joint> and end_<joint> for every joint
 of the model (any order); any other column is carried through to the output as a row
@@ -58,6 +60,7 @@ examples:
   gaitgeo sweep pairs.csv --model swing-leg --out results.csv --resume
   gaitgeo sweep legs.csv --model g1-left-leg --out g1.csv
   gaitgeo sweep legs.csv --model urdf:robot.urdf --joints hip,knee,ankle --out r.csv
+  gaitgeo sweep pairs.csv --model swing-leg --out effort.csv --planner least-effort --duration 0.6
 
 pairs.csv for --model swing-leg:
   id,start_hip,start_knee,start_ankle,end_hip,end_knee,end_ankle
@@ -69,7 +72,8 @@ def add_parser(sub):
 
     p = sub.add_parser(
         "sweep",
-        help="solve many geodesics from a CSV/NPZ file (chunked, sharded, resumable)",
+        help="solve many geodesics (or least-effort motions) from a CSV/NPZ file (chunked, "
+        "sharded, resumable)",
         description=HELP,
         epilog=EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
@@ -84,6 +88,23 @@ def add_parser(sub):
     add_urdf_options(p)
     p.add_argument("--out", required=True, metavar="PATH", help="output file (.csv/.npz/.parquet)")
     p.add_argument("--method", choices=METHODS, default="default", help="solver (default: default)")
+    p.add_argument(
+        "--planner",
+        choices=_sweep.PLANNERS,
+        default="geodesic",
+        help="geodesic (default), or least-effort: each pair's rest-to-rest motion of least "
+        "--cost in --duration seconds, under the full dynamics (gaitgeo.optimal)",
+    )
+    p.add_argument("--duration", type=float, metavar="SECONDS", help="with --planner least-effort")
+    p.add_argument(
+        "--cost",
+        choices=("torque_sq", "copper_loss", "work"),
+        default="torque_sq",
+        help="with --planner least-effort: the effort minimised (default torque_sq)",
+    )
+    p.add_argument(
+        "--nodes", type=int, default=32, help="with --planner least-effort: collocation nodes"
+    )
     p.add_argument(
         "--param",
         action="append",
@@ -298,6 +319,10 @@ def _run(args) -> int:
     method = (
         make_method(args.method) if built is None else built.method(obstacles=bool(args.obstacle))
     )
+    planner = dict(planner=args.planner)
+    if args.planner == "least-effort":  # its own options; no geodesic method
+        planner.update(duration=args.duration, cost=args.cost, nodes=args.nodes)
+        method = None
     combos = _combinations(swept)
     params_grid = [build_model(args.model, {**fixed, **c}) for c in combos] or None
     rows = qa.shape[0] * max(len(combos), 1)
@@ -314,6 +339,7 @@ def _run(args) -> int:
             model,
             qa,
             qb,
+            **planner,
             method=method,
             params_grid=params_grid,
             chunk_size=args.chunk_size,
@@ -353,6 +379,17 @@ def _run(args) -> int:
 
 def _check_options(args) -> str:
     """The input file and every option checked before any work; the output format."""
+    if args.planner == "least-effort":
+        if args.duration is None or not args.duration > 0:
+            raise UsageError("--planner least-effort needs --duration SECONDS (> 0).")
+        if args.method != "default" or args.clearance is not None or args.obstacle or args.sole:
+            raise UsageError(
+                "--method and the constraint options are the geodesic planner's; "
+                "--planner least-effort checks the robot's limits on each optimum but "
+                "enforces none."
+            )
+    elif args.duration is not None:
+        raise UsageError("--duration is for --planner least-effort.")
     path = args.input
     if not os.path.isfile(path):
         raise UsageError(f"{path}: no such file.")
