@@ -228,12 +228,12 @@ def _run_chunk(solver: _ChunkSolver | _EffortChunkSolver, params, qa, qb, *extra
 # -- the sweep -------------------------------------------------------------------------
 
 
-def _fingerprint(metric, qa, qb, grid, method) -> tuple:
-    """What a geodesic sweep's checkpoint is fingerprinted by, besides the options."""
+def _fingerprint(metric, qa, qb, grid, method, chunk_size, path_nodes) -> str:
     fn = f"{metric.fn.__module__}.{getattr(metric.fn, '__qualname__', metric.fn)}"
+    options = f"v{_FORMAT_VERSION}|{chunk_size}|{path_nodes}|{qa.dtype}"
     # The method's arrays too: a constrained method's obstacles and heights print alike.
     leaves = jax.tree.leaves((metric.params, grid, eqx.filter(method, eqx.is_array)))
-    return (f"v{_FORMAT_VERSION}|{qa.dtype}", fn, repr(method), qa, qb, *leaves)
+    return fingerprint(options, fn, repr(method), qa, qb, *leaves)
 
 
 class SweepCheckpointError(RuntimeError):
@@ -377,10 +377,10 @@ def sweep(
             path_nodes, devices,
         )  # fmt: skip
     else:
-        setup = _geodesic_setup(metric, qa, qb, duration, method, constraints, params_grid)
-    solver, params, grid, n_sets, extra, key = setup
-    if planner != "least-effort":
-        solver = _ChunkSolver(metric, solver, int(path_nodes), grid is not None)
+        setup = _geodesic_setup(
+            metric, qa, qb, duration, method, constraints, params_grid, path_nodes
+        )
+    solver, params, grid, n_sets, extra, fingerprint_of = setup
     rows = n_pairs * n_sets
     chunk = _chunk_size(chunk_size, rows, len(devices))
     pidx = jax.process_index() if process_index is None else process_index
@@ -396,7 +396,7 @@ def sweep(
             "param_sets": n_sets,
             "chunk_size": chunk,
             "chunks": n_chunks,
-            "fingerprint": fingerprint(f"{planner}|{chunk}|{path_nodes}", *key),
+            "fingerprint": fingerprint_of(chunk),
         }
         done = _resume(checkpoint_dir, manifest, resume, mine)
     chunks = _Chunks(
@@ -410,9 +410,9 @@ def sweep(
     return _assemble([parts[k] for k in sorted(parts)], _joint_names(metric_or_model, qa.shape[1]))
 
 
-def _geodesic_setup(metric, qa, qb, duration, method, constraints, params_grid):
-    """The geodesic planner's `(method, params, grid, sets, per-pair inputs,
-    fingerprint data)`."""
+def _geodesic_setup(metric, qa, qb, duration, method, constraints, params_grid, path_nodes):
+    """The geodesic planner's `(chunk solver, params, grid, sets, per-pair inputs, the
+    checkpoint's fingerprint of the chunk size)`."""
     if duration is not None:
         raise ValueError(
             "duration is for planner='least-effort': a geodesic's timing is chosen after "
@@ -420,15 +420,20 @@ def _geodesic_setup(metric, qa, qb, duration, method, constraints, params_grid):
         )
     method = with_constraints(method, constraints)
     grid, n_sets = _param_sets(params_grid)
-    key = _fingerprint(metric, qa, qb, grid, method)
-    return method, metric.params, grid, n_sets, (), key
+    solver = _ChunkSolver(metric, method, int(path_nodes), grid is not None)
+
+    def fingerprint_of(chunk: int) -> str:
+        return _fingerprint(metric, qa, qb, grid, method, chunk, path_nodes)
+
+    return solver, metric.params, grid, n_sets, (), fingerprint_of
 
 
 def _effort_setup(
     model, qa, qb, duration, cost, nodes, method, constraints, params_grid, path_nodes, devices
 ):
-    """The least-effort planner's `(chunk solver, model, stacked models, sets, (durations,),
-    fingerprint data)`, every input checked before anything compiles."""
+    """The least-effort planner's `(chunk solver, model, stacked models, sets,
+    (durations,), the checkpoint's fingerprint of the chunk size)`, every input checked
+    before anything compiles."""
     if not isinstance(model, AbstractRobotModel):
         raise TypeError(
             "planner='least-effort' needs a robot model (gaitgeo.AbstractRobotModel) for "
@@ -463,8 +468,13 @@ def _effort_setup(
     grid, n_sets = (None, 1) if params_grid is None else _stack_models(params_grid)
     solver = _EffortChunkSolver(options, int(path_nodes), grid is not None, tuple(devices))
     leaves = jax.tree.leaves(eqx.filter((model, grid), eqx.is_array))
-    key = (repr(options), type(model).__qualname__, qa, qb, durations, *leaves)
-    return solver, model, grid, n_sets, (durations,), key
+
+    def fingerprint_of(chunk: int) -> str:
+        options_text = f"v{_FORMAT_VERSION}|least-effort|{chunk}|{path_nodes}|{qa.dtype}"
+        kind = type(model).__qualname__
+        return fingerprint(options_text, kind, repr(options), qa, qb, durations, *leaves)
+
+    return solver, model, grid, n_sets, (durations,), fingerprint_of
 
 
 def _stack_models(models):
