@@ -1039,8 +1039,9 @@ def restart_ladders(nodes: int) -> tuple[tuple[int, ...], ...]:
     """Coarse ladders for `minimum_effort_batch(..., restarts=...)` besides the default
     halving: the direct solve and nested iterations from 5 and 6 nodes, doubling
     (`((), (5, 10, 20), (6, 12, 24))` at 32 nodes). Each leads Newton's first, coarse
-    steps through a different basin; on the benchmark's problems the four together
-    reached a lower optimum than the default alone on about a third of them."""
+    steps through a different basin; on the optimal-control benchmark's problems the
+    four together reached a lower optimum than the default alone on 4 of 16 at 32
+    nodes (and on 0 and 2 of 16 at 16 nodes), at four times the work."""
     ladders = [()]
     for first in (5, 6):
         levels, c = [], first
