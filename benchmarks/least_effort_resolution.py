@@ -13,7 +13,6 @@ Results: `benchmarks/results/least_effort_resolution.json`.
 
 import argparse
 import json
-import subprocess
 import sys
 from pathlib import Path
 
@@ -29,28 +28,10 @@ from gaitgeo import optimal  # noqa: E402
 from gaitgeo.models import SWING_LEG_STATE_0, SWING_LEG_STATE_1, swing_leg  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).parent))
+from _crocoddyl import crocoddyl_solves  # noqa: E402
 from _floor import three_link_floor  # noqa: E402
 
 RESULTS_PATH = Path(__file__).parent / "results" / "least_effort_resolution.json"
-CHAIN_FIELDS = ("lengths", "com_offsets", "masses", "inertias")
-
-
-def crocoddyl_solves(python, leg, durations, intervals):
-    """Crocoddyl's solve at each duration, with its states at the knots."""
-    request = {
-        "chain": {k: np.asarray(getattr(leg, k)).tolist() for k in CHAIN_FIELDS}
-        | {"gravity": float(leg.gravity)},
-        "intervals": intervals,
-        "problems": [
-            [np.asarray(SWING_LEG_STATE_0).tolist(), np.asarray(SWING_LEG_STATE_1).tolist(), d]
-            for d in durations
-        ],
-    }
-    script = str(Path(__file__).parent / "crocoddyl_reference.py")
-    run = subprocess.run(
-        [python, script], input=json.dumps(request), capture_output=True, text=True, check=True
-    )
-    return json.loads(run.stdout)
 
 
 def from_states(states, duration, nodes):
@@ -78,7 +59,10 @@ def main(argv=None):
     zero = jnp.zeros(3)
     floor = three_link_floor()
     print(f"3-link floor (one batched 8-step integration, batch 4096): {floor:.0f}/s", flush=True)
-    croc = crocoddyl_solves(args.crocoddyl_python, leg, args.durations, args.intervals)
+    ends = (SWING_LEG_STATE_0, SWING_LEG_STATE_1)
+    croc = crocoddyl_solves(
+        args.crocoddyl_python, leg, args.intervals, [(*ends, d) for d in args.durations]
+    )
     report = {"floor_per_s": floor, "intervals": args.intervals, "rows": []}
     for duration, c in zip(args.durations, croc):
         states = np.asarray(c.pop("states"))

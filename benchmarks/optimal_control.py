@@ -38,7 +38,6 @@ Results: `benchmarks/results/optimal_control.json`.
 import argparse
 import itertools
 import json
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -60,11 +59,11 @@ from gaitgeo.models import SWING_LEG_STATE_0, SWING_LEG_STATE_1, swing_leg  # no
 from gaitgeo.optimal import _prolongation, lgl_nodes  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).parent))
+from _crocoddyl import crocoddyl_solves  # noqa: E402
 from _floor import three_link_floor  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).parent.parent / "tests"))
 RESULTS_PATH = Path(__file__).parent / "results" / "optimal_control.json"
-CHAIN_FIELDS = ("lengths", "com_offsets", "masses", "inertias")
 
 
 def problems(k, seed=0):
@@ -245,28 +244,6 @@ def held_out_costs(leg, nodes, qa, qb, T, layouts, devices):
     return out
 
 
-def crocoddyl(python, leg, intervals, qa, qb, T) -> list[dict] | None:
-    """Crocoddyl's FDDP on each problem, in its own environment (`python`: the
-    interpreter of a virtual environment made from benchmarks/crocoddyl-requirements.txt;
-    benchmarks/crocoddyl_reference.py), or `None` without one."""
-    if not python:
-        return None
-    chain = {k: np.asarray(getattr(leg, k)).tolist() for k in CHAIN_FIELDS}
-    request = {
-        "chain": chain | {"gravity": float(leg.gravity)},
-        "intervals": intervals,
-        "problems": [[a.tolist(), b.tolist(), float(t)] for a, b, t in zip(qa, qb, T)],
-    }
-    script = str(Path(__file__).parent / "crocoddyl_reference.py")
-    run = subprocess.run(
-        [python, script], input=json.dumps(request), capture_output=True, text=True, check=True
-    )
-    out = json.loads(run.stdout)
-    for r in out:
-        r.pop("states")
-    return out
-
-
 def crocoddyl_report(croc: list[dict], layouts: dict, tolerance: float = 1e-3) -> dict:
     """Crocoddyl's solves and, where its motion re-simulates to `tolerance` (its
     optimum is then a motion of the robot, not of its integrator's error), each
@@ -324,6 +301,7 @@ def main(argv=None):
     print(f"3-link floor (one batched 8-step integration, batch 4096): {floor:.0f}/s", flush=True)
     report = {"device": str(devices[0]), "n_devices": len(devices), "floor_per_s": floor}
     report["rows"] = []
+    croc = None
     for nodes in args.nodes:
         row = {"nodes": nodes, **speed(leg, nodes, qa, qb, T, args, devices)}
         k = min(args.ipopt_rows, max(r["batch"] for r in row["jax"]))
@@ -345,9 +323,10 @@ def main(argv=None):
         if nodes in args.quality_nodes:
             costs = {r["layout"]: r.pop("cost")[:k] for r in row["jax"] if r["batch"] >= k}
             row["quality"] = quality(leg, nodes, qa[:k], qb[:k], T[:k], costs, ip["cost"])
-            croc = crocoddyl(
-                args.crocoddyl_python, leg, args.crocoddyl_intervals, qa[:k], qb[:k], T[:k]
-            )
+            if args.crocoddyl_python and croc is None:  # the same problems at every node count
+                croc = crocoddyl_solves(
+                    args.crocoddyl_python, leg, args.crocoddyl_intervals, zip(qa[:k], qb[:k], T[:k])
+                )
             if croc is not None:
                 row["crocoddyl"] = crocoddyl_report(croc, costs)
                 c = row["crocoddyl"]

@@ -4,38 +4,23 @@ crocoddyl-env` builds .venv-crocoddyl); without it these tests are skipped (CI h
 such environment: crocoddyl's PyPI wheels for gaitgeo's Pinocchio 4 compute wrong
 forward dynamics, and the one that works needs Pinocchio 3.8)."""
 
-import json
 import os
-import subprocess
+import sys
 from pathlib import Path
 
 import jax.numpy as jnp
-import numpy as np
 import pytest
 
 from gaitgeo import optimal
 from gaitgeo.models import SWING_LEG_STATE_0, SWING_LEG_STATE_1, swing_leg
 
+sys.path.insert(0, str(Path(__file__).parent.parent / "benchmarks"))
+from _crocoddyl import crocoddyl_solves  # noqa: E402
+
 PYTHON = os.environ.get("GAITGEO_CROCODDYL_PYTHON")
-SCRIPT = Path(__file__).parent.parent / "benchmarks" / "crocoddyl_reference.py"
 pytestmark = pytest.mark.skipif(
     not PYTHON, reason="no Crocoddyl environment (set GAITGEO_CROCODDYL_PYTHON)"
 )
-
-
-def crocoddyl(leg, problems, intervals):
-    chain = {k: np.asarray(getattr(leg, k)).tolist() for k in ("lengths", "com_offsets")}
-    chain |= {k: np.asarray(getattr(leg, k)).tolist() for k in ("masses", "inertias")}
-    request = {
-        "chain": chain | {"gravity": float(leg.gravity)},
-        "intervals": intervals,
-        "problems": [[np.asarray(a).tolist(), np.asarray(b).tolist(), t] for a, b, t in problems],
-    }
-    run = subprocess.run(
-        [PYTHON, str(SCRIPT)], input=json.dumps(request), capture_output=True, text=True
-    )
-    assert run.returncode == 0, run.stderr
-    return json.loads(run.stdout)
 
 
 def test_crocoddyl_and_the_collocation_agree_where_both_resolve_the_motion():
@@ -43,7 +28,7 @@ def test_crocoddyl_and_the_collocation_agree_where_both_resolve_the_motion():
     # 1e-4 rad, and the collocation converges onto its cost as the nodes grow (from
     # above: a polynomial's least effort bounds every motion's).
     leg = swing_leg()
-    (croc,) = crocoddyl(leg, [(SWING_LEG_STATE_0, SWING_LEG_STATE_1, 0.3)], 256)
+    (croc,) = crocoddyl_solves(PYTHON, leg, 256, [(SWING_LEG_STATE_0, SWING_LEG_STATE_1, 0.3)])
     assert croc["dynamics_check"] < 1e-8  # its forward dynamics are Pinocchio's ABA
     assert croc["converged"] and croc["resimulated_end_error"] < 1e-4
     zero = jnp.zeros(3)

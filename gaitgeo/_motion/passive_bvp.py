@@ -203,9 +203,13 @@ def _ends_jvp(primals, tangents):
 def _residual(shots: _Shots, boundary: _Boundary):
     """The misses at every join (positions in rad; velocities times the segment's
     duration, in rad too) and at the end: zero exactly on a passive motion."""
-    segments = shots.v.shape[0]
     q_end, v_end = _ends(boundary.starts(shots), shots.v, boundary)
-    span = boundary.duration / segments
+    return _joins(shots, boundary, q_end, v_end)
+
+
+def _joins(shots: _Shots, boundary: _Boundary, q_end, v_end):
+    """`_residual` from the segments' end states `(segments, n)`."""
+    span = boundary.duration / shots.v.shape[0]
     return (q_end[:-1] - shots.q, span * (v_end[:-1] - shots.v[1:]), q_end[-1] - boundary.qb)
 
 
@@ -403,11 +407,13 @@ def _passive_bvp(
         return sol.value, sol.stats["num_steps"]
 
     shots, iterations = jax.vmap(solve)(bumps)
-    miss = jax.vmap(lambda s: _miss(_residual(s, boundary)))(shots)
-    converged = jnp.isfinite(miss) & (miss <= tol)
-    error = jax.vmap(lambda s: _integration_error(boundary, s))(shots)
-    accurate = converged & (error <= accuracy)
     q, qd = jax.vmap(lambda s: _path(boundary, s))(shots)
+    # The segments' end states are every `substeps`-th point of the grid.
+    q_end, v_end = (x[:, boundary.substeps :: boundary.substeps] for x in (q, qd))
+    miss = jax.vmap(lambda s, qe, ve: _miss(_joins(s, boundary, qe, ve)))(shots, q_end, v_end)
+    converged = jnp.isfinite(miss) & (miss <= tol)
+    error = jax.vmap(lambda s, qe, ve: _integration_error(boundary, s, qe, ve))(shots, q_end, v_end)
+    accurate = converged & (error <= accuracy)
     qdd = jax.vmap(jax.vmap(model.forward_dynamics))(q, qd)
     placed = jax.vmap(lambda q: jax.vmap(model.within_limits)(q).all())(q)
     speeds = jnp.all(jnp.abs(qd) <= model.velocity_limits.astype(qd.dtype), axis=(1, 2))
@@ -429,20 +435,19 @@ def _passive_bvp(
     return PassiveBVP(t, q, qd, qdd, miss, error, converged, usable, iterations, index, result)
 
 
-def _integration_error(boundary: _Boundary, shots: _Shots) -> Scalar:
-    """The integrator's error at the segments' ends, estimated by integrating each
-    segment again at half the step from the same start (rad; velocities times the
-    segment's duration): the distance of the discrete passive motion from the exact
-    flow's, which the misses do not see."""
+def _integration_error(boundary: _Boundary, shots: _Shots, q_end, v_end) -> Scalar:
+    """The integrator's error at the segments' ends (`q_end`, `v_end`: the grid's),
+    estimated by integrating each segment again at half the step from the same start
+    (rad; velocities times the segment's duration): the distance of the discrete
+    passive motion from the exact flow's, which the misses do not see."""
     segments = shots.v.shape[0]
     fine = _Boundary(
         boundary.model, boundary.qa, boundary.qb, boundary.duration, 2 * boundary.substeps
     )
     starts = boundary.starts(shots)
-    coarse = jax.vmap(lambda q, v: _shoot(boundary, q, v, segments))(starts, shots.v)
     halved = jax.vmap(lambda q, v: _shoot(fine, q, v, segments))(starts, shots.v)
     span = boundary.duration / segments
-    gaps = (coarse[0] - halved[0], span * (coarse[1] - halved[1]))
+    gaps = (q_end - halved[0], span * (v_end - halved[1]))
     return jnp.max(jnp.stack([jnp.max(jnp.abs(g)) for g in gaps]))
 
 

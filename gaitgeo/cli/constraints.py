@@ -65,10 +65,15 @@ def add_constraint_options(parser) -> None:
     )
 
 
+def constraint_options_given(args) -> bool:
+    """Whether any of `--clearance`, `--obstacle`, `--sole` is given."""
+    return args.clearance is not None or bool(args.obstacle) or args.sole is not None
+
+
 def wants_constraints(args, model) -> bool:
     """Whether the constraint options are given; a UsageError if they are, for a model
     without named frames."""
-    if args.clearance is None and not args.obstacle and args.sole is None:
+    if not constraint_options_given(args):
         return False
     if not isinstance(model, gaitgeo.models.URDFModel):
         raise UsageError(

@@ -30,6 +30,7 @@ from .constraints import (
     PlanConstraints,
     add_constraint_options,
     build_constraints,
+    constraint_options_given,
     wants_constraints,
 )
 
@@ -382,7 +383,7 @@ def _check_options(args) -> str:
     if args.planner == "least-effort":
         if args.duration is None or not args.duration > 0:
             raise UsageError("--planner least-effort needs --duration SECONDS (> 0).")
-        if args.method != "default" or args.clearance is not None or args.obstacle or args.sole:
+        if args.method != "default" or constraint_options_given(args):
             raise UsageError(
                 "--method and the constraint options are the geodesic planner's; "
                 "--planner least-effort checks the robot's limits on each optimum but "
