@@ -27,6 +27,7 @@ from _floor import three_link_floor  # noqa: E402
 
 import gaitgeo  # noqa: E402
 from gaitgeo._walking.report import walk_summary  # noqa: E402
+from gaitgeo._walking.swing import SOLVED  # noqa: E402
 from gaitgeo.gait import SWINGS, check_walk, walk, walk_batch, walker  # noqa: E402
 
 gaitgeo.use_cpu_devices()  # one CPU device per core: the benchmark owns its process
@@ -126,10 +127,13 @@ def main():
     p = argparse.ArgumentParser()
     p.add_argument("--batch", type=int, default=256, help="rows of the spline batches")
     p.add_argument(
-        "--geodesic-batch", type=int, default=32, help="rows of the geodesic batch (~1 walk/s)"
+        "--geodesic-batch",
+        type=int,
+        default=32,
+        help="rows of the geodesic and least-effort batches (~1 walk/s)",
     )
     p.add_argument("--robots", default="talos,g1")
-    p.add_argument("--batch-swings", default="cubic,geodesic")
+    p.add_argument("--batch-swings", default="cubic,geodesic,least-effort")
     p.add_argument(
         "--out", default=os.path.join(os.path.dirname(__file__), "results", "walking.json")
     )
@@ -144,7 +148,7 @@ def main():
     for robot in robots:
         result["planners"] += planners(robot)
     for swing in args.batch_swings.split(","):
-        size = args.geodesic_batch if swing == "geodesic" else args.batch
+        size = args.geodesic_batch if swing in SOLVED else args.batch
         result["batch"].append(batch(robots[-1], size, swing))
     result["floor_after"] = three_link_floor()
     with open(args.out, "w") as f:

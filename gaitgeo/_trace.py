@@ -5,6 +5,7 @@ It imports nothing from gaitgeo, so every module may import it.
 
 import collections
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import optimistix as optx
@@ -48,3 +49,10 @@ def strong_types(tree):
     and a strongly typed one are two signatures of a compiled program, so entry points
     that take user values normalise them here (one compilation, not two)."""
     return jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype=jnp.asarray(x).dtype), tree)
+
+
+def no_gradient(tree):
+    """`stop_gradient` on every array of a pytree (its other leaves kept)."""
+    return jax.tree_util.tree_map(
+        lambda x: jax.lax.stop_gradient(x) if eqx.is_array(x) else x, tree
+    )

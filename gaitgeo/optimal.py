@@ -43,11 +43,25 @@ import optimistix as optx
 
 from ._ahead import Program
 from ._checks import check_config, check_duration
+from ._constraints.augmented import (
+    Multipliers,
+    margins_and_jacobians,
+    multiplier_curvature,
+    penalties,
+    penalty_blocks,
+    smooth_multipliers,
+    smooth_penalty,
+    smooth_penalty_blocks,
+    smooth_weights,
+    tighten,
+    values,
+)
+from ._constraints.base import AbstractConstraint, as_constraints
 from ._custom_types import Array, Config, Scalar
 from ._motion.trajectory import AbstractTrajectory
 from ._sharding import map_rows, padded_rows, row_sharding
 from ._solution import RESULTS
-from ._trace import count_trace, is_traced, strong_types
+from ._trace import count_trace, default_tolerance, is_traced, no_gradient, strong_types
 from .models._base import AbstractRobotModel
 from .models._motor import ActuatedModel, MotorModel
 
@@ -61,6 +75,7 @@ __all__ = [
     "COSTS",
     "Optimum",
     "CollocationTrajectory",
+    "OffsetTrajectory",
     "lgl_nodes",
     "minimum_effort",
     "minimum_effort_program",
@@ -221,20 +236,34 @@ def lgl_nodes(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return x, w, D
 
 
+#: Samples per node of the continuous check of a constrained motion's margins.
+DENSE = 8
+
+
 @functools.lru_cache(maxsize=64)
-def _transcription(n: int, m: int, fix_a: bool, fix_b: bool):
+def _transcription(n: int, m: int, fix_a: bool, fix_b: bool, acc_a=False, acc_b=False):
     """Constant matrices of the transcription (NumPy, float64), of the same shapes for
     every end condition, so that one compiled program serves them all.
 
-    Nodal values `Q = E0 ⊗ qa + E1 ⊗ qb + Ev (va, vb)ᵀ T/2 + R Y`, where `Y` are the
-    free coordinates: the first columns of `R` are an orthonormal basis of the interior
-    values that leave the end positions and the fixed end velocities unchanged, and the
-    rest (one per fixed end velocity) are zero, with `free` zero there. `Ev`'s column
-    for a free end is zero.
+    Nodal values `Q = E0 ⊗ qa + E1 ⊗ qb + Ev (va T/2, vb T/2, aa T²/4, ab T²/4)ᵀ + R Y`,
+    where `Y` are the free coordinates: the first columns of `R` are an orthonormal
+    basis of the interior values that leave the end positions and the fixed end
+    velocities (`fix_a`, `fix_b`) and accelerations (`acc_a`, `acc_b`, each with its
+    velocity) unchanged, and the rest (one per fixed end derivative) are zero, with
+    `free` zero there. `Ev`'s column for a derivative that is not fixed is zero.
     """
     x, w, D = lgl_nodes(n)
-    ends = [r for r, fixed in ((0, fix_a), (n - 1, fix_b)) if fixed]
-    A = D[ends][:, 1:-1]  # (fixed, n-2): velocity rows on the interior values
+    DD = D @ D
+    # One row per fixed end derivative: (matrix, row, column of Ev).
+    fixed = [
+        (M, r, c)
+        for M, r, c, on in (
+            (D, 0, 0, fix_a), (D, n - 1, 1, fix_b), (DD, 0, 2, acc_a), (DD, n - 1, 3, acc_b),
+        )
+        if on
+    ]  # fmt: skip
+    rows = np.array([M[r] for M, r, _ in fixed]).reshape(len(fixed), n)
+    A = rows[:, 1:-1]  # (fixed, n-2): the derivative rows on the interior values
     if A.shape[0]:
         pinv = np.linalg.pinv(A)
         _, _, vt = np.linalg.svd(A)
@@ -245,11 +274,10 @@ def _transcription(n: int, m: int, fix_a: bool, fix_b: bool):
     E0 = np.zeros(n)
     E1 = np.zeros(n)
     E0[0], E1[-1] = 1.0, 1.0
-    E0[1:-1] = -pinv @ D[ends, 0] if ends else 0.0
-    E1[1:-1] = -pinv @ D[ends, -1] if ends else 0.0
-    Ev = np.zeros((n, 2))
-    columns = [c for c, fixed in ((0, fix_a), (1, fix_b)) if fixed]
-    Ev[1:-1, columns] = pinv
+    E0[1:-1] = -pinv @ rows[:, 0]
+    E1[1:-1] = -pinv @ rows[:, -1]
+    Ev = np.zeros((n, 4))
+    Ev[1:-1, [c for _, _, c in fixed]] = pinv
     R = np.zeros((n, n - 2))
     R[1:-1, : null.shape[1]] = null
     free = np.zeros(n - 2)
@@ -259,9 +287,17 @@ def _transcription(n: int, m: int, fix_a: bool, fix_b: bool):
     # two derivatives are evaluated from the nodal values: S0 q, S1 q, S2 q.
     z, wz = np.polynomial.legendre.leggauss(m)
     S0 = np.polynomial.legendre.legvander(z, n - 1) @ Vinv
+    # The constraints' check between the points: positions at DENSE · n equally spaced
+    # times, the ends included.
+    uniform = np.linspace(-1.0, 1.0, DENSE * n)
+    nearest = np.argmin(np.abs(uniform[:, None] - z[None, :]), axis=1)
     return dict(
+        beside=np.eye(m)[nearest],  # (DENSE · n, m): each sample's nearest point
         x=x,
+        z=z,
         w=wz,
+        dense=np.polynomial.legendre.legvander(uniform, n - 1) @ Vinv,
+        uniform=uniform,
         E0=E0,
         E1=E1,
         Ev=Ev,
@@ -273,8 +309,57 @@ def _transcription(n: int, m: int, fix_a: bool, fix_b: bool):
     )
 
 
+class _Shift(eqx.Module):
+    """A known motion added to the polynomial, where the transcription reads it:
+    `(q, q̇, q̈)` at the quadrature points `(points, 3, n)` and at the nodes `(3, nodes,
+    n)`, and positions at the dense samples `(samples, n)`."""
+
+    points: Array
+    nodes: Array
+    dense: Array
+
+
+def _shift_of(offset: AbstractTrajectory, tr: dict, duration) -> _Shift:
+    """The offset's derivatives at one level's quadrature points, nodes and samples."""
+
+    def at(x):
+        t = (x + 1) * (duration / 2)
+        return jax.vmap(lambda tk: jnp.stack(offset.derivatives(tk)[:3]))(t)
+
+    nodes = at(tr["x"])
+    return _Shift(at(tr["z"]), jnp.moveaxis(nodes, 1, 0), at(tr["uniform"])[:, 0])
+
+
+class PathTerms(eqx.Module):
+    """The path constraints of a minimum-effort problem (margins `g(q, s) >= 0`, `s =
+    t / T`), imposed at the quadrature points, and the multipliers' state there
+    (`Multipliers`, `(points, p)`): the smooth terms of the method of multipliers
+    (`smooth_penalty`), or, `held`, the quadratic ones that hold the active
+    constraints for the implicit function theorem (`penalty`)."""
+
+    constraints: tuple[AbstractConstraint, ...]
+    state: Multipliers
+    held: bool = eqx.field(static=True, default=False)
+
+    def terms(self, margins: Array) -> Scalar:
+        """The constraints' terms at the margins `(points, p)`."""
+        state = self.state
+        if self.held:
+            return penalties(margins, jnp.ones(margins.shape[:1], margins.dtype), state)
+        return jnp.sum(smooth_penalty(margins - state.offset, state.lam, state.rho))
+
+    def blocks(self, margins: Array, jac: Array):
+        """Their gradient and Gauss–Newton Hessian blocks at each point, and the
+        multipliers' weights (`penalty_blocks`, `smooth_penalty_blocks`)."""
+        c = margins - self.state.offset
+        if self.held:
+            return penalty_blocks(c, jac, jnp.ones(c.shape[:1], c.dtype), self.state)
+        return smooth_penalty_blocks(c, jac, self.state)
+
+
 class _Problem(eqx.Module):
-    """One minimum-effort problem: `args` of the root find."""
+    """One minimum-effort problem: `args` of the root find. With `path`, the objective
+    is the effort plus the augmented-Lagrangian terms of its constraints."""
 
     model: AbstractRobotModel
     cost: AbstractCost
@@ -285,11 +370,17 @@ class _Problem(eqx.Module):
     duration: Array
     tr: dict
     gauss_newton: bool = eqx.field(static=True, default=False)
+    path: PathTerms | None = None
+    accelerations: Array | None = None  # (2, n): aa, ab; zero where not fixed
+    shift: _Shift | None = None
 
     def positions(self, y: Array) -> Array:
-        tr, T = self.tr, self.duration
+        tr, h = self.tr, self.duration / 2
         q = jnp.outer(tr["E0"], self.qa) + jnp.outer(tr["E1"], self.qb) + tr["R"] @ y
-        return q + tr["Ev"] @ (jnp.stack([self.va, self.vb]) * (T / 2))
+        acc = jnp.zeros((2,) + self.qa.shape, self.qa.dtype)
+        acc = acc if self.accelerations is None else self.accelerations
+        ends = jnp.concatenate([jnp.stack([self.va, self.vb]) * h, acc * h**2])
+        return q + tr["Ev"] @ ends
 
     def _pinned(self, y: Array) -> Array:
         """`½ Σ y²` over the coordinates that are not free (zero columns of `R`): it
@@ -302,24 +393,46 @@ class _Problem(eqx.Module):
         return jnp.stack([jnp.ones_like(s), s, s**2])
 
     def states(self, q: Array) -> Array:
-        """`(points, 3, n)`: `(q, q̇, q̈)` at every quadrature point."""
+        """`(points, 3, n)`: `(q, q̇, q̈)` at every quadrature point (the offset's
+        added)."""
         x = jnp.einsum("p,pkj,ja->kpa", self._scales(), self.tr["S"], q)
-        return x
+        return x if self.shift is None else x + self.shift.points
+
+    def constraint_points(self, q: Array) -> tuple[Array, Array]:
+        """The positions `(points, n)` at the quadrature points, where the constraints
+        are imposed, and their path parameters `s = t / T` `(points,)`."""
+        pts = self.tr["S"][0] @ q
+        pts = pts if self.shift is None else pts + self.shift.points[:, 0]
+        return pts, (self.tr["z"] + 1) / 2
+
+    def dense_positions(self, q: Array) -> Array:
+        """The positions at the dense samples `(samples, n)` (`tr["uniform"]`)."""
+        pts = self.tr["dense"] @ q
+        return pts if self.shift is None else pts + self.shift.dense
 
     def node_cost(self, x: Array, weight: Scalar) -> Scalar:
         tau = self.model.inverse_dynamics(x[0], x[1], x[2])
         return (self.duration / 2) * weight * self.cost(tau, x[1])
 
-    def objective(self, y: Array) -> Scalar:
+    def effort(self, y: Array) -> Scalar:
+        """The effort integral by the quadrature (without the constraints' terms)."""
         x = self.states(self.positions(y))
-        return jnp.sum(jax.vmap(self.node_cost)(x, self.tr["w"])) + self._pinned(y)
+        return jnp.sum(jax.vmap(self.node_cost)(x, self.tr["w"]))
+
+    def objective(self, y: Array) -> Scalar:
+        value = self.effort(y) + self._pinned(y)
+        if self.path is None:
+            return value
+        pts, s = self.constraint_points(self.positions(y))
+        return value + self.path.terms(values(self.path.constraints, pts, s))
 
     def value_grad_hess(self, y: Array):
         """`J`, `∇J` and the exact `∇²J` in the free coordinates, from per-node
         derivatives: `x_k = Σ_p L_p[k] Y + x0_k` is linear in `Y`."""
         tr = self.tr
         L = jnp.einsum("p,pkj,jl->pkl", self._scales(), tr["S"], tr["R"])  # (3, points, free)
-        x = self.states(self.positions(y))
+        q = self.positions(y)
+        x = self.states(q)
 
         local = self._gauss_newton_point if self.gauss_newton else self._exact_point
         f, g, h = jax.vmap(local)(x, tr["w"])  # (N,), (N, 3, n), (N, 3, n, 3, n)
@@ -327,9 +440,28 @@ class _Problem(eqx.Module):
         grad = jnp.einsum("pkj,kpa->ja", L, g) + pinned * y
         tmp = jnp.einsum("kparb,rkl->kpalb", h, L)
         hess = jnp.einsum("pkj,kpalb->jalb", L, tmp)
+        value = jnp.sum(f) + self._pinned(y)
+        if self.path is not None:
+            f_c, g_c, h_c = self._path_blocks(q)
+            value, grad, hess = value + f_c, grad + g_c, hess + h_c
         m, n = y.shape
         hess = hess.reshape(m * n, m * n) + jnp.diag(pinned.reshape(m * n))
-        return jnp.sum(f) + self._pinned(y), grad, hess
+        return value, grad, hess
+
+    def _path_blocks(self, q: Array):
+        """The constraints' terms, their gradient `(free, n)` and Hessian `(free, n,
+        free, n)` in the free coordinates, from each point's margins and Jacobians
+        (the multipliers' curvature left out for `gauss_newton`)."""
+        path, tr = self.path, self.tr
+        pts, s = self.constraint_points(q)
+        c, jac = margins_and_jacobians(path.constraints, pts, s)
+        g, h, w = path.blocks(c, jac)
+        if not self.gauss_newton:
+            h = h - multiplier_curvature(path.constraints, pts, s, w)
+        lc = tr["S"][0] @ tr["R"]  # (points, free)
+        grad = jnp.einsum("kj,ka->ja", lc, g)
+        hess = jnp.einsum("kj,kab,kl->jalb", lc, h, lc)
+        return path.terms(c), grad, hess
 
     def _exact_point(self, xk: Array, wk: Scalar):
         """One point's cost, gradient and exact Hessian in `(q, q̇, q̈)`: forward over
@@ -517,6 +649,78 @@ class _DampedNewton(optx.AbstractRootFinder):
         return y, aux, {}
 
 
+#: The searched Newton's backtracking: `α = 2^-k` for `k = 0, ..., _TRIALS − 1`.
+_TRIALS = 40
+
+
+class _SearchedNewton(_DampedNewton):
+    """Newton's method for `∇J(y) = 0` with a backtracking line search, for problems
+    with path constraints: each step solves `(H + μI)δ = −g` (in the same scaled
+    coordinates) with the least shift `μ`, from `1e-10`, that makes the Hessian
+    positive definite, then halves the step until `J` falls enough (Armijo). The
+    augmented Lagrangian's terms are once, not twice, differentiable where a
+    constraint turns on, so a full step's model does not see a constraint that the
+    step breaks: the search cuts the step at such a kink, and the next step's model has
+    it. (With Levenberg–Marquardt damping the active set flipped at every step and the
+    solve crawled along the boundary: a G1 swing ran 256 steps without converging.)
+    The convergence test is `_DampedNewton`'s."""
+
+    def step(self, fn, y, args, options, state, tags):
+        m = state.grad.size
+        diag = jnp.abs(jnp.diag(state.hess))
+        d = jnp.sqrt(jnp.maximum(diag, 1e-12 * jnp.max(diag)))
+        hs = state.hess / jnp.outer(d, d)
+        gs = state.grad.reshape(m) / d
+        first = ~state.evaluated
+        scale = jnp.abs(state.value) + 1e-6 * jnp.abs(state.initial)
+        newton, positive, s, _ = _newton_and_damped(hs, gs, jnp.asarray(1e-10, gs.dtype))
+        decrement = 0.5 * (gs @ newton)
+        converged = ~first & positive & (decrement <= self.rtol * scale + self.atol)
+        direction = (s / d).reshape(y.shape)
+        slope = gs @ s
+        alpha = _backtrack(args, y, direction, state.value, slope)
+        alpha = jnp.where(first | converged, 1.0, alpha)
+        y_new = y + alpha * direction
+        value, grad, hess = args.value_grad_hess(y_new)
+        initial = jnp.where(first & jnp.isnan(state.initial), value, state.initial)
+        accept = first | (jnp.isfinite(value) & (value <= state.value + 1e-4 * alpha * slope))
+        new = _NewtonState(
+            initial=initial,
+            value=jnp.where(accept, value, state.value),
+            grad=jnp.where(accept, grad, state.grad),
+            hess=jnp.where(accept, hess, state.hess),
+            damping=state.damping,
+            growth=state.growth,
+            converged=converged | (~first & ~accept),
+            evaluated=jnp.array(True),
+            step=state.step + 1,
+        )
+        return jnp.where(accept, y_new, y), new, None
+
+
+def _backtrack(problem: "_Problem", y: Array, direction: Array, value: Scalar, slope: Scalar):
+    """The longest `α = 2^-k` along `direction` whose objective falls by Armijo's
+    `1e-4 α slope` (the last trial if none does): a loop of objective evaluations,
+    which cost a small part of a Hessian's."""
+
+    def enough(alpha):
+        trial = problem.objective(y + alpha * direction)
+        return jnp.isfinite(trial) & (trial <= value + 1e-4 * alpha * slope)
+
+    def cond(carry):
+        alpha, k, ok = carry
+        return ~ok & (k < _TRIALS)
+
+    def body(carry):
+        alpha, k, _ = carry
+        alpha = 0.5 * alpha
+        return alpha, k + 1, enough(alpha)
+
+    one = jnp.ones((), y.dtype)
+    alpha, _, _ = jax.lax.while_loop(cond, body, (one, jnp.array(1), enough(one)))
+    return alpha
+
+
 # -- results ------------------------------------------------------------------------------
 
 
@@ -543,6 +747,21 @@ class CollocationTrajectory(AbstractTrajectory):
         return ps @ self.coefficients
 
 
+class OffsetTrajectory(AbstractTrajectory):
+    """A collocation polynomial plus a known motion: `minimum_effort(..., offset=...)`'s
+    motion, `polynomial(t) + offset(t)`."""
+
+    polynomial: CollocationTrajectory
+    offset: AbstractTrajectory
+
+    @property
+    def duration(self):
+        return self.polynomial.duration
+
+    def position(self, t):
+        return self.polynomial.position(t) + self.offset.position(t)
+
+
 class Optimum(eqx.Module):
     """A minimum-effort motion (the output of [`minimum_effort`][]).
 
@@ -556,7 +775,11 @@ class Optimum(eqx.Module):
       a fraction of a step at `nodes` (zero without coarse levels).
     - `gradient_norm`: `‖∇J‖∞` in the free coordinates at the solution (the KKT
       residual of the reduced problem, in cost units per rad).
-    - `trajectory`: the motion as a [`gaitgeo.AbstractTrajectory`][] for
+    - `clearance`: with `constraints=`, the least margin of the constraints over
+      `DENSE · nodes` equally spaced times (the ends included; `+inf` without).
+    - `trajectory`: the motion as a [`gaitgeo.AbstractTrajectory`][] (a
+      [`CollocationTrajectory`][gaitgeo.optimal.CollocationTrajectory], or with
+      `offset=` an [`OffsetTrajectory`][gaitgeo.optimal.OffsetTrajectory]) for
       [`gaitgeo.effort`][] and plots.
     """
 
@@ -570,7 +793,8 @@ class Optimum(eqx.Module):
     iterations: Array
     coarse_iterations: Array
     gradient_norm: Scalar
-    trajectory: CollocationTrajectory
+    clearance: Scalar
+    trajectory: AbstractTrajectory
 
     @property
     def success(self):
@@ -593,6 +817,23 @@ def _concrete(x) -> np.ndarray | None:
         return None
 
 
+def _check_acceleration(name, a, v, n):
+    """An end acceleration: `(n,)` and finite, for an end whose velocity is fixed."""
+    if a is None:
+        return None
+    if v is None:
+        end = "va" if name == "aa" else "vb"
+        raise ValueError(
+            f"`{name}` fixes an end acceleration, which needs that end's velocity fixed too "
+            f"(`{end}`); it is None (free)."
+        )
+    a = check_config(name, a, n)
+    value = _concrete(a)
+    if value is not None and not np.all(np.isfinite(value)):
+        raise ValueError(f"`{name}` must be finite, got {value}.")
+    return a
+
+
 def _check_velocity(name, v, n, model):
     if v is None:
         return None
@@ -612,6 +853,8 @@ def minimum_effort(
     *,
     va: Config | None = None,
     vb: Config | None = None,
+    aa: Config | None = None,
+    ab: Config | None = None,
     cost: str | AbstractCost = "torque_sq",
     nodes: int = 32,
     points: int | None = None,
@@ -620,6 +863,10 @@ def minimum_effort(
     rtol: float = 1e-12,
     max_steps: int = 256,
     hessian: str = "exact",
+    constraints=None,
+    constraint_tol: float | None = None,
+    outer_steps: int = 50,
+    offset: AbstractTrajectory | None = None,
 ) -> Optimum:
     """The motion from `qa` to `qb` in `duration` seconds of least effort, under the
     robot's full dynamics (gravity included).
@@ -631,6 +878,9 @@ def minimum_effort(
     - `duration`: seconds, `> 0`.
     - `va`, `vb`: end velocities; `None` (default) leaves that end free. Rest to rest
       is `va=vb=zeros`.
+    - `aa`, `ab`: end accelerations, for an end whose velocity is fixed; `None`
+      (default) leaves them free (the least-effort motion from rest starts with an
+      acceleration of its own).
     - `cost`: `"torque_sq"` (`∫ τᵀτ dt`, default), `"copper_loss"` (`∫ Σ R i² dt`,
       through the model's motors if it has them), `"work"` (`∫ Σ |τᵢ q̇ᵢ| dt`,
       smoothed), or any [`gaitgeo.optimal.AbstractCost`][].
@@ -655,6 +905,23 @@ def minimum_effort(
       derivatives only, `Jτᵀ 2a Jτ`: positive semidefinite, about 3× cheaper per step,
       linear convergence, so more steps and a tighter `rtol` for the same accuracy;
       for the torque-squared costs).
+    - `constraints`: path constraints, one [`gaitgeo.AbstractConstraint`][] or a
+      sequence ([`gaitgeo.Clearance`][], [`gaitgeo.Avoid`][],
+      [`gaitgeo.JointLimits`][], a [`gaitgeo.Constraint`][]; their path parameter
+      is `s = t / T`), kept at the quadrature points by an augmented Lagrangian
+      around the damped Newton (`λ ← max(0, λ − ρ g)` between solves, `ρ` raised
+      tenfold when the violation stalls) and checked between them
+      (`Optimum.clearance`). `RESULTS.constraint_infeasible` when an end state
+      violates one or the motion leaves them between the points by more than ten
+      times `constraint_tol`; `nonlinear_max_steps_reached` after `outer_steps`
+      multiplier updates without KKT to `constraint_tol` (default 1e-8 in float64,
+      1e-4 in float32, in the constraints' units). The derivative holds the active
+      constraints as equalities (implicit function theorem on the KKT point).
+    - `offset`: a known motion added to the planned one (an
+      [`gaitgeo.AbstractTrajectory`][] over `[0, duration]`): the motion is the
+      polynomial that meets the end conditions plus `offset(t)`, and its effort and
+      constraints are the sum's (a walk's swing: a path at rest at its ends plus the
+      key states' own velocities and accelerations).
 
     **Returns:** an [`gaitgeo.optimal.Optimum`][]. Under `jax.vmap` every problem
     reports its own `result`; nothing raises for a problem that does not converge.
@@ -663,8 +930,10 @@ def minimum_effort(
     duration (implicit function theorem at the optimum).
     """
     return minimum_effort_program(
-        model, qa, qb, duration, va=va, vb=vb, cost=cost, nodes=nodes, points=points,
-        guess=guess, coarse=coarse, rtol=rtol, max_steps=max_steps, hessian=hessian,
+        model, qa, qb, duration, va=va, vb=vb, aa=aa, ab=ab, cost=cost, nodes=nodes,
+        points=points, guess=guess, coarse=coarse, rtol=rtol, max_steps=max_steps,
+        hessian=hessian, constraints=constraints, constraint_tol=constraint_tol,
+        outer_steps=outer_steps, offset=offset,
     )()  # fmt: skip
 
 
@@ -676,6 +945,8 @@ def minimum_effort_program(
     *,
     va: Config | None = None,
     vb: Config | None = None,
+    aa: Config | None = None,
+    ab: Config | None = None,
     cost: str | AbstractCost = "torque_sq",
     nodes: int = 32,
     points: int | None = None,
@@ -684,6 +955,10 @@ def minimum_effort_program(
     rtol: float = 1e-12,
     max_steps: int = 256,
     hessian: str = "exact",
+    constraints=None,
+    constraint_tol: float | None = None,
+    outer_steps: int = 50,
+    offset: AbstractTrajectory | None = None,
 ) -> Program:
     """The program that [`gaitgeo.optimal.minimum_effort`][] runs for these arguments
     (the same ones, with the same defaults), not run: `.compile()` compiles it ahead,
@@ -699,17 +974,19 @@ def minimum_effort_program(
     qb = check_config("qb", qb, n)
     va = _check_velocity("va", va, n, model)
     vb = _check_velocity("vb", vb, n, model)
+    aa, ab = (_check_acceleration(k, a, v, n) for k, a, v in (("aa", aa, va), ("ab", ab, vb)))
     duration = check_duration(duration)
     nodes = int(nodes)
-    need = 2 + (va is not None) + (vb is not None) + 1
+    fixed = [x is not None for x in (va, vb, aa, ab)]
+    need = 2 + sum(fixed) + 1
     if nodes < need:
         raise ValueError(
             f"nodes={nodes} is too few for these boundary conditions: the end positions"
-            f"{' and fixed end velocities' if need > 3 else ''} take {need - 1} of the "
+            f"{' and fixed end derivatives' if need > 3 else ''} take {need - 1} of the "
             f"polynomial's coefficients, leaving none free. Use nodes >= {need} (32 is "
             "the default)."
         )
-    qa, qb, va, vb, duration = strong_types((qa, qb, va, vb, duration))
+    qa, qb, va, vb, aa, ab, duration = strong_types((qa, qb, va, vb, aa, ab, duration))
     given = _as_cost(cost, model)
     cost = given.compiled_form(n, qa.dtype)
     if hessian not in HESSIANS:
@@ -731,11 +1008,28 @@ def minimum_effort_program(
     # for every kind of guess trajectory).
     q0 = _values_at_nodes(guess, (coarse + (nodes,))[0], qa, qb, va, vb, duration)
     # The end conditions enter as data: one compiled program for every one of them.
-    levels = _levels(coarse, nodes, points, va is not None, vb is not None, qa.dtype)
-    va = jnp.zeros_like(qa) if va is None else va
-    vb = jnp.zeros_like(qa) if vb is None else vb
-    args = (model, cost, qa, qb, va, vb, duration, levels, q0, rtol, max_steps)
-    return Program(_minimum_effort, args + (hessian == "gauss-newton",))
+    levels = _levels(coarse, nodes, points, *fixed, qa.dtype)
+    va, vb, aa, ab = (jnp.zeros_like(qa) if v is None else v for v in (va, vb, aa, ab))
+    args = (model, cost, qa, qb, va, vb, jnp.stack([aa, ab]), duration, levels, q0, rtol,
+            max_steps)  # fmt: skip
+    path = _check_path(constraints, constraint_tol, outer_steps, qa.dtype)
+    if offset is not None and not isinstance(offset, AbstractTrajectory):
+        raise TypeError(f"offset must be a gaitgeo trajectory, got {type(offset).__name__}.")
+    return Program(_minimum_effort, args + (hessian == "gauss-newton", *path, offset))
+
+
+def _check_path(constraints, constraint_tol, outer_steps, dtype):
+    """`(constraints, outer_steps, constraint_tol)` for `_minimum_effort`: the
+    constraints as a tuple (or `None`), the tolerance by the dtype by default."""
+    if constraints is None:
+        return None, 1, 0.0
+    constraints = as_constraints(constraints, "minimum_effort")
+    if int(outer_steps) < 1:
+        raise ValueError(f"minimum_effort: outer_steps must be positive, got {outer_steps}.")
+    ctol = default_tolerance(dtype, 1e-8, 1e-4) if constraint_tol is None else constraint_tol
+    if not float(ctol) > 0:
+        raise ValueError(f"minimum_effort: constraint_tol must be positive, got {ctol}.")
+    return constraints, int(outer_steps), float(ctol)
 
 
 def halving(nodes: int, smallest: int = 8) -> tuple[int, ...]:
@@ -771,13 +1065,14 @@ def _check_coarse(coarse, nodes: int, need: int, guessed: bool) -> tuple[int, ..
     return levels
 
 
-def _levels(coarse, nodes, points, fix_a, fix_b, dtype) -> tuple[dict, ...]:
+def _levels(coarse, nodes, points, fix_a, fix_b, acc_a, acc_b, dtype) -> tuple[dict, ...]:
     """Each level's transcription (as arrays), coarse to fine: a coarse level of `c`
     nodes has `points · c / nodes` quadrature points (rounded up); from the second
     level on, `"up"` prolongs the previous level's nodal values to its own nodes."""
     out, previous = [], None
     for c in coarse + (nodes,):
-        consts = dict(_transcription(c, max(c, -(-points * c // nodes)), fix_a, fix_b))
+        m = max(c, -(-points * c // nodes))
+        consts = dict(_transcription(c, m, fix_a, fix_b, acc_a, acc_b))
         if previous is not None:
             consts["up"] = _prolongation(previous, c)
         out.append({k: jnp.asarray(v, dtype) for k, v in consts.items()})
@@ -819,15 +1114,21 @@ def _prolongation(coarse: int, fine: int) -> np.ndarray:
     return np.polynomial.legendre.legvander(x_fine, coarse - 1) @ vinv
 
 
+def _coordinates(problem: _Problem, q0: Array) -> Array:
+    """The free coordinates of the nodal values `q0` (projected onto the end
+    conditions)."""
+    zero = jnp.zeros((problem.tr["R"].shape[1], problem.qa.shape[0]), problem.qa.dtype)
+    return problem.tr["R"].T @ (q0 - problem.positions(zero))
+
+
 def _solve_level(problem: _Problem, q0: Array, rtol, max_steps, initial=None):
     """Damped Newton on one level's problem from the nodal values `q0`: the root find's
     solution (its `value` the free coordinates). `initial`: the cost that the
     convergence test's floor is relative to (by default the start's own; a finer
     level keeps the first level's, since its start may already cost ~0)."""
-    tr = problem.tr
-    zero = jnp.zeros((tr["R"].shape[1], problem.qa.shape[0]), problem.qa.dtype)
-    y0 = tr["R"].T @ (q0 - problem.positions(zero))
-    solver = _DampedNewton(rtol=rtol, atol=0.0)
+    y0 = _coordinates(problem, q0)
+    method = _DampedNewton if problem.path is None else _SearchedNewton
+    solver = method(rtol=rtol, atol=0.0)
     # One more step than Newton steps: the first only evaluates the guess (_NewtonState).
     options = {} if initial is None else {"initial": initial}
     return optx.root_find(
@@ -835,34 +1136,291 @@ def _solve_level(problem: _Problem, q0: Array, rtol, max_steps, initial=None):
     )
 
 
+# -- path constraints: the method of multipliers around the searched Newton -------------
+
+#: The implicit function theorem holds the active constraints by a penalty this much
+#: stiffer than the augmented Lagrangian's (as the constrained geodesic does).
+_STIFF = 1e8
+
+
+class _Outer(eqx.Module):
+    """The augmented Lagrangian's loop state: the free coordinates `y`, the
+    multipliers, the last violation at the points, the outer iterations and the
+    Newton steps taken, and whether it has converged."""
+
+    y: Array
+    state: Multipliers
+    violation: Scalar
+    outer: Array
+    steps: Array
+    done: Array
+
+
+def _with_state(problem: _Problem, state: Multipliers) -> _Problem:
+    return eqx.tree_at(lambda p: p.path.state, problem, state)
+
+
+def _initial_multipliers(problem: _Problem, y: Array) -> Multipliers:
+    """The method of multipliers' start, per margin (each column of `(points, p)`,
+    since a problem's margins come in different units and sizes: a sole's in cm, joint
+    limits' in rad): `ρ₀ = 10 / max|g|` over that margin's points, so that the smooth
+    terms bend over a tenth of its size, and `λ₀ = |J| / (K max|g|)`, `K` margins, so
+    that together they weigh about as much as the effort (`|J|` at the start); the
+    multipliers of the constraints that do not hold the optimum then decay by
+    `exp(−ρg)` at each update. (One `ρ` for all, from the largest margin, left a Solo12
+    sole 8 cm below the floor: its joint limits are 8.5 rad away.)"""
+    pts, s = problem.constraint_points(problem.positions(y))
+    c = values(problem.path.constraints, pts, s)
+    size = jnp.maximum(jnp.max(jnp.abs(c), axis=0), 1e-6)  # (p,)
+    effort = jnp.maximum(jnp.abs(problem.effort(y)), 1e-12)
+    lam = jnp.broadcast_to(effort / (c.size * size), c.shape)
+    return Multipliers(lam, jnp.zeros_like(c), 10.0 / size)
+
+
+def _dense_margins(problem: _Problem, q: Array) -> Array:
+    """The constraints' margins between the points `(samples, p)`: at each dense sample
+    that is a local minimum, the least of the parabola through it and its two
+    neighbours (a sampled curve's own minimum lies between samples: at 8 samples a node
+    the paper's leg's hip went 7e-5 rad past a ceiling that every sample kept), the
+    sample's own margin elsewhere."""
+    s = (problem.tr["uniform"] + 1) / 2
+    m = values(problem.path.constraints, problem.dense_positions(q), s)
+    before, after = jnp.roll(m, 1, axis=0), jnp.roll(m, -1, axis=0)
+    curvature = after - 2 * m + before
+    slope = 0.5 * (after - before)
+    # Only at a sample that is a local minimum (its vertex then within half a sample):
+    # beside a touch at an end, where the margin rises as `τ³`, a parabola through
+    # three samples dips below zero where the margin does not, and the tightening
+    # chased that dip until the motion blew up (a Solo12 swing).
+    low = (m <= before) & (m <= after)
+    inside = low & (curvature > 0)
+    vertex = m - slope**2 / (2 * jnp.where(inside, curvature, 1.0))
+    interior = jnp.arange(m.shape[0])[:, None]
+    interior = (interior > 0) & (interior < m.shape[0] - 1)
+    return jnp.where(inside & interior, jnp.minimum(m, vertex), m)
+
+
+def _dips(problem: _Problem, y: Array, state: Multipliers) -> Array:
+    """How far the motion goes below its constraints between the points beside each
+    point `(points, p)`: the largest dip (zero if none) of the dense margins
+    (`_dense_margins`) nearest that point."""
+    dip = jnp.maximum(0.0, -_dense_margins(problem, problem.positions(y)))
+    return jnp.max(problem.tr["beside"][:, :, None] * dip[:, None, :], axis=0)
+
+
+def _outer_update(problem: _Problem, y, state: Multipliers, violation, rho0, inner_ok, ctol):
+    """The multiplier, penalty and tightening updates after a Newton solve: `(state,
+    violation, converged)`, converged when the solve did, KKT holds to `ctol` at the
+    points and the dense samples between them are inside to `10 ctol`. A point next to
+    samples that dip below a constraint has it tightened by the dip (as the
+    constrained geodesic's nodes), once the points hold."""
+    pts, s = problem.constraint_points(problem.positions(y))
+    margins = values(problem.path.constraints, pts, s)
+    c = margins - state.offset
+    new_violation = jnp.max(jnp.maximum(-c, 0.0))
+    lam = smooth_multipliers(c, state)
+    w = smooth_weights(c, state)
+    slack = jnp.max(w * jnp.maximum(c, 0.0)) / (1.0 + jnp.max(w))
+    near = _dips(problem, y, state)
+    stol = 10.0 * ctol
+    raise_here = (near > stol) & (new_violation <= 10.0 * ctol)
+    # By the dip itself: the polynomial's bulge between the points moves with them (a
+    # raise of twice the dip left 0.4 mrad of slack on the paper's leg).
+    raised = tighten(state.offset, c, near, raise_here, ctol, first=1.0, later=1.0)
+    offset = state.offset + raised
+    stalled = (new_violation > 0.25 * violation) & (new_violation > ctol)
+    rho = jnp.where(stalled, jnp.minimum(state.rho * 10.0, rho0 * 1e8), state.rho)
+    inside = jnp.max(near) <= stol
+    converged = inner_ok & (new_violation <= ctol) & (slack <= ctol) & inside
+    return Multipliers(lam, offset, rho), new_violation, converged
+
+
+def _augmented_lagrangian(problem: _Problem, q0, rtol, max_steps, initial, outer_steps, ctol):
+    """Damped Newton on the effort plus the constraints' terms at fixed multipliers,
+    then the multiplier and penalty updates (`λ ← max(0, λ − ρ g)`), until KKT holds
+    to `ctol` at the points or `outer_steps` updates. Each solve starts where the last
+    ended. `problem` carries no gradient (the implicit function theorem is applied
+    once, at the end: `_held`)."""
+    y0 = _coordinates(problem, q0)
+    start = _initial_multipliers(problem, y0)
+    rho0 = start.rho
+    init = _Outer(
+        y=y0,
+        state=start,
+        violation=jnp.asarray(jnp.inf, y0.dtype),
+        outer=jnp.array(0),
+        steps=jnp.array(0),
+        done=jnp.array(False),
+    )
+
+    def cond(o: _Outer):
+        return ~o.done & (o.outer < outer_steps)
+
+    def body(o: _Outer):
+        staged = _with_state(problem, o.state)
+        sol = _solve_level(staged, staged.positions(o.y), rtol, max_steps, initial)
+        ok = sol.result == optx.RESULTS.successful
+        state, violation, done = _outer_update(
+            staged, sol.value, o.state, o.violation, rho0, ok, ctol
+        )
+        steps = o.steps + sol.stats["num_steps"] - 1
+        return _Outer(sol.value, state, violation, o.outer + 1, steps, done)
+
+    return jax.lax.while_loop(cond, body, init)
+
+
+def _held(problem: _Problem, y: Array, state: Multipliers, ctol: float) -> _Problem:
+    """The problem whose optimum `y` is with the constraints that hold it (on their
+    tightened boundary to `1e3 ctol`) as equalities through `y` itself, by a stiff
+    quadratic penalty with their multipliers `λ` (so their weight there is exactly
+    `λ`), and the others out of it: its root find's implicit adjoint is the KKT
+    point's derivative, the active constraints held. (It also polishes `y`: the
+    smooth terms' small weights on the constraints that are inside are dropped.)"""
+    pts, s = problem.constraint_points(problem.positions(y))
+    c = jax.lax.stop_gradient(values(problem.path.constraints, pts, s))
+    holds = c - state.offset <= 1e3 * ctol
+    lam = jnp.where(holds, state.lam, 0.0)
+    offset = jnp.where(holds, c, -1e30)
+    rho = _STIFF * jnp.maximum(jnp.max(lam * state.rho), 1e-30)  # the smooth terms' λρ
+    held = PathTerms(problem.path.constraints, Multipliers(lam, offset, rho), held=True)
+    return eqx.tree_at(lambda p: p.path, problem, held)
+
+
+class _Level(eqx.Module):
+    """One level's solve: the root find's solution (its implicit adjoint the
+    optimum's derivative), the Newton steps taken, whether the method of multipliers
+    converged (true without constraints), the cost the convergence test's floor is
+    relative to, and `‖∇J‖∞` at the solution."""
+
+    solution: optx.Solution
+    steps: Array
+    kept: Array
+    initial: Scalar
+    gradient_norm: Scalar
+
+
+class _Found(optx.AbstractRootFinder):
+    """A root finder that takes no step: its `y0` is the root, found already (by the
+    method of multipliers). Run by `optimistix.root_find`, it attaches the implicit
+    adjoint of `fn` at that root without evaluating, or tracing, the solve again."""
+
+    rtol: float = 0.0
+    atol: float = 0.0
+    norm: Callable = optx.max_norm
+
+    def init(self, fn, y, args, options, f_struct, aux_struct, tags):
+        return None
+
+    def step(self, fn, y, args, options, state, tags):
+        return y, state, None
+
+    def terminate(self, fn, y, args, options, state, tags):
+        return jnp.array(True), optx.RESULTS.successful
+
+    def postprocess(self, fn, y, aux, args, options, state, tags, result):
+        return y, aux, {}
+
+
+def _solve_constrained(problem: _Problem, q0, rtol, max_steps, initial, outer_steps, ctol):
+    """One level with path constraints: the method of multipliers without gradients,
+    then its optimum as the root of the held problem (`_held`), whose implicit
+    adjoint differentiates the KKT point."""
+    fixed = no_gradient(problem)
+    if initial is None:  # the start's cost, for every solve of the method
+        initial = fixed.effort(_coordinates(fixed, q0))
+    found = _augmented_lagrangian(fixed, q0, rtol, max_steps, initial, outer_steps, ctol)
+    held = _held(problem, found.y, no_gradient(found.state), ctol)
+    sol = optx.root_find(_reduced_gradient, _Found(), found.y, held, throw=False)
+    residual = jnp.max(jnp.abs(_reduced_gradient(found.y, no_gradient(held))))
+    return _Level(sol, found.steps, found.done, initial, residual)
+
+
+def _solve(problem: _Problem, q0, rtol, max_steps, initial, outer_steps, ctol) -> _Level:
+    """One level, with its path constraints if it has any."""
+    if problem.path is not None:
+        return _solve_constrained(problem, q0, rtol, max_steps, initial, outer_steps, ctol)
+    sol = _solve_level(problem, q0, rtol, max_steps, initial)
+    residual = jnp.max(jnp.abs(sol.state.grad))
+    return _Level(sol, sol.stats["num_steps"] - 1, jnp.array(True), sol.state.initial, residual)
+
+
+def _path_terms(constraints, tr: dict, qa: Array) -> PathTerms:
+    """Empty multipliers for the constraints at the quadrature points of `tr`."""
+    s = (tr["z"] + 1) / 2
+    p = eqx.filter_eval_shape(values, constraints, jnp.zeros((s.shape[0],) + qa.shape, qa.dtype),
+                              s).shape[-1]  # fmt: skip
+    zeros = jnp.zeros((s.shape[0], p), qa.dtype)
+    return PathTerms(constraints, Multipliers(zeros, zeros, jnp.ones((), qa.dtype)))
+
+
+def _clearance(problem: _Problem, q: Array) -> Scalar:
+    """The least margin of the constraints between the points (`_dense_margins`; `+inf`
+    without)."""
+    if problem.path is None:
+        return jnp.asarray(jnp.inf, q.dtype)
+    return jnp.min(_dense_margins(problem, q))
+
+
+def _constrained_result(result, problem: _Problem, q, level: _Level, clearance, ctol):
+    """`constraint_infeasible` when an end state violates a constraint or the motion
+    leaves them between the points by more than `sample_tol = 10 ctol`,
+    `nonlinear_max_steps_reached` when the augmented Lagrangian ran out of outer
+    iterations; `result` otherwise."""
+    if problem.path is None:
+        return result
+    s_ends = jnp.stack([jnp.zeros_like(problem.duration), jnp.ones_like(problem.duration)])
+    ends = values(problem.path.constraints, jnp.stack([q[0], q[-1]]), s_ends)
+    infeasible = jnp.any(ends < -ctol) | (clearance < -10.0 * ctol)
+    result = RESULTS.where(level.kept, result, RESULTS.nonlinear_max_steps_reached)
+    return RESULTS.where(infeasible, RESULTS.constraint_infeasible, result)
+
+
 @eqx.filter_jit
 def _minimum_effort(
-    model, cost, qa, qb, va, vb, duration, levels, q0, rtol, max_steps, gauss_newton=False
-):
+    model, cost, qa, qb, va, vb, accelerations, duration, levels, q0, rtol, max_steps,
+    gauss_newton=False,
+    constraints=None, outer_steps=30, ctol=1e-8, offset=None,
+):  # fmt: skip
     """`levels`: the transcription of each node count, coarse to fine, with `"up"` (from
     the second on) prolonging the previous level's nodal values; `q0` the guess at the
     first level's nodes. Each coarse optimum (converged or not) starts the next level;
-    only the last is differentiated (its implicit adjoint does not depend on its start)."""
+    only the last is differentiated (its implicit adjoint does not depend on its start).
+    With `constraints`, every level is solved with them (`_solve_constrained`)."""
     count_trace("minimum_effort")
+
+    def problem_at(tr):
+        terms = None if constraints is None else _path_terms(constraints, tr, qa)
+        shift = None if offset is None else _shift_of(offset, tr, duration)
+        return _Problem(model, cost, qa, qb, va, vb, duration, tr, gauss_newton, terms,
+                        accelerations, shift)  # fmt: skip
+
     coarse_steps, initial = jnp.array(0), None
     for tr, finer in zip(levels[:-1], levels[1:]):
-        problem = _Problem(model, cost, qa, qb, va, vb, duration, tr, gauss_newton)
-        sol = _solve_level(problem, q0, rtol, max_steps, initial)
-        q0 = finer["up"] @ jax.lax.stop_gradient(problem.positions(sol.value))
-        coarse_steps = coarse_steps + sol.stats["num_steps"] - 1
-        initial = jax.lax.stop_gradient(sol.state.initial)
+        problem = problem_at(tr)
+        level = _solve(problem, q0, rtol, max_steps, initial, outer_steps, ctol)
+        q0 = finer["up"] @ jax.lax.stop_gradient(problem.positions(level.solution.value))
+        coarse_steps = coarse_steps + level.steps
+        initial = jax.lax.stop_gradient(level.initial)
     tr = levels[-1]
-    problem = _Problem(model, cost, qa, qb, va, vb, duration, tr, gauss_newton)
-    sol = _solve_level(problem, q0, rtol, max_steps, initial)
+    problem = problem_at(tr)
+    level = _solve(problem, q0, rtol, max_steps, initial, outer_steps, ctol)
+    sol = level.solution
     y = sol.value
-    q = problem.positions(y)
+    poly = problem.positions(y)
     s = 2 / duration
-    qd, qdd = s * (tr["D"] @ q), s**2 * (tr["D"] @ (tr["D"] @ q))
+    q, qd, qdd = poly, s * (tr["D"] @ poly), s**2 * (tr["D"] @ (tr["D"] @ poly))
+    polynomial = CollocationTrajectory(tr["Vinv"] @ poly, duration)
+    trajectory = polynomial
+    if problem.shift is not None:
+        q, qd, qdd = (a + b for a, b in zip((q, qd, qdd), problem.shift.nodes))
+        trajectory = OffsetTrajectory(polynomial, offset)
     torque = jax.vmap(model.inverse_dynamics)(q, qd, qdd)
-    value = problem.objective(y)
+    value = problem.effort(y)
     result = RESULTS.promote(sol.result)
     finite = jnp.isfinite(value) & jnp.all(jnp.isfinite(q))
     result = RESULTS.where(finite, result, RESULTS.nonlinear_divergence)
+    clearance = _clearance(problem, jax.lax.stop_gradient(poly))
+    result = _constrained_result(result, problem, q, level, clearance, ctol)
     limits = _limits_result(model, q, qd, torque)
     result = RESULTS.where(result == RESULTS.successful, limits, result)
     return Optimum(
@@ -873,10 +1431,11 @@ def _minimum_effort(
         torque=torque,
         cost=value,
         result=result,
-        iterations=sol.stats["num_steps"] - 1,
+        iterations=level.steps,
         coarse_iterations=coarse_steps,
-        gradient_norm=jnp.max(jnp.abs(jax.lax.stop_gradient(sol.state.grad))),
-        trajectory=CollocationTrajectory(tr["Vinv"] @ q, duration),
+        gradient_norm=jax.lax.stop_gradient(level.gradient_norm),
+        clearance=clearance,
+        trajectory=trajectory,
     )
 
 

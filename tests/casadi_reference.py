@@ -44,13 +44,19 @@ def chain_torque(chain, q, qd, qdd):
 class IpoptMinimumEffort:
     """`solve(qa, qb, T, va, vb) -> (cost, Q, stats)` for one chain and problem shape."""
 
-    def __init__(self, chain, nodes, points, *, fixed=True, cost="torque_sq", smoothing=1e-2):
+    def __init__(
+        self, chain, nodes, points, *, fixed=True, cost="torque_sq", smoothing=1e-2, upper=None
+    ):
+        """`upper`: `(joint, samples)` to keep that joint below a limit (the solve's
+        `limit`) at the polynomial's values at `samples` `(k, nodes)` (a path
+        constraint as IPOPT's users write one: an inequality at every sample)."""
         n = chain.n_joints
         tr = _transcription(nodes, points, fixed, fixed)
         S, w = tr["S"], tr["w"]
         Q = ca.SX.sym("Q", nodes, n)
-        par = ca.SX.sym("p", 4 * n + 1)
-        qa, qb, va, vb, T = par[:n], par[n : 2 * n], par[2 * n : 3 * n], par[3 * n : 4 * n], par[-1]
+        par = ca.SX.sym("p", 4 * n + 2)
+        qa, qb, va, vb = par[:n], par[n : 2 * n], par[2 * n : 3 * n], par[3 * n : 4 * n]
+        T, limit = par[-2], par[-1]
         qs, qds, qdds = ca.SX.sym("q", n), ca.SX.sym("qd", n), ca.SX.sym("qdd", n)
         tau = chain_torque(chain, qs, qds, qdds)
         if cost == "torque_sq":
@@ -75,6 +81,11 @@ class IpoptMinimumEffort:
             g += [s * (D[:1] @ Q).T - va, s * (D[-1:] @ Q).T - vb]
         g += [ca.vec(X[:, :n] - S[0] @ Q), ca.vec(X[:, n : 2 * n] - s * (S[1] @ Q))]
         g += [ca.vec(X[:, 2 * n :] - s**2 * (S[2] @ Q))]
+        equalities = int(sum(e.shape[0] for e in g))
+        if upper is not None:
+            joint, samples = upper
+            g += [samples @ Q[:, joint] - limit]
+        self.bounds = (equalities, int(sum(e.shape[0] for e in g)) - equalities)
         nlp = {"x": ca.vertcat(ca.vec(Q), ca.vec(X)), "p": par, "f": J, "g": ca.vertcat(*g)}
         opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes"}
         self.solver = ca.nlpsol("minimum_effort", "ipopt", nlp, opts)
@@ -86,17 +97,20 @@ class IpoptMinimumEffort:
         h01, h11 = -2 * s**3 + 3 * s**2, s**3 - s**2
         return np.outer(h00, qa) + np.outer(h10, T * va) + np.outer(h01, qb) + np.outer(h11, T * vb)
 
-    def solve(self, qa, qb, T, va=None, vb=None, q0=None):
+    def solve(self, qa, qb, T, va=None, vb=None, q0=None, limit=0.0):
         qa, qb = np.asarray(qa, float), np.asarray(qb, float)
         va = np.zeros(self.n) if va is None else np.asarray(va, float)
         vb = np.zeros(self.n) if vb is None else np.asarray(vb, float)
         if q0 is None:  # gaitgeo's default start: the cubic, a straight line for free ends
             v0, v1 = (va, vb) if self.fixed else ((qb - qa) / T,) * 2
             q0 = self.guess(qa, qb, T, v0, v1)
-        p = np.concatenate([qa, qb, va, vb, [T]])
+        p = np.concatenate([qa, qb, va, vb, [T, limit]])
         S, s = self.tr["S"], 2 / T
         x0 = np.concatenate([S[0] @ q0, s * (S[1] @ q0), s**2 * (S[2] @ q0)], axis=1)
-        sol = self.solver(x0=np.concatenate([q0.T.ravel(), x0.T.ravel()]), p=p, lbg=0, ubg=0)
+        eq, ineq = self.bounds
+        lbg = np.concatenate([np.zeros(eq), np.full(ineq, -np.inf)])
+        x = np.concatenate([q0.T.ravel(), x0.T.ravel()])
+        sol = self.solver(x0=x, p=p, lbg=lbg, ubg=np.zeros(eq + ineq))
         stats = self.solver.stats()
         Q = np.asarray(sol["x"])[: self.nodes * self.n].reshape(self.n, self.nodes).T
         return float(sol["f"]), Q, stats

@@ -12,12 +12,14 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from scipy.integrate import simpson
 
 import gaitgeo
 from gaitgeo import cli
 from gaitgeo._constraints.clearance import _world_points as _world
 from gaitgeo._motion.measures import compiled_effort
 from gaitgeo._trace import TRACES
+from gaitgeo._walking.swing import KeyState, plan_swing
 from gaitgeo.models import MotorModel
 
 
@@ -317,6 +319,70 @@ def test_clearance_keeps_a_swing_foot_above_the_floor_with_a_mid_swing_height():
     step = gaitgeo.solve_geodesic(leg, qa, qb + jnp.array([0.0, -0.05, 0.0]), constraints=higher)
     assert bool(step.success)
     assert TRACES["solve_geodesic"] == traces
+
+
+def _swing_effort(leg, swing, T, samples=2001):
+    """`∫ τᵀτ dt` of a swing on its fixed-base chain: its derivatives at `samples`
+    times through the inverse dynamics, Simpson's rule (independent of the planners'
+    own quadratures)."""
+    t = jnp.linspace(0.0, T, samples)
+    q, qd, qdd = jax.vmap(swing.derivatives)(t)
+    tau = jax.vmap(leg.inverse_dynamics)(q, qd, qdd)
+    return simpson(np.sum(np.asarray(tau) ** 2, axis=1), x=np.asarray(t))
+
+
+def test_least_effort_swing_clears_the_floor_below_the_geodesics_effort():
+    # A walk's least-effort swing (`gait.walk(..., swing="least-effort")`) on Solo12's
+    # front-left leg, its base sinking 1 cm/s towards the floor (as a walking pelvis's
+    # height changes), from a foothold at rest in the world (so rising in the leg's
+    # frame) to one 0.16 m on:
+    # the sole clears the floor on 2,001 samples by the profile's 4 cm at mid-swing,
+    # meets both key states to second order, and costs less ∫τᵀτ dt than the geodesic
+    # swing with the same clearance (the planners' own effort, integrated here).
+    leg = gaitgeo.models.robot_preset("solo12-front-left-leg")
+    bent = jnp.array([0.0, 0.8, -1.6])
+    _, p = leg.frame_pose(bent, "FL_FOOT")
+    T, rise, clearance = 0.4, 0.01, 0.04
+    qa = leg.inverse_kinematics("FL_FOOT", p + jnp.array([-0.08, 0.0, 0.0]), q0=bent)
+    qb = leg.inverse_kinematics("FL_FOOT", p + jnp.array([0.08, 0.0, rise * T]), q0=bent)
+    # The foot at rest in the world while the base sinks: in the leg's frame it rises
+    # at `rise`, by the joints' velocity J⁺ v.
+    up = jnp.array([0.0, 0.0, rise])
+
+    def foot(x):
+        return leg.frame_pose(x, "FL_FOOT")[1]
+
+    def key(q):
+        # q̇ = J⁺ v, and q̈ = J⁺(0 − J̇q̇): the foot at rest in the world to second order
+        # (with q̈ = 0 its J̇q̇ alone would take it into the floor at lift-off).
+        jac = jax.jacfwd(foot)(q)
+        qd = jnp.linalg.lstsq(jac, up)[0]
+        bias = jax.jvp(lambda x: jax.jvp(foot, (x,), (qd,))[1], (q,), (qd,))[1]
+        return KeyState(q, qd, jnp.linalg.lstsq(jac, -bias)[0])
+
+    lift, land = key(qa), key(qb)
+    height = -float(p[2])  # the base above the floor at lift-off
+    pelvis = jnp.array([height, -rise, 0.0, height - rise * T / 2, height - rise * T, -rise, 0.0])
+    via = 0.5 * (qa + qb)
+    args = (leg, "FL_FOOT", None, lift, land, via, T)
+    swing = plan_swing("least-effort", *args, 0.0, 0.0, 0.0, pelvis, clearance)
+    assert int(swing.result) == 0
+    for t, k in ((0.0, lift), (T, land)):
+        for got, want in zip(swing.derivatives(jnp.asarray(t)), (k.q, k.qd, k.qdd)):
+            np.testing.assert_allclose(got, want, atol=1e-9)
+    tau = jnp.linspace(0.0, 1.0, 2001)
+    q = jax.vmap(lambda x: swing.derivatives(x * T)[0])(tau)
+    above = jax.vmap(lambda x: leg.frame_pose(x, "FL_FOOT")[1][2])(q) + height - rise * T * tau
+    sigma = tau**3 * (10 - 15 * tau + 6 * tau**2)  # the geodesic's rest-to-rest timing
+    assert float(jnp.min(above - clearance * 4 * sigma * (1 - sigma))) >= -1e-6
+    # The geodesic keeps the floor at the base's higher key height below it, its
+    # mid-swing height raised by the base's dip (as `gait.walk` gives it).
+    geodesic = plan_swing("geodesic", *args, -height, 0.0, clearance + rise * T / 2)
+    assert int(geodesic.result) == 0
+    least, geo = _swing_effort(leg, swing, T), _swing_effort(leg, geodesic, T)
+    assert least < 0.9 * geo, (least, geo)
+    with pytest.raises(ValueError, match="needs `pelvis` and `clearance`"):
+        plan_swing("least-effort", *args, 0.0, 0.0, 0.0)
 
 
 def _cli(capsys, *argv):

@@ -12,6 +12,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 from helpers import QA_LEG, QB_LEG
+from scipy.integrate import simpson
 
 import gaitgeo
 from gaitgeo import optimal
@@ -431,3 +432,84 @@ def test_optimality_study_measures_each_planner_against_its_own_optimum(tmp_path
     assert float(row["optimum"]) == study.optimum[paper.CUBIC_R2R]["torque_sq"][0]
     assert float(row["value"]) / float(row["optimum"]) == pytest.approx(float(row["ratio"]))
     assert png.stat().st_size > 1000
+
+
+def _below(q, s, limit):
+    """The hip kept below `limit` (rad): a path constraint of the paper's leg."""
+    return limit - q[0]
+
+
+def test_path_constraints_agree_with_ipopt_and_their_gradient_with_its_differences(leg):
+    # The hip's swing peaks at 0.36 rad; held 5 cm below its peak, the least effort
+    # rises, and IPOPT, given the same inequality at every one of the check's dense
+    # samples (CasADi's own algebra), finds the same optimum: gaitgeo's is at most the
+    # slack its last tightening leaves above it (measured 1.5e-5 relative) and never
+    # below it, since its samples hold to 1e-7.
+    free = optimal.minimum_effort(leg, QA, QB, 0.5, va=ZERO, vb=ZERO, nodes=NODES)
+    limit = float(jnp.max(free.q[:, 0])) - 0.05
+    tr = optimal._transcription(NODES, 2 * NODES, True, True)
+    ref = casadi_reference.IpoptMinimumEffort(leg, NODES, 2 * NODES, upper=(0, tr["dense"]))
+
+    def solve(lim):
+        below = gaitgeo.Constraint(_below, jnp.asarray(lim))
+        return optimal.minimum_effort(leg, QA, QB, 0.5, va=ZERO, vb=ZERO, nodes=NODES,
+                                      constraints=below)  # fmt: skip
+
+    traces = TRACES["minimum_effort"]
+    opt = solve(limit)
+    assert bool(opt.success)
+    c_ref, q_ref, stats = ref.solve(QA, QB, 0.5, limit=limit)
+    assert stats["success"]
+    assert float(opt.cost) >= c_ref * (1 - 1e-9)
+    assert float(opt.cost) == pytest.approx(c_ref, rel=5e-5)
+    assert float(opt.cost) > float(free.cost) * (1 + 1e-3)  # the constraint binds
+    # Held on 2,001 samples of the motion itself (not the solver's own samples).
+    t = jnp.linspace(0.0, 0.5, 2001)
+    hip = jax.vmap(opt.trajectory.position)(t)[:, 0]
+    assert float(jnp.max(hip)) <= limit + 1e-6
+    assert float(opt.clearance) >= -1e-7
+    # d cost / d limit: implicit (the active constraints held) against IPOPT's central
+    # differences. The derivative holds the active points, not the samples' envelope
+    # between them: 0.9 % apart here.
+    h = 1e-4
+    fd = ref.solve(QA, QB, 0.5, limit=limit + h)[0] - ref.solve(QA, QB, 0.5, limit=limit - h)[0]
+    grad = jax.grad(lambda lim: solve(lim).cost)(jnp.asarray(limit))
+    assert float(grad) < 0  # a higher ceiling costs less
+    assert float(grad) == pytest.approx(fd / (2 * h), rel=0.02)
+    # A new limit: the same compiled program.
+    solve(limit + 0.01)
+    assert TRACES["minimum_effort"] - traces == 1
+    # An end state outside the constraint is reported, not solved around.
+    below_start = gaitgeo.Constraint(_below, jnp.asarray(float(QA[0]) - 0.01))
+    bad = optimal.minimum_effort(leg, QA, QB, 0.5, va=ZERO, vb=ZERO, nodes=NODES,
+                                 constraints=below_start)  # fmt: skip
+    assert bad.result == gaitgeo.RESULTS.constraint_infeasible
+
+
+def test_fixed_end_accelerations_and_a_known_offset_motion(leg):
+    # `aa`, `ab` fix the polynomial's end accelerations; `offset` adds a known motion,
+    # and the reported cost is the sum's effort, integrated here independently (2,001
+    # samples of the trajectory through the inverse dynamics, Simpson's rule; the
+    # solve's quadrature on 8 points a node, where it is exact to ~1e-9: on the default
+    # 2 a node it is the discrete problem's, 2e-4 from the integral on this leg).
+    aa, ab = jnp.array([1.0, -2.0, 0.5]), jnp.array([0.0, 3.0, -1.0])
+    opt = optimal.minimum_effort(leg, QA, QB, 0.5, va=ZERO, vb=ZERO, aa=aa, ab=ab, nodes=NODES)
+    assert bool(opt.success)
+    np.testing.assert_allclose(opt.qdd[0], aa, atol=1e-8)
+    np.testing.assert_allclose(opt.qdd[-1], ab, atol=1e-8)
+    np.testing.assert_allclose(np.asarray(opt.qd)[[0, -1]], 0.0, atol=1e-10)
+    offset = gaitgeo.MinimumJerk(ZERO, 0.1 * jnp.ones(3), 0.5, va=jnp.array([0.5, 0.0, -0.5]))
+    shifted = optimal.minimum_effort(leg, QA, QB, 0.5, va=ZERO, vb=ZERO, nodes=NODES,
+                                     points=8 * NODES, offset=offset)  # fmt: skip
+    assert bool(shifted.success)
+    t = jnp.linspace(0.0, 0.5, 2001)
+    q, qd, qdd, _ = jax.vmap(shifted.trajectory.derivatives)(t)
+    np.testing.assert_allclose(q[-1], QB + 0.1, atol=1e-10)
+    np.testing.assert_allclose(qd[0], [0.5, 0.0, -0.5], atol=1e-9)
+    tau = jax.vmap(leg.inverse_dynamics)(q, qd, qdd)
+    effort = simpson(np.sum(np.asarray(tau) ** 2, axis=1), x=np.asarray(t))
+    assert float(shifted.cost) == pytest.approx(effort, rel=1e-6)
+    with pytest.raises(ValueError, match="needs that end's velocity fixed"):
+        optimal.minimum_effort(leg, QA, QB, 0.5, aa=aa)
+    with pytest.raises(TypeError, match="offset must be a gaitgeo trajectory"):
+        optimal.minimum_effort(leg, QA, QB, 0.5, offset=np.zeros(3))

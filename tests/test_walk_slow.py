@@ -1,7 +1,7 @@
 """The walk's slow properties (`make test-slow`; each compiles a walk program of its
 own, minutes each on two cores, so `make test` leaves them out): the design
-gradient through a whole walk against finite differences, and a symmetric gait's
-mirror symmetry.
+gradient through a whole walk against finite differences, a symmetric gait's mirror
+symmetry, batches walked alone, and a walk with least-effort swings.
 
 Both plan with cubic swings: the geodesic swing's derivatives and symmetry are the
 swing solver's own tests' (`test_constraints.py`); what is tested here is the walk
@@ -11,14 +11,16 @@ import dataclasses
 import json
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from scipy.integrate import simpson
 
 from gaitgeo import Footsteps
 from gaitgeo.design import load_spec, run_spec, walk_design
 from gaitgeo.design._walk import walk_study
-from gaitgeo.gait import walk, walk_batch, walker
+from gaitgeo.gait import check_walk, walk, walk_batch, walker
 
 pytestmark = pytest.mark.slow
 
@@ -131,10 +133,11 @@ def test_walk_spec_runs_to_a_report_checked_by_pinocchio(tmp_path):
     assert "checked by Pinocchio" in (tmp_path / "before_after.md").read_text()
 
 
-@pytest.mark.parametrize("swing", ["cubic", "geodesic"])
+@pytest.mark.parametrize("swing", ["cubic", "geodesic", "least-effort"])
 def test_a_batch_of_walks_is_its_rows_walked_alone(swing):
-    # Spline swings are vmapped over the rows; geodesic ones are walked one after
-    # another on each device (`map_rows`): either way each row is the walk alone. The
+    # Spline swings are vmapped over the rows; geodesic and least-effort ones are walked
+    # one after another on each device (`map_rows`): either way each row is the walk
+    # alone. The
     # second row's steps last 1 s, not the grid's 0.8 s: it is the walk alone with
     # every duration and the sampling step 1.25 times longer.
     g1 = walker("g1")
@@ -160,3 +163,35 @@ def test_a_batch_of_walks_is_its_rows_walked_alone(swing):
         np.testing.assert_allclose(batch.torque[i], one.torque, atol=1e-5, rtol=1e-7)
         np.testing.assert_array_equal(batch.swing_result[i], one.swing_result)
     assert not np.allclose(batch.q[0], batch.q[1])  # the rows are different walks
+
+
+def _swing_efforts(g1, motion):
+    """Each swing's `∫ τᵀτ dt` on its leg's fixed-base chain, from the walk's own joint
+    samples (Simpson's rule over the swing's samples)."""
+    out = []
+    for side, joints in enumerate(g1.leg_joints):
+        chain = g1.chain(side)
+        swinging = ~np.asarray(motion.contact[:, side])
+        edges = np.flatnonzero(np.diff(np.concatenate([[0], swinging.astype(int), [0]])))
+        for lo, hi in zip(edges[::2], edges[1::2]):
+            k = slice(lo - 1, hi + 1)  # lift-off and touch-down included
+            q, qd, qdd = (np.asarray(a[k][:, joints]) for a in (motion.q, motion.qd, motion.qdd))
+            tau = np.asarray(jax.vmap(chain.inverse_dynamics)(q, qd, qdd))
+            out.append((lo, simpson(np.sum(tau**2, axis=1), x=np.asarray(motion.t[k]))))
+    return [e for _, e in sorted(out)]
+
+
+def test_least_effort_swings_walk_checked_and_cost_their_legs_less():
+    # A G1 walk with least-effort swings passes Pinocchio's check (the soles above the
+    # floor, the joints inside their limits, the ZMP inside the support), and each
+    # swing costs its leg's chain less ∫τᵀτ dt than the geodesic swing of the same walk.
+    g1 = walker("g1")
+    least = walk(g1, steps=3, swing="least-effort")
+    geodesic = walk(g1, steps=3, swing="geodesic")
+    np.testing.assert_array_equal(least.swing_result, 0)
+    check = check_walk(g1, least)
+    assert check.failures() == [], check.failures()
+    assert float(np.min(check.clearance)) >= 0.0
+    mine, theirs = _swing_efforts(g1, least), _swing_efforts(g1, geodesic)
+    assert len(mine) == 3
+    assert all(a < b for a, b in zip(mine, theirs)), (mine, theirs)

@@ -74,7 +74,8 @@ def _sample(trajectory: AbstractTrajectory, samples: int) -> TrajectorySamples:
     return TrajectorySamples(t, q, qd, qdd, qddd)
 
 
-def _time_law(timing: str, tau: Scalar) -> Scalar:
+def time_law(timing: str, tau: Scalar) -> Scalar:
+    """The path parameter `s` at the fraction `τ = t / T` of the time, by `timing`."""
     if timing == "uniform":
         return tau
     # Quintic smoothstep: s(0) = 0, s(1) = 1, zero velocity and acceleration at both ends.
@@ -112,7 +113,7 @@ class GeodesicTrajectory(AbstractTrajectory):
 
     def path_parameter(self, t: Scalar) -> Scalar:
         """`s(t)`, the geodesic's parameter at time `t`."""
-        return _time_law(self.timing, t / self.duration)
+        return time_law(self.timing, t / self.duration)
 
     def position(self, t):
         s = self.path_parameter(t)

@@ -25,11 +25,16 @@ import jax
 import jax.numpy as jnp
 import jax.tree_util as jtu
 
+from .._constraints.augmented import Multipliers, multiplier_curvature, tighten
+from .._constraints.augmented import margins_and_jacobians as _node_margins
+from .._constraints.augmented import penalties as _penalties
+from .._constraints.augmented import penalty_blocks as _penalty_blocks
+from .._constraints.augmented import values as _values
 from .._constraints.base import AbstractConstraint, as_constraints, constraint_values
 from .._custom_types import Array, BoolScalar, Config, Scalar, Velocity
 from .._geometry.metric import Metric
 from .._solution import QUINTIC_HERMITE, RESULTS, Geodesic, monomials
-from .._trace import count_trace, default_tolerance
+from .._trace import count_trace, default_tolerance, no_gradient
 from .base import AbstractGeodesicSolver
 from .energy import (
     HESSIANS,
@@ -47,16 +52,6 @@ from .energy import (
 #: The implicit function theorem holds the active constraints by a penalty this much
 #: stiffer than the energy's own curvature: their residual motion is ~1e-8 relative.
 _STIFF = 1e8
-
-
-class Multipliers(eqx.Module):
-    """The augmented Lagrangian's state at the nodes: multipliers `lam` `(N, p)`, the
-    tightening `offset` `(N, p)` (m or rad) that keeps the samples between nodes inside,
-    and the penalty `rho`."""
-
-    lam: Array
-    offset: Array
-    rho: Scalar
 
 
 class ALResult(eqx.Module):
@@ -102,70 +97,18 @@ def _between_nodes(q: Array, samples: int) -> tuple[Array, Array]:
     return pts, s
 
 
-def _values(constraints, q: Array, s: Array) -> Array:
-    """Margins at many points: `q` `(..., n)`, `s` `(...)` -> `(..., p)`."""
-    flat = jax.vmap(lambda x, t: constraint_values(constraints, x, t))(
-        q.reshape(-1, q.shape[-1]), s.reshape(-1)
-    )
-    return flat.reshape(s.shape + flat.shape[-1:])
-
-
-def _penalty(c: Array, lam: Array, rho: Scalar) -> Array:
-    """The augmented-Lagrangian term of an inequality `c >= 0`: `−λc + ρc²/2` up to
-    `c = λ/ρ`, constant beyond (written with `min`, so no branch is ever non-finite)."""
-    cc = jnp.minimum(c, lam / rho)
-    return -lam * cc + 0.5 * rho * cc**2
-
-
-def _penalties(margins: Array, mask: Array, state: Multipliers) -> Scalar:
-    """The augmented-Lagrangian terms of the free nodes' margins `(N, p)` (offsets not
-    taken off)."""
-    c = margins - state.offset
-    return jnp.sum(mask[:, None] * _penalty(c, state.lam, state.rho))
-
-
 def _merit(metric, constraints, z, s, mask, state: Multipliers):
     """The merit `E + Σ ψ(g − offset)` at nodes `z`."""
     return path_energy(metric, z, "midpoint") + _penalties(_values(constraints, z, s), mask, state)
 
 
-def _penalty_blocks(c: Array, jac: Array, mask: Array, state: Multipliers):
-    """The gradient `(N, n)` and Gauss–Newton Hessian blocks `(N, n, n)` of the
-    augmented-Lagrangian terms at margins `c` `(N, p)` (offsets taken off) with
-    Jacobians `jac` `(N, p, n)`: `−w ∇g` and `ρ [g < λ/ρ] ∇g ∇gᵀ`, `w = max(0, λ − ρ g)`;
-    also the weights `w`."""
-    w = jnp.maximum(0.0, state.lam - state.rho * c)
-    on = (c < state.lam / state.rho).astype(c.dtype)
-    grad = -jnp.einsum("kp,kpn->kn", w, jac)
-    hess = state.rho * jnp.einsum("kpa,kp,kpb->kab", jac, on, jac)
-    return grad * mask[:, None], hess * mask[:, None, None], w
-
-
-def _node_margins(constraints, z: Array, s: Array) -> tuple[Array, Array]:
-    """The margins at the nodes `(N, p)` and their Jacobians `(N, p, n)`, at once."""
-
-    def node(q, t):
-        def values(x):
-            g = constraint_values(constraints, x, t)
-            return g, g
-
-        return jax.jacfwd(values, has_aux=True)(q)
-
-    jac, c = jax.vmap(node)(z, s)
-    return c, jac
-
-
 def _constraint_blocks(constraints, z, s, mask, state: Multipliers):
     """The gradient and Hessian blocks of the augmented-Lagrangian terms at `z`
-    ([`_penalty_blocks`][]) with the multipliers' curvature `− Σ w ∇²g` (the exact
+    ([`penalty_blocks`][]) with the multipliers' curvature `− Σ w ∇²g` (the exact
     Hessian the implicit function theorem needs)."""
     c, jac = _node_margins(constraints, z, s)
     grad, hess, w = _penalty_blocks(c - state.offset, jac, mask, state)
-
-    def curvature(q, t, wk):
-        return jax.hessian(lambda x: jnp.dot(wk, constraint_values(constraints, x, t)))(q)
-
-    return grad, hess - jax.vmap(curvature)(z, s, w) * mask[:, None, None]
+    return grad, hess - multiplier_curvature(constraints, z, s, w) * mask[:, None, None]
 
 
 class _Evaluation(eqx.Module):
@@ -226,20 +169,6 @@ def _initial_penalty(ev: _Evaluation) -> Scalar:
     return 10.0 * curv / jnp.maximum(size, 1e-12)
 
 
-def _tighten(
-    raised_before: Array, margin: Array, near: Array, tighten: Array, ctol: float
-) -> Array:
-    """How far to raise each node's constraint (`(N, p)`, zero where not `tighten`) to
-    close the dip `near` beside it: from the node's current `margin` above its
-    constraint (so that a node with slack moves too), by twice the dip the first time
-    and four times after. A raise also moves the neighbours' interpolant, and closed
-    only 0.2–0.6 of the dip per unit on the G1's sole (0.5 on the disc): raised twice
-    the dip each time, a sole took 20 outer iterations; four times from the start, the
-    disc's arc rose 5x higher than needed."""
-    factor = jnp.where(raised_before > 0, 4.0, 2.0)
-    return jnp.where(tighten, jnp.maximum(margin, 0.0) + factor * near + ctol, 0.0)
-
-
 def _outer_update(method, ev: _Evaluation, mask, state: Multipliers, violation, rho0, inner_ok):
     """The multiplier, penalty and tightening updates after a Newton solve at `state`,
     from the evaluated path: `(state, violation at the nodes, converged)`, converged
@@ -256,8 +185,8 @@ def _outer_update(method, ev: _Evaluation, mask, state: Multipliers, violation, 
     near = jnp.maximum(jnp.pad(dip, ((1, 0), (0, 0))), jnp.pad(dip, ((0, 1), (0, 0))))
     stol = method.sample_tolerance(ev.c.dtype)
     settled = (new_violation <= 10.0 * ctol) & method.refine
-    tighten = (near > stol) & settled & (mask[:, None] > 0)
-    offset = state.offset + _tighten(state.offset, c, near, tighten, ctol)
+    raise_here = (near > stol) & settled & (mask[:, None] > 0)
+    offset = state.offset + tighten(state.offset, c, near, raise_here, ctol)
     stalled = (new_violation > 0.25 * violation) & (new_violation > ctol)
     rho = jnp.where(stalled, jnp.minimum(state.rho * 10.0, rho0 * 1e6), state.rho)
     inside = (jnp.max(dip) <= stol) | (not method.refine)
@@ -504,11 +433,6 @@ def _first_path(qa: Config, qb: Config, s: Array, guess: Array | None) -> Array:
     return jax.vmap(lambda column: jnp.interp(s, at, column), in_axes=1, out_axes=1)(knots)
 
 
-def _no_gradient(tree):
-    """`stop_gradient` on every array of a pytree (its other leaves kept)."""
-    return jtu.tree_map(lambda x: jax.lax.stop_gradient(x) if eqx.is_array(x) else x, tree)
-
-
 # -- the method -------------------------------------------------------------------------
 
 
@@ -665,12 +589,12 @@ class ConstrainedEnergy(AbstractGeodesicSolver):
         ends = _values(self.constraints, jnp.stack([qa, qb]), jnp.stack([s[0], s[-1]]))
         ends_ok = jnp.all(ends >= -ctol)
 
-        fixed = _no_gradient((metric, self.constraints, z0, qa, qb))
+        fixed = no_gradient((metric, self.constraints, z0, qa, qb))
         if self.rise:
             found = _rising(self, *fixed[:3], free, s, active & ends_ok, *fixed[3:])
         else:
             found = _augmented_lagrangian(self, *fixed[:3], free, s, active & ends_ok)
-        state = _no_gradient(found.state)
+        state = no_gradient(found.state)
         pinned = jax.lax.stop_gradient(found.z) * free + z0 * (1.0 - free)
         z = _kkt_point(self, metric, self.constraints, pinned, free, s, state)
 

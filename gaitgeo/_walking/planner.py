@@ -32,7 +32,7 @@ from .footsteps import Footsteps
 from .ik import BodyMotion, BodyTargets, follow, solve_pose
 from .preview import PREVIEW, QE, R, preview_rollout
 from .robot import Walker, walker
-from .swing import SWINGS, KeyState, plan_swing, swing_samples
+from .swing import SOLVED, SWINGS, KeyState, plan_swing, swing_samples
 
 #: The COM plans: preview control of the zero-moment point (dynamically consistent),
 #: and the paper's sagittal LIPM geodesic (`com.lipm_geodesic_com`).
@@ -220,33 +220,49 @@ def _keys(walker_, timing, motion: BodyMotion) -> KeyState:
     return jax.tree.map(lambda *a: jnp.stack(a), *rows)
 
 
-def _swing(walker_, side, planner: str, keys, bases, T, clearance):
+def _swing(walker_, side, planner: str, keys, bases, pelvis, T, clearance):
     """One step's swing of leg `side` (traced), planned on its chain from its lift-off,
     mid-swing and touch-down states. The geodesic's floor is put at the pelvis's
     higher key height below it (so both key states touch or clear it), and its
     mid-swing height raised by the pelvis's dip at mid-swing (the whole-body COM
     plan lowers the pelvis as the swing leg rises), so that the sole clears the
-    world's floor by `clearance` there."""
+    world's floor by `clearance` there; the least effort's floor follows the pelvis's
+    three key heights (`swing._SwingFloor`)."""
     a, mid, b = keys
     base_a, base_mid, base_b = bases
     top = jnp.maximum(base_a[2], base_b[2])
     height = clearance + (top - base_mid[2])
     corners = jnp.asarray(walker_.sole_corners, a.q.dtype)
     chain = walker_.chain(side)
-    return plan_swing(planner, chain, "sole", corners, a, b, mid.q, T, -top, 0.0, height)
+    return plan_swing(
+        planner, chain, "sole", corners, a, b, mid.q, T, -top, 0.0, height, pelvis, clearance
+    )
 
 
 def _swings(walker_, planner, timing, keys: tuple[BodyMotion, ...], clock: _Clock, clearance):
-    """Every step's swing, one vmapped batch over the steps, from the whole body at
-    lift-off, mid-swing and touch-down."""
+    """Every step's swing, from the whole body at lift-off, mid-swing and touch-down:
+    one vmapped batch over the steps, or for least-effort swings one after another
+    (`lax.map`: vmapped, each of the method of multipliers' nested loops would run as
+    long as the slowest swing's)."""
     T = clock.step * (timing.land[0] - timing.lift[0])
     side = jnp.asarray([0 if left else 1 for left in timing.left])
 
-    def one(side, legs, bases):
-        return _swing(walker_, side, planner, legs, bases, T, clearance)
+    def one(side, legs, bases, pelvis):
+        return _swing(walker_, side, planner, legs, bases, pelvis, T, clearance)
 
     legs = tuple(_keys(walker_, timing, k) for k in keys)
-    return jax.vmap(one)(side, legs, tuple(k.x[:, :3] for k in keys))
+    bases = tuple(k.x[:, :3] for k in keys)
+    lift, mid, land = keys
+    # The pelvis's vertical motion: (z, ż, z̈) at lift-off, z at mid-swing, (z, ż, z̈)
+    # at touch-down, `(steps, 7)`.
+    pelvis = jnp.stack(
+        [lift.x[:, 2], lift.xd[:, 2], lift.xdd[:, 2], mid.x[:, 2]]
+        + [land.x[:, 2], land.xd[:, 2], land.xdd[:, 2]],
+        axis=1,
+    )
+    if planner == "least-effort":
+        return jax.lax.map(lambda row: one(*row), (side, legs, bases, pelvis))
+    return jax.vmap(one)(side, legs, bases, pelvis)
 
 
 def _mid_feet(timing: _Timing, before: Array, after: Array, clearance) -> Array:
@@ -532,7 +548,9 @@ def walk(
     - `com_height` (m): the COM's constant height (default: the robot's).
     - `clearance` (m): the sole's least height above the floor at mid-swing.
     - `swing`: `"geodesic"` (the swing leg's kinetic-energy geodesic, keeping the
-        sole above the floor and `clearance` above it at mid-swing), `"cubic"` or
+        sole above the floor and `clearance` above it at mid-swing), `"least-effort"`
+        (the swing of least `∫ τᵀτ dt` on the leg's chain with the same clearance
+        above the world's floor and the joints inside their limits), `"cubic"` or
         `"minimum-jerk"` (through the sole's mid-swing pose `clearance` up).
     - `com`: `"preview"`, preview control of the zero-moment point (Kajita 2003,
         dynamically consistent), or `"lipm-geodesic"`, the paper's: sagittally the
@@ -603,14 +621,14 @@ def _straight_walk(shared: _RowsShared, row, planner: str, plan: str, dt: float)
 @eqx.filter_jit
 def _walk_rows(shared: _RowsShared, rows, planner, plan, dt, devices: tuple):
     """A batch of straight walks. With spline swings they are vmapped (every step of
-    the plan vectorises across the rows); with geodesic swings each device walks its
-    rows one after another (`map_rows`), since a vmapped constrained solve runs every
-    row's loops as long as the slowest row's."""
+    the plan vectorises across the rows); with geodesic and least-effort swings each
+    device walks its rows one after another (`map_rows`), since a vmapped constrained
+    solve runs every row's loops as long as the slowest row's."""
 
     def one(shared, row):
         return _straight_walk(shared, row, planner, plan, dt)
 
-    if planner != "geodesic":
+    if planner not in SOLVED:
         return jax.vmap(lambda row: one(shared, row))(rows)
     return map_rows(one, shared, rows, devices)
 

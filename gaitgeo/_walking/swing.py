@@ -16,7 +16,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
-from .._constraints import Clearance
+from .._constraints import AbstractConstraint, Clearance, JointLimits
 from .._custom_types import Array, Scalar
 from .._motion.trajectory import (
     AbstractTrajectory,
@@ -24,14 +24,31 @@ from .._motion.trajectory import (
     GeodesicTrajectory,
     MinimumJerk,
     MinimumJerkVia,
+    time_law,
 )
-from .._solution import Geodesic
+from .._solution import QUINTIC_HERMITE, Geodesic, monomials, result_code
 from .._solve import solve_geodesic
 from .._solver import ConstrainedEnergy
 from ..models.urdf import URDFModel
+from ..optimal import minimum_effort
 
-#: The swing planners of `gait.walk`.
-SWINGS = ("geodesic", "cubic", "minimum-jerk")
+#: The swing planners of `gait.walk`, and those that solve for their path (iteratively:
+#: a batch of walks runs them row after row, not vmapped).
+SWINGS = ("geodesic", "least-effort", "cubic", "minimum-jerk")
+SOLVED = ("geodesic", "least-effort")
+
+#: The least-effort swing's collocation nodes (a polynomial of degree 15 per joint),
+#: and its Newton tolerance: with Gauss–Newton steps (the inverse dynamics' and the
+#: constraints' first derivatives only) a G1 swing costs 0.6 s and its optimum is the
+#: exact Hessian's to 3e-7 (at 1e-9, 8–10 s: the URDF leg's second derivatives cost
+#: 9 ms a step, the sole's 8 ms more).
+EFFORT_NODES = 16
+EFFORT_RTOL = 1e-8
+
+#: How far (rad) inside its URDF limits the least-effort swing keeps each joint: on
+#: the limit itself, the constraint's tolerance let a G1 ankle 1e-8 rad past it, which
+#: the walk's check reports.
+LIMIT_MARGIN = 1e-5
 
 
 class KeyState(eqx.Module):
@@ -70,6 +87,75 @@ def _geodesic_method(leg: URDFModel, frame: str, corners: Array, ground, margin,
     return ConstrainedEnergy([clearance], hessian="first-derivatives")
 
 
+class _SwingFloor(AbstractConstraint):
+    """A swing foot's clearance above the world's floor at time `τ = t / T`, with the
+    geodesic's profile as the geodesic timed rest to rest meets it.
+
+    `clearance` is a [`Clearance`][gaitgeo.Clearance] on a floor through the pelvis,
+    evaluated at `s = 10τ³ − 15τ⁴ + 6τ⁵` (its bump profile then rises as `τ³` from
+    lift-off, as a foot leaving the floor can: linearly in `τ` it cannot). The floor is
+    `z(τ)` below the pelvis: the quintic through the pelvis's height, vertical
+    velocity and acceleration at lift-off and touch-down (`pelvis[:3]`, `pelvis[4:]`),
+    plus `64 τ³(1 − τ)³` times what it takes to pass through its height at mid-swing
+    (`pelvis[3]`), which leaves the ends' derivatives alone. Matching the pelvis to
+    second order at the ends is what lets a foot at rest in the world start and end on
+    this floor. (The geodesic's floor, the pelvis's higher key height below it, is
+    one that a path hugging it, as the least effort's does, goes below in the world
+    by the pelvis's dip: 0.6–2.6 mm on a G1 walk.)"""
+
+    clearance: Clearance
+    pelvis: Array
+    duration: Scalar
+
+    def __call__(self, q, s):
+        za, va, aa, zm, zb, vb, ab = self.pelvis
+        T = self.duration
+        ends = jnp.stack([za, T * va, T**2 * aa, zb, T * vb, T**2 * ab])
+        basis = jnp.asarray(QUINTIC_HERMITE, q.dtype) @ monomials(s, 6)
+        bump = 64.0 * (s * (1.0 - s)) ** 3
+        middle = jnp.asarray(QUINTIC_HERMITE, q.dtype) @ monomials(0.5 * jnp.ones_like(s), 6)
+        height = ends @ basis + (zm - ends @ middle) * bump
+        return self.clearance(q, time_law("rest-to-rest", s)) + height
+
+
+class _Correction(AbstractTrajectory):
+    """The boundary correction of a path at rest at both ends, as a trajectory: on each
+    half the quintic from the key state's velocity and acceleration to rest at
+    mid-swing (`Swing`'s `lift` and `land`)."""
+
+    lift: MinimumJerk
+    land: MinimumJerk
+    duration: Scalar
+
+    def position(self, t):
+        half = 0.5 * self.duration
+        return jnp.where(t < half, self.lift.position(t), self.land.position(t - half))
+
+
+def _least_effort(leg, frame, corners, lift, land, via, duration, pelvis, clearance):
+    """The swing of least `∫ τᵀτ dt` on the leg's fixed-base chain from the lift-off
+    state to the touch-down state: a polynomial at rest at both ends with no
+    acceleration plus the boundary correction every planner gets (`offset=`), so
+    that the effort and the constraints are the whole swing's, keeping the sole
+    `clearance` above the world's floor at mid-swing (`_SwingFloor`) and the joints
+    inside their limits (the unconstrained optimum of a G1 swing leaves them), started
+    from the minimum-jerk motion through `via`. Its own end derivatives are the key
+    states', so `plan_swing`'s correction of it is zero."""
+    floor = Clearance(leg, frame, corners, ground=0.0, margin=0.0, height=clearance)
+    guess = MinimumJerkVia(lift.q, via, land.q, duration)
+    rest, half = jnp.zeros_like(lift.q), 0.5 * duration
+    offset = _Correction(
+        MinimumJerk(rest, rest, half, va=lift.qd, aa=lift.qdd),
+        MinimumJerk(rest, rest, half, vb=land.qd, ab=land.qdd),
+        duration,
+    )
+    return minimum_effort(
+        leg, lift.q, land.q, duration, va=rest, vb=rest, aa=rest, ab=rest, guess=guess,
+        constraints=(_SwingFloor(floor, pelvis, duration), JointLimits(leg, margin=LIMIT_MARGIN)),
+        nodes=EFFORT_NODES, hessian="gauss-newton", rtol=EFFORT_RTOL, offset=offset,
+    )  # fmt: skip
+
+
 def plan_swing(
     planner: str,
     leg: URDFModel,
@@ -82,17 +168,29 @@ def plan_swing(
     ground: Scalar,
     margin: Scalar,
     height: Scalar,
+    pelvis: Array | None = None,
+    clearance: Scalar | None = None,
 ) -> Swing:
     """One swing of `leg` from `lift` to `land` in `duration` (s). The geodesic keeps
     the sole's `corners` (in `frame`) `margin` above the floor at `ground` (m, in the
     pelvis frame) and `margin + height` at mid-swing (a [`Clearance`][gaitgeo.Clearance]);
-    the splines pass through the joint values `via` at mid-swing. vmappable."""
+    the least effort keeps them above the world's floor, `clearance` above it at
+    mid-swing, from the pelvis's vertical motion `pelvis` `(7,)`: height, velocity and
+    acceleration at lift-off, height at mid-swing, and height, velocity and
+    acceleration at touch-down (`_SwingFloor`); the splines pass through the joint
+    values `via` at mid-swing. vmappable."""
     result = jnp.zeros((), jnp.int32)
     if planner == "geodesic":
         method = _geodesic_method(leg, frame, corners, ground, margin, height)
         geo: Geodesic = solve_geodesic(leg, lift.q, land.q, method, throw=False)
         path = GeodesicTrajectory(geo, duration, timing="rest-to-rest")
         result = geo.result._value
+    elif planner == "least-effort":
+        if pelvis is None or clearance is None:
+            raise ValueError("plan_swing: a least-effort swing needs `pelvis` and `clearance`.")
+        optimum = _least_effort(leg, frame, corners, lift, land, via, duration, pelvis, clearance)
+        path = optimum.trajectory
+        result = result_code(optimum.result)
     elif planner == "cubic":
         times = jnp.stack([0.0 * duration, 0.5 * duration, duration])
         zero = jnp.zeros_like(lift.q)

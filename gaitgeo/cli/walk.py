@@ -1,5 +1,6 @@
-"""`gaitgeo walk`: a humanoid's whole-body walk with geodesic (or spline) swings, checked
-by Pinocchio's full dynamics, written as tables, figures and an animation."""
+"""`gaitgeo walk`: a humanoid's whole-body walk with geodesic (least-effort, spline)
+swings, checked by Pinocchio's full dynamics, written as tables, figures and an
+animation."""
 
 import os
 import sys
