@@ -331,14 +331,15 @@ def _swing_effort(leg, swing, T, samples=2001):
     return simpson(np.sum(np.asarray(tau) ** 2, axis=1), x=np.asarray(t))
 
 
-def test_least_effort_swing_clears_the_floor_below_the_geodesics_effort():
+@pytest.mark.slow  # 30 s: one least-effort swing program (`make test-slow`)
+def test_least_effort_swing_clears_the_worlds_floor_and_costs_less_than_a_spline():
     # A walk's least-effort swing (`gait.walk(..., swing="least-effort")`) on Solo12's
     # front-left leg, its base sinking 1 cm/s towards the floor (as a walking pelvis's
     # height changes), from a foothold at rest in the world (so rising in the leg's
     # frame) to one 0.16 m on:
     # the sole clears the floor on 2,001 samples by the profile's 4 cm at mid-swing,
-    # meets both key states to second order, and costs less ∫τᵀτ dt than the geodesic
-    # swing with the same clearance (the planners' own effort, integrated here).
+    # meets both key states to second order, and costs less ∫τᵀτ dt than the
+    # minimum-jerk swing through the mid-swing pose.
     leg = gaitgeo.models.robot_preset("solo12-front-left-leg")
     bent = jnp.array([0.0, 0.8, -1.6])
     _, p = leg.frame_pose(bent, "FL_FOOT")
@@ -375,12 +376,15 @@ def test_least_effort_swing_clears_the_floor_below_the_geodesics_effort():
     above = jax.vmap(lambda x: leg.frame_pose(x, "FL_FOOT")[1][2])(q) + height - rise * T * tau
     sigma = tau**3 * (10 - 15 * tau + 6 * tau**2)  # the geodesic's rest-to-rest timing
     assert float(jnp.min(above - clearance * 4 * sigma * (1 - sigma))) >= -1e-6
-    # The geodesic keeps the floor at the base's higher key height below it, its
-    # mid-swing height raised by the base's dip (as `gait.walk` gives it).
-    geodesic = plan_swing("geodesic", *args, -height, 0.0, clearance + rise * T / 2)
-    assert int(geodesic.result) == 0
-    least, geo = _swing_effort(leg, swing, T), _swing_effort(leg, geodesic, T)
-    assert least < 0.9 * geo, (least, geo)
+    # Against the walk's minimum-jerk swing through the mid-swing pose (the sole
+    # `clearance` up, midway, by inverse kinematics): the planners' own effort,
+    # integrated here. (The geodesic swing, compiled too, costs the suite 20 s more:
+    # `test_walk_slow.py` compares the two on a G1 walk.)
+    mid = 0.5 * (p + jnp.array([-0.08, 0.0, 0.0]) + p + jnp.array([0.08, 0.0, rise * T]))
+    via = leg.inverse_kinematics("FL_FOOT", mid + jnp.array([0.0, 0.0, clearance]), q0=bent)
+    jerk = plan_swing("minimum-jerk", leg, "FL_FOOT", None, lift, land, via, T, 0.0, 0.0, 0.0)
+    least, spline = _swing_effort(leg, swing, T), _swing_effort(leg, jerk, T)
+    assert least < 0.9 * spline, (least, spline)
     with pytest.raises(ValueError, match="needs `pelvis` and `clearance`"):
         plan_swing("least-effort", *args, 0.0, 0.0, 0.0)
 
