@@ -28,7 +28,10 @@ are implicit (`optimistix.ImplicitAdjoint`), so design studies can differentiate
 the optimum.
 
 Joint limits are *checked* on the optimum, not enforced: a result that leaves them gets a
-result code, not a silently infeasible motion.
+result code, not a silently infeasible motion. Path constraints (`constraints=`: a
+swing foot's clearance, obstacles, joint limits as `JointLimits`) are enforced, by the
+exponential method of multipliers around a Newton method with a line search
+(`_SearchedNewton`), and checked between the quadrature points.
 """
 
 import abc
