@@ -61,6 +61,7 @@ from ._constraints.augmented import (
 )
 from ._constraints.base import AbstractConstraint, as_constraints
 from ._custom_types import Array, Config, Scalar
+from ._motion.measures import integrate
 from ._motion.trajectory import AbstractTrajectory
 from ._sharding import map_rows, padded_rows, row_sharding
 from ._solution import RESULTS
@@ -82,6 +83,10 @@ __all__ = [
     "lgl_nodes",
     "minimum_effort",
     "minimum_effort_program",
+    "minimum_work",
+    "WorkOptimum",
+    "WORK_SMOOTHING",
+    "work_bound",
     "minimum_effort_batch",
     "halving",
     "restart_ladders",
@@ -563,6 +568,21 @@ def _newton_and_damped(hess: Array, grad: Array, damping: Scalar, max_tries: int
     return solutions[0], ok[0], jnp.where(ok_damped, step, jnp.nan), mu
 
 
+def _scaled(state: _NewtonState):
+    """A Newton step's data in coordinates scaled by the Hessian's diagonal: the scale
+    `d`, the scaled Hessian and gradient, whether this is the first step (which only
+    evaluates the guess), and the cost scale of the convergence test: the cost, or a
+    millionth of the first guess's when the optimum is zero (free end velocities
+    without gravity: the geodesic); NaN at the first step, which is accepted whatever
+    it measures."""
+    diag = jnp.abs(jnp.diag(state.hess))
+    d = jnp.sqrt(jnp.maximum(diag, 1e-12 * jnp.max(diag)))
+    hs = state.hess / jnp.outer(d, d)
+    gs = state.grad.reshape(state.grad.size) / d
+    scale = jnp.abs(state.value) + 1e-6 * jnp.abs(state.initial)
+    return d, hs, gs, ~state.evaluated, scale
+
+
 class _DampedNewton(optx.AbstractRootFinder):
     """Newton's method for `∇J(y) = 0` with Levenberg–Marquardt damping, for a
     nonconvex `J` (minimum effort under gravity has negative curvature: the Hessian at
@@ -602,16 +622,7 @@ class _DampedNewton(optx.AbstractRootFinder):
         )
 
     def step(self, fn, y, args, options, state, tags):
-        m = state.grad.size
-        diag = jnp.abs(jnp.diag(state.hess))
-        d = jnp.sqrt(jnp.maximum(diag, 1e-12 * jnp.max(diag)))
-        hs = state.hess / jnp.outer(d, d)
-        gs = state.grad.reshape(m) / d
-        first = ~state.evaluated
-        # Relative to the cost, or to a millionth of the first guess's when the optimum
-        # is zero (free end velocities without gravity: the geodesic). NaN at the first
-        # step, which is accepted whatever it measures.
-        scale = jnp.abs(state.value) + 1e-6 * jnp.abs(state.initial)
+        d, hs, gs, first, scale = _scaled(state)
         newton, positive, s, mu = _newton_and_damped(hs, gs, state.damping)
         # The convergence test, at the current point: the Newton decrement.
         decrement = 0.5 * (gs @ newton)
@@ -669,13 +680,7 @@ class _SearchedNewton(_DampedNewton):
     The convergence test is `_DampedNewton`'s."""
 
     def step(self, fn, y, args, options, state, tags):
-        m = state.grad.size
-        diag = jnp.abs(jnp.diag(state.hess))
-        d = jnp.sqrt(jnp.maximum(diag, 1e-12 * jnp.max(diag)))
-        hs = state.hess / jnp.outer(d, d)
-        gs = state.grad.reshape(m) / d
-        first = ~state.evaluated
-        scale = jnp.abs(state.value) + 1e-6 * jnp.abs(state.initial)
+        d, hs, gs, first, scale = _scaled(state)
         newton, positive, s, _ = _newton_and_damped(hs, gs, jnp.asarray(1e-10, gs.dtype))
         decrement = 0.5 * (gs @ newton)
         converged = ~first & positive & (decrement <= self.rtol * scale + self.atol)
@@ -1440,6 +1445,168 @@ def _minimum_effort(
         clearance=clearance,
         trajectory=trajectory,
     )
+
+
+# -- the least work -------------------------------------------------------------------------
+
+#: The smoothing `ε` (W) of [`minimum_work`][gaitgeo.optimal.minimum_work]'s solves, in
+#: order, each started from the last one's optimum: the first rounds the kinks of
+#: `|τᵢ q̇ᵢ|` off enough for Newton from the cubic, the last leaves the smoothed cost
+#: within `ε` per joint and second of the true work.
+WORK_SMOOTHING = (1e-1, 1e-2, 1e-3, 1e-4)
+
+
+class WorkOptimum(eqx.Module):
+    """The least mechanical work (what
+    [`minimum_work`][gaitgeo.optimal.minimum_work] returns).
+
+    - `optimum`: the [`Optimum`][gaitgeo.optimal.Optimum] of the last solve that
+      succeeded (of the first solve, with its result code, if none did); its `cost` is
+      the smoothed work at that solve's smoothing.
+    - `work`: that motion's unsmoothed `∫ Σ |τᵢ q̇ᵢ| dt` (J), by Simpson's rule on
+      equally spaced samples: what any planner's work is measured by.
+    - `bound`: a hard lower bound on the least work with these boundary conditions.
+      The torques' work is the change of energy `ΔT + ΔV`, and `Σ |τᵢ q̇ᵢ| ≥ |τᵀq̇|`, so
+      the work is at least `|ΔT + ΔV|`; at a free end velocity the kinetic energy there
+      is any `T ≥ 0`, and the bound is how near zero that leaves `ΔT + ΔV` (zero with
+      both ends free).
+    - `solved`, `iterations`: each solve's success and Newton steps, in smoothing order.
+
+    The least work lies in `[bound, work]`: `gap = work − bound` says how far from the
+    least possible the motion can be, whatever local optimum the solves reached.
+    """
+
+    optimum: Optimum
+    work: Scalar
+    bound: Scalar
+    solved: Array
+    iterations: Array
+
+    @property
+    def result(self) -> RESULTS:
+        return self.optimum.result
+
+    @property
+    def success(self):
+        return self.optimum.success
+
+    @property
+    def gap(self) -> Scalar:
+        """`work − bound` (J): at most this far above the least work possible."""
+        return self.work - self.bound
+
+    @property
+    def trajectory(self) -> AbstractTrajectory:
+        return self.optimum.trajectory
+
+
+def minimum_work(
+    model: AbstractRobotModel,
+    qa: Config,
+    qb: Config,
+    duration,
+    *,
+    va: Config | None = None,
+    vb: Config | None = None,
+    nodes: int = 32,
+    points: int | None = None,
+    guess: AbstractTrajectory | None = None,
+    smoothing: tuple[float, ...] = WORK_SMOOTHING,
+    samples: int = 4001,
+    rtol: float = 1e-12,
+    max_steps: int = 512,
+) -> WorkOptimum:
+    """The motion from `qa` to `qb` in `duration` seconds of least mechanical work
+    `∫ Σ |τᵢ q̇ᵢ| dt` (no regeneration), under the robot's full dynamics, with a
+    certificate: its hard lower bound `|ΔT + ΔV|`.
+
+    The absolute value has a kink wherever a joint's power changes sign, which defeats
+    both Newton's method and the quadrature: at `2 · nodes` Gauss points and a small
+    smoothing, the optimiser puts the power's sign changes between the points, and the
+    motion's true work came out 3–5 % above its own cost and above the planners' it
+    started from (measured on the paper's leg). So the work is minimised by
+    [`minimum_effort`][gaitgeo.optimal.minimum_effort] with
+    [`MechanicalWork`][gaitgeo.optimal.MechanicalWork] smoothed by each `ε` of
+    `smoothing` in turn (continuation: each solve starts from the last one's
+    optimum), on `points` (default `8 · nodes`) Gauss points, and the result's work
+    is measured unsmoothed on `samples` equally spaced samples.
+
+    **Arguments:** as [`minimum_effort`][gaitgeo.optimal.minimum_effort]'s (`guess`
+    starts the first solve), and
+
+    - `smoothing`: the `ε` of each solve (W), positive;
+      [`WORK_SMOOTHING`][gaitgeo.optimal.WORK_SMOOTHING] by default.
+    - `samples`: odd, at least 3: the samples of the unsmoothed work (its kinks and
+      the polynomial's wiggles need many: on the paper's leg at 0.3 s Simpson's rule
+      read one optimum 5e-4 low at 401 samples, 8e-7 at 2001, 2e-7 at 4001).
+
+    **Returns:** a [`WorkOptimum`][gaitgeo.optimal.WorkOptimum]. Works under `jax.jit`
+    and `jax.vmap` (each problem keeps its own last successful solve); the two kinds
+    of solve (from the default cubic with its coarse levels, and from a guess) are one
+    compiled program each, whatever the smoothing.
+    """
+    smoothing = tuple(float(e) for e in smoothing)
+    if not smoothing or not all(e > 0 for e in smoothing):
+        raise ValueError(
+            f"minimum_work: smoothing must be positive values of ε (W), got {smoothing}."
+        )
+    samples = int(samples)
+    if samples < 3 or samples % 2 == 0:
+        raise ValueError(
+            f"minimum_work: samples must be odd and at least 3 (Simpson's rule), got {samples}."
+        )
+    points = 8 * int(nodes) if points is None else points
+    best, solved, iterations = None, [], []
+    for eps in smoothing:
+        start = guess if best is None else best.trajectory
+        opt = minimum_effort(
+            model, qa, qb, duration, va=va, vb=vb, cost=MechanicalWork(eps), nodes=nodes,
+            points=points, guess=start, rtol=rtol, max_steps=max_steps,
+        )  # fmt: skip
+        solved.append(opt.success)
+        iterations.append(opt.iterations)
+        best = opt if best is None else _kept(opt, best)
+    work = _unsmoothed_work(model, best.trajectory, samples)
+    bound = work_bound(model, qa, qb, va, vb)
+    return WorkOptimum(best, work, bound, jnp.stack(solved), jnp.stack(iterations))
+
+
+def _kept(new: Optimum, last: Optimum) -> Optimum:
+    """`new` where it succeeded or `last` did not, else `last` (per problem under vmap)."""
+    keep = new.success | ~last.success
+    return jax.tree.map(lambda a, b: jnp.where(keep, a, b), new, last)
+
+
+@eqx.filter_jit
+def _unsmoothed_work(model, trajectory: AbstractTrajectory, samples: int) -> Scalar:
+    """`∫ Σ |τᵢ q̇ᵢ| dt` on `samples` equally spaced samples (Simpson's rule)."""
+    count_trace("unsmoothed_work")
+    s = trajectory.sample(samples)
+    torque = jax.vmap(model.inverse_dynamics)(s.q, s.qd, s.qdd)
+    return integrate(s.t, jnp.sum(jnp.abs(torque * s.qd), axis=-1))
+
+
+@eqx.filter_jit
+def work_bound(model, qa, qb, va=None, vb=None) -> Scalar:
+    """A hard lower bound on the mechanical work `∫ Σ |τᵢ q̇ᵢ| dt` of every motion from
+    `(qa, va)` to `(qb, vb)`, in any time: the torques' work is the change of energy
+    `ΔT + ΔV`, and `Σ |τᵢ q̇ᵢ| ≥ |τᵀq̇|`, so the work is at least `|ΔT + ΔV|`. A free
+    end velocity (`None`) leaves that end's energy anywhere from its potential energy
+    up, and the bound is then the distance from zero to the interval of `ΔT + ΔV` that
+    leaves (zero with both ends free)."""
+    count_trace("work_bound")
+
+    def energies(q, v):
+        potential = model.potential_energy(q)
+        if v is None:
+            return potential, jnp.asarray(jnp.inf, potential.dtype)
+        e = potential + model.kinetic_energy(q, v)
+        return e, e
+
+    low_a, high_a = energies(qa, va)
+    low_b, high_b = energies(qb, vb)
+    zero = jnp.zeros_like(low_a)
+    return jnp.maximum(zero, jnp.maximum(low_b - high_a, low_a - high_b))
 
 
 # -- batches -------------------------------------------------------------------------------

@@ -49,7 +49,11 @@ class IpoptMinimumEffort:
     ):
         """`upper`: `(joint, samples)` to keep that joint below a limit (the solve's
         `limit`) at the polynomial's values at `samples` `(k, nodes)` (a path
-        constraint as IPOPT's users write one: an inequality at every sample)."""
+        constraint as IPOPT's users write one: an inequality at every sample).
+        `cost="work-slack"`: the unsmoothed work `∫ Σ |τᵢ q̇ᵢ| dt` as IPOPT's users
+        write it, by slack variables for the positive and negative parts of each
+        joint's power at every quadrature point (`p⁺ − p⁻ = τᵢ q̇ᵢ`, `p± ≥ 0`, cost
+        `Σ p⁺ + p⁻`): no smoothing, and a smooth problem for the interior point."""
         n = chain.n_joints
         tr = _transcription(nodes, points, fixed, fixed)
         S, w = tr["S"], tr["w"]
@@ -64,6 +68,8 @@ class IpoptMinimumEffort:
         elif cost == "work":
             p = tau * qds
             phi = ca.sum1(ca.sqrt(p**2 + smoothing**2) - smoothing)
+        elif cost == "work-slack":
+            phi = tau * qds  # the powers, held equal to p⁺ − p⁻ below
         else:
             raise ValueError(cost)
         integrand = ca.Function("phi", [qs, qds, qdds], [phi])
@@ -73,10 +79,16 @@ class IpoptMinimumEffort:
         X = ca.SX.sym("X", points, 3 * n)
         s = 2 / T
         J = 0
+        g = []
+        slack = ca.SX.sym("P", points, 2 * n) if cost == "work-slack" else ca.SX.sym("P", 0, 0)
         for k in range(points):
-            J += (T / 2) * w[k] * integrand(X[k, :n].T, X[k, n : 2 * n].T, X[k, 2 * n :].T)
+            value = integrand(X[k, :n].T, X[k, n : 2 * n].T, X[k, 2 * n :].T)
+            if cost == "work-slack":
+                g.append(slack[k, :n].T - slack[k, n:].T - value)
+                value = ca.sum2(slack[k, :])
+            J += (T / 2) * w[k] * value
         D = tr["D"]
-        g = [Q[0, :].T - qa, Q[-1, :].T - qb]
+        g += [Q[0, :].T - qa, Q[-1, :].T - qb]
         if fixed:
             g += [s * (D[:1] @ Q).T - va, s * (D[-1:] @ Q).T - vb]
         g += [ca.vec(X[:, :n] - S[0] @ Q), ca.vec(X[:, n : 2 * n] - s * (S[1] @ Q))]
@@ -86,7 +98,9 @@ class IpoptMinimumEffort:
             joint, samples = upper
             g += [samples @ Q[:, joint] - limit]
         self.bounds = (equalities, int(sum(e.shape[0] for e in g)) - equalities)
-        nlp = {"x": ca.vertcat(ca.vec(Q), ca.vec(X)), "p": par, "f": J, "g": ca.vertcat(*g)}
+        self.slacks = slack.numel()
+        x = ca.vertcat(ca.vec(Q), ca.vec(X), ca.vec(slack))
+        nlp = {"x": x, "p": par, "f": J, "g": ca.vertcat(*g)}
         opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes"}
         self.solver = ca.nlpsol("minimum_effort", "ipopt", nlp, opts)
         self.nodes, self.points, self.n, self.tr, self.fixed = nodes, points, n, tr, fixed
@@ -109,8 +123,10 @@ class IpoptMinimumEffort:
         x0 = np.concatenate([S[0] @ q0, s * (S[1] @ q0), s**2 * (S[2] @ q0)], axis=1)
         eq, ineq = self.bounds
         lbg = np.concatenate([np.zeros(eq), np.full(ineq, -np.inf)])
-        x = np.concatenate([q0.T.ravel(), x0.T.ravel()])
-        sol = self.solver(x0=x, p=p, lbg=lbg, ubg=np.zeros(eq + ineq))
+        # The slacks start at 1 W (interior; IPOPT restores the equalities).
+        x = np.concatenate([q0.T.ravel(), x0.T.ravel(), np.ones(self.slacks)])
+        lbx = np.concatenate([np.full(x.size - self.slacks, -np.inf), np.zeros(self.slacks)])
+        sol = self.solver(x0=x, p=p, lbg=lbg, ubg=np.zeros(eq + ineq), lbx=lbx)
         stats = self.solver.stats()
         Q = np.asarray(sol["x"])[: self.nodes * self.n].reshape(self.n, self.nodes).T
         return float(sol["f"]), Q, stats

@@ -140,6 +140,45 @@ def test_free_end_velocities_and_mechanical_work_agree_with_ipopt(leg):
     assert float(again.cost) == pytest.approx(cost_w, rel=1e-6)
 
 
+def test_least_work_meets_its_hard_lower_bound_and_agrees_with_ipopt_slacks(leg):
+    # Rest to rest in 0.3 s: the cubic and minimum-jerk swings spend 1.6 % and 11 %
+    # more than the work bound |ΔT + ΔV| = ΔV; the least work meets it (gravity brakes
+    # the swing), which certifies it as the least possible.
+    work = optimal.minimum_work(leg, QA, QB, 0.3, va=ZERO, vb=ZERO, nodes=NODES)
+    assert bool(work.success) and bool(jnp.all(work.solved))
+    rise = float(leg.potential_energy(QB) - leg.potential_energy(QA))
+    assert float(work.bound) == pytest.approx(rise, rel=1e-12)
+    assert float(work.work) >= rise * (1 - 1e-6)  # Simpson on 4,001 samples of its kinks
+    assert float(work.gap) < 1e-5 * rise
+    measured = gaitgeo.effort(leg, work.trajectory, samples=4001).work  # unsmoothed
+    assert float(measured) == pytest.approx(float(work.work), rel=1e-6)
+    for planner in (gaitgeo.CubicSpline.between(QA, QB, 0.3), gaitgeo.MinimumJerk(QA, QB, 0.3)):
+        assert float(gaitgeo.effort(leg, planner, samples=4001).work) > 1.01 * float(work.work)
+    # IPOPT on the same collocation, the absolute value exact by slack variables for the
+    # power's positive and negative parts at the same quadrature points.
+    ref = casadi_reference.IpoptMinimumEffort(leg, NODES, 8 * NODES, cost="work-slack")
+    cost, q_ref, stats = ref.solve(QA_LEG, QB_LEG, 0.3)
+    assert stats["return_status"] == "Solve_Succeeded"
+    ipopt = optimal.CollocationTrajectory(jnp.asarray(ref.tr["Vinv"] @ q_ref), jnp.asarray(0.3))
+    ipopt_work = float(gaitgeo.effort(leg, ipopt, samples=4001).work)
+    assert ipopt_work >= rise * (1 - 1e-6)
+    assert float(work.work) <= ipopt_work * (1 + 1e-6)
+    assert cost == pytest.approx(float(work.work), rel=1e-5)
+    # A free end velocity: the end's kinetic energy is free, the bound ΔV still holds
+    # (from rest), and with both ends free it is zero.
+    assert float(optimal.work_bound(leg, QA, QB, ZERO, None)) == pytest.approx(rise, rel=1e-12)
+    assert float(optimal.work_bound(leg, QB, QA, None, ZERO)) == pytest.approx(rise, rel=1e-12)
+    assert float(optimal.work_bound(leg, QA, QB)) == 0.0
+    before = TRACES["minimum_effort"], TRACES["unsmoothed_work"]
+    again = optimal.minimum_work(leg, QA, QB, 0.4, va=ZERO, vb=ZERO, nodes=NODES)
+    assert (TRACES["minimum_effort"], TRACES["unsmoothed_work"]) == before  # new duration
+    assert float(again.work) >= float(again.bound) * (1 - 1e-6)
+    with pytest.raises(ValueError, match="smoothing must be positive"):
+        optimal.minimum_work(leg, QA, QB, 0.3, smoothing=(1e-2, 0.0))
+    with pytest.raises(ValueError, match="samples must be odd"):
+        optimal.minimum_work(leg, QA, QB, 0.3, samples=400)
+
+
 def test_gauss_newton_reaches_the_exact_hessians_optimum(leg):
     # The Gauss-Newton Hessian (first derivatives of the inverse dynamics only)
     # converges to the exact one's optimum. Its decrement understates the distance to
@@ -397,11 +436,11 @@ def test_optimality_study_measures_each_planner_against_its_own_optimum(tmp_path
     from gaitgeo.paper import plots
     from gaitgeo.paper.optimality import PLANNERS, write_optimality
 
-    changes = TRACES["energy_change"]
+    bounds = TRACES["work_bound"]
     # The Jacobi-metric search alone (passive_bvp is tests/test_jacobi.py's): no passive
     # motion takes 0.5 s on its branch.
     study = paper.optimality_study((0.5,), nodes=NODES, passive_starts=0)
-    assert TRACES["energy_change"] <= changes + 1  # one program for its five planners
+    assert TRACES["work_bound"] <= bounds + 1  # one program for its five planners
     ratio = study.ratio
     assert study.passive_found == [""]
     for p in PLANNERS:
@@ -411,10 +450,12 @@ def test_optimality_study_measures_each_planner_against_its_own_optimum(tmp_path
         assert study.converged[p]["torque_sq"][0]
         assert ratio[p]["torque_sq"][0] >= 1.0  # the optimum was started from the planner
         np.testing.assert_allclose(ratio[p]["copper_loss"], ratio[p]["torque_sq"], rtol=1e-6)
-        slack = 3 * optimal.MechanicalWork().smoothing * 0.5  # smoothing's largest deficit
-        assert study.values[p]["work"][0] >= study.energy_bound[p][0] - slack
-        # ∫Σ|τq̇| ≥ |ΔT + ΔV| exactly; Simpson on 401 samples of a kinked integrand, ~1e-5
-        assert study.work[p][0] >= study.energy_bound[p][0] * (1 - 1e-4)
+        # ∫Σ|τq̇| ≥ |ΔT + ΔV| exactly, for the planner and the least work alike (Simpson
+        # on 4,001 samples of the kinked |τq̇|: ~1e-7), and the least work is below the
+        # planner's: the work row is a true ratio.
+        bound = study.energy_bound[p][0]
+        assert study.values[p]["work"][0] >= bound * (1 - 1e-6)
+        assert bound * (1 - 1e-6) <= study.optimum[p]["work"][0] <= study.values[p]["work"][0]
     # Rest-to-rest planners share one optimum, the geodesic-ended ones another.
     assert study.optimum[paper.CUBIC_R2R]["torque_sq"] == study.optimum[paper.MIN_JERK]["torque_sq"]
     md, csv_path, png = tmp_path / "o.md", tmp_path / "o.csv", tmp_path / "o.png"

@@ -17,20 +17,18 @@ import csv
 import functools
 from dataclasses import dataclass, field
 
-import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
 from .. import optimal
 from .._ahead import CompileAhead
 from .._io import csv_cell
-from .._motion.measures import effort, integrate
+from .._motion.measures import effort
 from .._motion.passive import passive_motion, passive_motion_program
 from .._motion.passive_bvp import passive_bvp
 from .._progress import advance, bar, close, note_on
 from .._solution import RESULTS
 from .._solve import solve_geodesic, solve_program
-from .._trace import count_trace
 from ..models._motor import MotorModel
 from ..models.chain import SWING_LEG_STATE_0, SWING_LEG_STATE_1, swing_leg
 from .planners import (
@@ -59,10 +57,10 @@ _GROUP = {
 #: Planners that are the default cubic start of `minimum_effort` for their group's
 #: boundary conditions (the Hermite cubic through the end states): not started twice.
 _DEFAULT_START = (CUBIC_R2R, CUBIC_MATCHED)
-#: Measures whose optimum with free end velocities is computed. The smoothed work's is
-#: not: its Newton iteration ran out of its 256 steps at every duration of the study
-#: (measured; the work transcription is issue 23's), so its row would be NaN anyway.
-_FREE_END_MEASURES = ("torque_sq", "copper_loss")
+#: A work optimum this close to its hard lower bound `|ΔT + ΔV|` (relative) is the
+#: least work to the table's accuracy (and Simpson's on 401 samples): no other start
+#: can be lower by more, so none is tried.
+_CERTIFIED = 1e-4
 
 
 @dataclass
@@ -70,9 +68,11 @@ class OptimalityStudy:
     """Results of [`optimality_study`][]: `values[planner][measure]` and
     `optimum[planner][measure]` are arrays over `durations` (NaN where the planner has no
     motion, e.g. no passive motion takes that long), `ratio` their quotient, and
-    `converged[planner][measure]` whether the optimum's solve succeeded. `work[planner]` is
-    the unsmoothed mechanical work and `energy_bound[planner]` its lower bound
-    `|ΔT + ΔV|`; `free[measure]` the optimum with free end velocities (the
+    `converged[planner][measure]` whether the optimum's solve succeeded. The work
+    (`values[planner]["work"]`, its optimum too) is unsmoothed, and
+    `energy_bound[planner]` is its hard lower bound `|ΔT + ΔV|`, so the least work
+    lies between the bound and the optimum; `free[measure]` the optimum with free end
+    velocities (the
     passive motion's own value where one was found and is lower: a local optimum of
     the free-end problem can lie above zero where a passive motion exists);
     `passive_found[i]` how the passive motion at duration `i` was found (the
@@ -81,13 +81,13 @@ class OptimalityStudy:
 
     durations: np.ndarray
     nodes: int
+    samples: int = 4001
     values: dict = field(default_factory=dict)
     optimum: dict = field(default_factory=dict)
     converged: dict = field(default_factory=dict)
     starts: dict = field(default_factory=dict)
     free: dict = field(default_factory=dict)
     energy_bound: dict = field(default_factory=dict)
-    work: dict = field(default_factory=dict)
     passive_found: list = field(default_factory=list)
 
     def to_dict(self) -> dict:
@@ -95,20 +95,20 @@ class OptimalityStudy:
         return {
             "durations": np.asarray(self.durations).tolist(),
             "nodes": int(self.nodes),
+            "samples": int(self.samples),
             **{
                 name: _lists(getattr(self, name))
                 for name in ("values", "optimum", "converged", "starts", "free")
             },
             "energy_bound": _lists(self.energy_bound),
-            "work": _lists(self.work),
             "passive_found": list(self.passive_found),
         }
 
     @classmethod
     def from_dict(cls, data: dict) -> "OptimalityStudy":
         """The study `to_dict` wrote."""
-        study = cls(np.asarray(data["durations"], float), int(data["nodes"]))
-        for name in ("values", "optimum", "free", "energy_bound", "work"):
+        study = cls(np.asarray(data["durations"], float), int(data["nodes"]), int(data["samples"]))
+        for name in ("values", "optimum", "free", "energy_bound"):
             setattr(study, name, _arrays(data[name], float))
         study.converged = _arrays(data["converged"], bool)
         study.starts = {p: dict(by) for p, by in data["starts"].items()}
@@ -176,30 +176,11 @@ def _passive(leg, qa, qb, T, guesses, starts: int):
     return None, ""
 
 
-def _measure(trajectory, e, m: str, samples: int) -> float:
-    """The measure `m` of a trajectory's `Effort`; `work` with the same smoothing as its
-    minimisation (`√(p² + ε²) − ε` per joint), so that planner and optimum are measured
-    alike (the smoothing lowers work by at most ε per joint and second)."""
-    if m != "work":
-        return float(getattr(e, m))
-    eps = optimal.MechanicalWork().smoothing
-    power = e.torque * trajectory.sample(samples).qd
-    return float(integrate(e.t, jnp.sum(jnp.sqrt(power**2 + eps**2) - eps, axis=-1)))
-
-
 def _ends(trajectory, samples: int):
     """A trajectory's end velocities, from its samples (ends included): the program
     that `effort` compiled for it, not an uncompiled evaluation."""
     qd = trajectory.sample(samples).qd
     return qd[0], qd[-1]
-
-
-@eqx.filter_jit
-def _energy_change(leg, qa, va, qb, vb):
-    """`ΔT + ΔV` between the end states: `|ΔT + ΔV|` bounds the work from below."""
-    count_trace("energy_change")
-    kinetic = leg.kinetic_energy(qb, vb) - leg.kinetic_energy(qa, va)
-    return kinetic + leg.potential_energy(qb) - leg.potential_energy(qa)
 
 
 @dataclass
@@ -235,21 +216,36 @@ def _rescaled(best: _Best | None, duration) -> optimal.CollocationTrajectory | N
     return optimal.CollocationTrajectory(best.optimum.trajectory.coefficients, duration)
 
 
-def _best_of(problem: _Problem, va, vb, cost, m: str, starts) -> _Best | None:
-    """Minimise `cost` from each `(name, guess)` start; the successful optimum of lowest
-    measure `m`, or `None` when none succeeded."""
+def _optimum(problem: _Problem, va, vb, m: str, guess):
+    """The least measure `m` from `guess`: `minimum_effort` for the torque-squared
+    costs, `minimum_work` (smoothing continuation, certified by its bound) for work."""
+    args = (problem.leg, problem.qa, problem.qb, problem.duration)
+    if m == "work":
+        return optimal.minimum_work(*args, va=va, vb=vb, nodes=problem.nodes, guess=guess)
+    cost = optimal.CopperLoss(problem.motor) if m == "copper_loss" else optimal.TorqueSquared()
+    return optimal.minimum_effort(*args, va=va, vb=vb, cost=cost, nodes=problem.nodes, guess=guess)
+
+
+def _certified(opt, value: float) -> bool:
+    """Whether a work optimum meets its hard lower bound (no start can be lower)."""
+    return isinstance(opt, optimal.WorkOptimum) and value <= float(opt.bound) * (1 + _CERTIFIED)
+
+
+def _best_of(problem: _Problem, va, vb, m: str, starts) -> _Best | None:
+    """Minimise measure `m` from each `(name, guess)` start, until one is certified
+    least; the successful optimum of lowest measure (on the study's samples, as every
+    planner is measured), or `None` when none succeeded."""
     best = None
     for name, guess in starts:
-        opt = optimal.minimum_effort(
-            problem.leg, problem.qa, problem.qb, problem.duration, va=va, vb=vb, cost=cost,
-            nodes=problem.nodes, guess=guess,
-        )  # fmt: skip
+        opt = _optimum(problem, va, vb, m, guess)
         if not bool(opt.success):
             continue
         e = effort(problem.leg, opt.trajectory, samples=problem.samples, motor=problem.motor)
-        value = _measure(opt.trajectory, e, m, problem.samples)
+        value = float(getattr(e, m))
         if best is None or value < best.value:
             best = _Best(value, name, opt)
+        if _certified(opt, value):
+            break
     return best
 
 
@@ -264,8 +260,17 @@ def _starts(members, planners, previous: _Best | None, duration):
     return starts
 
 
-def _empty_study(durations, nodes) -> OptimalityStudy:
-    study = OptimalityStudy(durations, nodes)
+def _free_starts(previous: _Best | None, duration):
+    """Where the free-end optimum is started from: the last duration's optimum
+    (rescaled) and the cubic."""
+    starts = [("cubic", None)]
+    if previous is not None:
+        starts.insert(0, ("last duration", _rescaled(previous, duration)))
+    return starts
+
+
+def _empty_study(durations, nodes, samples) -> OptimalityStudy:
+    study = OptimalityStudy(durations, nodes, samples)
     nan = np.full(len(durations), np.nan)
     for p in PLANNERS:
         study.values[p] = {m: nan.copy() for m in OPTIMALITY_COSTS}
@@ -273,24 +278,14 @@ def _empty_study(durations, nodes) -> OptimalityStudy:
         study.converged[p] = {m: np.zeros(len(durations), bool) for m in OPTIMALITY_COSTS}
         study.starts[p] = {m: [""] * len(durations) for m in OPTIMALITY_COSTS}
         study.energy_bound[p] = nan.copy()
-        study.work[p] = nan.copy()
     study.free = {m: nan.copy() for m in OPTIMALITY_COSTS}
     study.passive_found = [""] * len(durations)
     return study
 
 
-def _record_bounds(study, i, problem, member, e, ends):
-    """Planner `member`'s unsmoothed work at duration `i` and its hard lower bound."""
-    va, vb = ends
-    # ∫Σ|τᵢq̇ᵢ|dt ≥ |∫τᵀq̇ dt| = |ΔT + ΔV|: a hard lower bound on work.
-    de = _energy_change(problem.leg, problem.qa, va, problem.qb, vb)
-    study.energy_bound[member][i] = abs(float(de))
-    study.work[member][i] = float(e.work)  # unsmoothed
-
-
-def _record(study, i, problem, member, trajectory, e, m, best):
+def _record(study, i, member, e, m, best):
     """Planner `member`'s measure `m` at duration `i`, against the group's optimum."""
-    study.values[member][m][i] = _measure(trajectory, e, m, problem.samples)
+    study.values[member][m][i] = float(getattr(e, m))
     if best is not None:
         study.optimum[member][m][i] = best.value
         study.converged[member][m][i] = True
@@ -320,7 +315,7 @@ def optimality_study(
     qb=None,
     nodes: int = 32,
     motor: MotorModel | None = None,
-    samples: int = 401,
+    samples: int = 4001,
     passive_starts: int = 4,
     progress: bool = False,
 ) -> OptimalityStudy:
@@ -349,12 +344,7 @@ def optimality_study(
     # and the first passive motion (a no-op when `gaitgeo paper` compiled it ahead).
     ahead = CompileAhead(study_programs(leg, qa, qb, nodes)[2:])
     geo = solve_geodesic(leg, qa, qb)
-    costs = {
-        "torque_sq": optimal.TorqueSquared(),
-        "copper_loss": optimal.CopperLoss(motor),
-        "work": optimal.MechanicalWork(),
-    }
-    study = _empty_study(durations, nodes)
+    study = _empty_study(durations, nodes, samples)
     last: dict = {}  # (group, measure) -> the last duration's _Best
     passive = None  # the last duration's passive motion
     tick = bar(len(durations), "optimality study", progress, unit="duration")
@@ -363,12 +353,9 @@ def optimality_study(
         T = jnp.asarray(T)
         problem = _Problem(leg, qa, qb, T, nodes, motor, samples)
         ahead.wait()
-        for m in _FREE_END_MEASURES:
-            cost = costs[m]
+        for m in OPTIMALITY_COSTS:
             note_on(tick, f"{note}: {m}, free ends")
-            previous = last.get(("free", m))  # one start: the last optimum, else the cubic
-            name = "cubic" if previous is None else "last duration"
-            best = _best_of(problem, None, None, cost, m, [(name, _rescaled(previous, T))])
+            best = _best_of(problem, None, None, m, _free_starts(last.get(("free", m)), T))
             last[("free", m)] = best
             study.free[m][i] = np.nan if best is None else best.value
         note_on(tick, f"{note}: passive motion")
@@ -383,23 +370,29 @@ def optimality_study(
         planners = _planners(qa, qb, T, geo, passive)
         efforts = {k: effort(leg, tr, samples=samples, motor=motor) for k, tr in planners.items()}
         if passive is not None:  # a free-end motion too: the least effort is at most its own
-            for m in _FREE_END_MEASURES:
-                own = _measure(passive, efforts[JACOBI], m, samples)
+            for m in OPTIMALITY_COSTS:
+                own = float(getattr(efforts[JACOBI], m))
                 study.free[m][i] = np.fmin(study.free[m][i], own)
         groups: dict[str, list[str]] = {}
         for k in planners:
             groups.setdefault(_GROUP[k], []).append(k)
         for group, members in groups.items():
             ends = _ends(planners[members[0]], samples)
-            for k in members:
-                _record_bounds(study, i, problem, k, efforts[k], ends)
-            for m, cost in costs.items():
+            # ∫Σ|τᵢq̇ᵢ|dt ≥ |∫τᵀq̇ dt| = |ΔT + ΔV|: a hard lower bound on the work.
+            bound = float(optimal.work_bound(leg, qa, qb, *ends))
+            for m in OPTIMALITY_COSTS:
                 note_on(tick, f"{note}: {m}, {group}")
-                starts = _starts(members, planners, last.get((group, m)), T)
-                best = _best_of(problem, *ends, cost, m, starts)
+                best = None
+                # A passive motion is its own least work (no torque, no work: its bound,
+                # energy being conserved, is zero); solves from it cannot measure their
+                # progress against a cost of nearly zero, and ran out of steps.
+                if not (m == "work" and JACOBI in members):
+                    starts = _starts(members, planners, last.get((group, m)), T)
+                    best = _best_of(problem, *ends, m, starts)
                 last[(group, m)] = best
                 for k in members:
-                    _record(study, i, problem, k, planners[k], efforts[k], m, best)
+                    study.energy_bound[k][i] = bound
+                    _record(study, i, k, efforts[k], m, best)
         advance(tick)
     close(tick)
     return study
@@ -416,9 +409,14 @@ def optimality_markdown(study: OptimalityStudy) -> str:
         "The optimum has the planner's own end positions and velocities and duration, and "
         "minimises that measure under the full dynamics with gravity (`gaitgeo.optimal."
         f"minimum_effort`, {study.nodes} LGL nodes, best of several starts; a local optimum, "
-        "so each ratio is a lower bound). Work is minimised and measured with the absolute "
-        "value smoothed (ε = 0.01 W). Every value is measured the same way, by "
-        "`gaitgeo.effort` on 401 samples. The Jacobi geodesic is a passive motion (zero "
+        "so each ratio is a lower bound). Work `∫Σ|τᵢq̇ᵢ|dt` is minimised with its absolute "
+        "value smoothed, ε from 0.1 down to 1e-4 W, each solve from the last one's optimum, "
+        "on 8 Gauss points per node (`gaitgeo.optimal.minimum_work`), and measured "
+        "unsmoothed; its hard lower bound `|ΔT + ΔV|` is listed under it: the least work "
+        "lies between the two. Every value is measured the same way, by "
+        f"`gaitgeo.effort` on {study.samples} samples (the work's kinks need them: on 401, "
+        "Simpson's rule put one optimum's work 5e-4 below its hard lower bound). The "
+        "Jacobi geodesic is a passive motion (zero "
         "torque: every passive motion is a geodesic of the Jacobi metric at its energy), "
         "from the Jacobi-metric search's branch or else the shooting search "
         "(`gaitgeo.passive_bvp`, started from the straight line, the free-end optimum and "
@@ -436,20 +434,19 @@ def optimality_markdown(study: OptimalityStudy) -> str:
             if p == JACOBI:
                 cells = [_passive_cell(study, m, i) for i in range(len(study.durations))]
             else:
-                cells = ["n/a" if not np.isfinite(r) else f"{r:.3f}x" for r in ratio[p][m]]
+                digits = 4 if m == "work" else 3  # work: every planner within ~1 % of it
+                cells = ["n/a" if not np.isfinite(r) else f"{r:.{digits}f}x" for r in ratio[p][m]]
             lines.append(f"| {p} | " + " | ".join(cells) + " |")
         opt_cells = []
         for g, p in (("rest to rest", GEODESIC_R2R), ("geodesic ends", GEODESIC)):
             opt_cells.append((g, study.optimum[p][m]))
-        if m in _FREE_END_MEASURES:
-            opt_cells.append(("free end velocities", study.free[m]))
-        else:
-            lines.append("| *optimum, free end velocities* | not computed: it does not converge |")
-        if m == "work":
-            bound = study.energy_bound[GEODESIC_R2R]
-            opt_cells.append(("bound", bound))
+        opt_cells.append(("free end velocities", study.free[m]))
+        if m == "work":  # the hard lower bound |ΔT + ΔV| (no bar: it would split the cell)
+            for g, p in (("rest to rest", GEODESIC_R2R), ("geodesic ends", GEODESIC)):
+                opt_cells.append((f"{g}, hard lower bound", study.energy_bound[p]))
         for g, vals in opt_cells:
-            lines.append(f"| *optimum, {g}* | " + " | ".join(f"{v:.4g}" for v in vals) + " |")
+            head = g if "bound" in g else f"optimum, {g}"
+            lines.append(f"| *{head}* | " + " | ".join(f"{v:.6g}" for v in vals) + " |")
         lines.append("")
     lines += ["### Verdict (computed from the tables above)", ""]
     lines += optimality_verdict(study)
@@ -510,22 +507,7 @@ def optimality_verdict(study: OptimalityStudy) -> list[str]:
     parts = [f"found by the {how} at {', '.join(ts)} s" for how, ts in found.items() if ts]
     parts += [f"{what} at {', '.join(ts)} s" for what, ts in missing.items() if ts]
     out.append("- Passive motions: " + "; ".join(parts) + ".")
-    # The passive motion conserves energy: its bound is zero and its work the
-    # interpolant's residual, not a planner's.
-    planners = [p for p in PLANNERS if p != JACOBI]
-    w = np.array([study.work[p] for p in planners])
-    b = np.array([study.energy_bound[p] for p in planners])
-    r = np.array([ratio[p]["work"] for p in planners])
-    ok = np.isfinite(w) & np.isfinite(b)
-    out.append(
-        f"- Mechanical work (unsmoothed): every planner is within "
-        f"{np.nanmax(w[ok] / b[ok]) - 1:.1%} of the hard lower bound |ΔT + ΔV| "
-        "(∫Σ|τᵢq̇ᵢ|dt ≥ |∫τᵀq̇ dt|): lifting the leg costs what it costs, and no planner "
-        "wastes much. The computed work optimum is *not* a valid reference: "
-        f"{int(np.sum(r[np.isfinite(r)] < 1))} of {int(np.sum(np.isfinite(r)))} ratios are "
-        "below 1, because the optimiser's quadrature does not resolve the kinks of the "
-        "smoothed |τᵢq̇ᵢ| (measured on 401 samples, its optimum is worse than the planners)."
-    )
+    out.append(_work_verdict(study))
     within = [
         f"{p} at {T:g} s ({ratio[p]['torque_sq'][i]:.3f}x)"
         for p in PLANNERS
@@ -536,6 +518,37 @@ def optimality_verdict(study: OptimalityStudy) -> list[str]:
         "- Within 10 % of optimal in ∫τᵀτ dt: " + ("; ".join(within) if within else "none") + "."
     )
     return out
+
+
+def _work_verdict(study: OptimalityStudy) -> str:
+    """How far the planners' and the optimum's work are from the hard lower bound, and
+    whether the optimum is below every planner (a valid reference)."""
+    # The passive motion conserves energy: its bound is zero and its work the
+    # interpolant's residual, not a planner's.
+    planners = [p for p in PLANNERS if p != JACOBI]
+    w = np.array([study.values[p]["work"] for p in planners])
+    o = np.array([study.optimum[p]["work"] for p in planners])
+    b = np.array([study.energy_bound[p] for p in planners])
+    ok = np.isfinite(w) & np.isfinite(b) & np.isfinite(o)
+    # Simpson's rule on the study's samples of the kinked |τᵢq̇ᵢ|: ~1e-5 relative.
+    below = int(np.sum(w[ok] < o[ok] * (1 - 1e-4)))
+    text = (
+        f"- Mechanical work (unsmoothed): every planner is within "
+        f"{np.max(w[ok] / b[ok]) - 1:.1%} of the hard lower bound |ΔT + ΔV| "
+        "(∫Σ|τᵢq̇ᵢ|dt ≥ |∫τᵀq̇ dt|), and the work optimum within "
+        f"{np.max(o[ok] / b[ok]) - 1:.2g} (relative) of it: the least work is known to "
+        "that accuracy, and the planners' gap is how much they waste. "
+    )
+    if below:
+        return text + (
+            f"The optimum is *not* a valid reference everywhere: {below} of {int(ok.sum())} "
+            "planners' work is below it (by more than the measurement's 1e-4)."
+        )
+    return text + (
+        f"The optimum is at or below every planner's work ({int(ok.sum())} of "
+        f"{int(ok.sum())}, to the measurement's 1e-4): the work rows are true ratios to "
+        "the least work."
+    )
 
 
 def write_optimality(study: OptimalityStudy, out_md: str, out_csv: str) -> None:

@@ -6,7 +6,7 @@ from .._plotting import pyplot as _plt
 from .._plotting import save as _save
 from ..gait import LIPM_SEGMENTS
 from .optimality import PLANNERS
-from .planners import CUBIC_R2R, GEODESIC
+from .planners import CUBIC_R2R, GEODESIC, GEODESIC_R2R
 
 
 def lipm_segments(cycle, paths):
@@ -149,7 +149,8 @@ def design_convergence(path, history):
 
 def optimality(study, path):
     """Each planner's ∫τᵀτ dt over the optimum with the same boundary conditions, and its
-    mechanical work over the lower bound |ΔT + ΔV|, against the duration."""
+    mechanical work (and the least work) over its hard lower bound |ΔT + ΔV|, against
+    the duration."""
     plt = _plt()
 
     fig, (a, b) = plt.subplots(1, 2, figsize=(10, 4))
@@ -159,7 +160,7 @@ def optimality(study, path):
         r = ratio[p]["torque_sq"]
         if np.any(np.isfinite(r)):
             a.semilogy(T, r, "o-", ms=4, label=p)
-        w = study.work[p] / study.energy_bound[p]
+        w = study.values[p]["work"] / study.energy_bound[p]
         if np.any(np.isfinite(w)):
             b.plot(T, w, "o-", ms=4, label=p)
     a.axhline(1.0, color="k", lw=0.8)
@@ -167,7 +168,10 @@ def optimality(study, path):
     a.set_ylabel("∫τᵀτ dt / minimum (same boundary conditions)")
     a.set_title("distance from the least ∫τᵀτ dt (gravity included)")
     a.legend(fontsize=7)
+    least = study.optimum[GEODESIC_R2R]["work"] / study.energy_bound[GEODESIC_R2R]
+    b.plot(T, least, "k--", lw=1.2, label="least work, rest to rest")
     b.axhline(1.0, color="k", lw=0.8)
+    b.legend(fontsize=7)
     b.set_xlabel("duration (s)")
     b.set_ylabel("∫Σ|τᵢq̇ᵢ| dt / |ΔT + ΔV|")
     b.set_title("mechanical work over its lower bound")
