@@ -920,10 +920,10 @@ def minimum_effort(
       around the damped Newton (`λ ← max(0, λ − ρ g)` between solves, `ρ` raised
       tenfold when the violation stalls) and checked between them
       (`Optimum.clearance`). `RESULTS.constraint_infeasible` when an end state
-      violates one or the motion leaves them between the points by more than ten
-      times `constraint_tol`; `nonlinear_max_steps_reached` after `outer_steps`
-      multiplier updates without KKT to `constraint_tol` (default 1e-8 in float64,
-      1e-4 in float32, in the constraints' units). The derivative holds the active
+      violates one; `nonlinear_max_steps_reached` after `outer_steps` multiplier
+      updates without KKT to `constraint_tol` at the points and the motion inside to
+      ten times it between them (default 1e-8 in float64, 1e-4 in float32, in the
+      constraints' units). The derivative holds the active
       constraints as equalities (implicit function theorem on the KKT point).
     - `offset`: a known motion added to the planned one (an
       [`gaitgeo.AbstractTrajectory`][] over `[0, duration]`): the motion is the
@@ -1369,16 +1369,19 @@ def _clearance(problem: _Problem, q: Array) -> Scalar:
     return jnp.min(_dense_margins(problem, q))
 
 
-def _constrained_result(result, problem: _Problem, q, level: _Level, clearance, ctol):
-    """`constraint_infeasible` when an end state violates a constraint or the motion
-    leaves them between the points by more than `sample_tol = 10 ctol`,
+def _constrained_result(result, problem: _Problem, q, level: _Level, ctol):
+    """`constraint_infeasible` when an end state violates a constraint,
     `nonlinear_max_steps_reached` when the augmented Lagrangian ran out of outer
-    iterations; `result` otherwise."""
+    iterations (converged, the motion is inside its constraints to `ctol` at the points
+    and `10 ctol` between them); `result` otherwise. A motion that an unfinished method
+    left below its constraints is no proof that none keeps them: reported infeasible
+    until the twenty-second session, 11 of 192 G1 swings that 50 updates left up to
+    8e-7 m under the floor were met by 200."""
     if problem.path is None:
         return result
     s_ends = jnp.stack([jnp.zeros_like(problem.duration), jnp.ones_like(problem.duration)])
     ends = values(problem.path.constraints, jnp.stack([q[0], q[-1]]), s_ends)
-    infeasible = jnp.any(ends < -ctol) | (clearance < -10.0 * ctol)
+    infeasible = jnp.any(ends < -ctol)
     result = RESULTS.where(level.kept, result, RESULTS.nonlinear_max_steps_reached)
     return RESULTS.where(infeasible, RESULTS.constraint_infeasible, result)
 
@@ -1428,7 +1431,7 @@ def _minimum_effort(
     finite = jnp.isfinite(value) & jnp.all(jnp.isfinite(q))
     result = RESULTS.where(finite, result, RESULTS.nonlinear_divergence)
     clearance = _clearance(problem, jax.lax.stop_gradient(poly))
-    result = _constrained_result(result, problem, q, level, clearance, ctol)
+    result = _constrained_result(result, problem, q, level, ctol)
     limits = _limits_result(model, q, qd, torque)
     result = RESULTS.where(result == RESULTS.successful, limits, result)
     return Optimum(

@@ -440,7 +440,9 @@ def test_optimality_study_measures_each_planner_against_its_own_optimum(tmp_path
     # The Jacobi-metric search alone (passive_bvp is tests/test_jacobi.py's): no passive
     # motion takes 0.5 s on its branch.
     study = paper.optimality_study((0.5,), nodes=NODES, passive_starts=0)
-    assert TRACES["work_bound"] <= bounds + 1  # one program for its five planners
+    # One program for every fixed-end bound (the five planners' and their optima's),
+    # one for the free ends'.
+    assert TRACES["work_bound"] <= bounds + 2
     ratio = study.ratio
     assert study.passive_found == [""]
     for p in PLANNERS:

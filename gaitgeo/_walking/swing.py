@@ -44,6 +44,11 @@ SOLVED = ("geodesic", "least-effort")
 #: 9 ms a step, the sole's 8 ms more).
 EFFORT_NODES = 16
 EFFORT_RTOL = 1e-8
+#: The least-effort swing's cap on multiplier updates: the default 50 left 11 of 192
+#: swings of a batch of 32 G1 walks up to 8e-7 m under the floor between the points
+#: (the tightening there converges slowly); 200 met them. Each swing stops on its own
+#: (a walk's swings and a batch's rows run one after another).
+EFFORT_OUTER_STEPS = 200
 
 #: How far (rad) inside its URDF limits the least-effort swing keeps each joint: on
 #: the limit itself, the constraint's tolerance let a G1 ankle 1e-8 rad past it, which
@@ -153,6 +158,7 @@ def _least_effort(leg, frame, corners, lift, land, via, duration, pelvis, cleara
         leg, lift.q, land.q, duration, va=rest, vb=rest, aa=rest, ab=rest, guess=guess,
         constraints=(_SwingFloor(floor, pelvis, duration), JointLimits(leg, margin=LIMIT_MARGIN)),
         nodes=EFFORT_NODES, hessian="gauss-newton", rtol=EFFORT_RTOL, offset=offset,
+        outer_steps=EFFORT_OUTER_STEPS,
     )  # fmt: skip
 
 
