@@ -542,12 +542,12 @@ def _work_verdict(study: OptimalityStudy) -> str:
     if below:
         return text + (
             f"The optimum is *not* a valid reference everywhere: {below} of {int(ok.sum())} "
-            "planners' work is below it (by more than the measurement's 1e-4)."
+            "planners' work is below it (by more than its own accuracy, 1e-4)."
         )
     return text + (
         f"The optimum is at or below every planner's work ({int(ok.sum())} of "
-        f"{int(ok.sum())}, to the measurement's 1e-4): the work rows are true ratios to "
-        "the least work."
+        f"{int(ok.sum())}, to 1e-4: its own accuracy, set by its last smoothing): the "
+        "work rows are true ratios to the least work."
     )
 
 
