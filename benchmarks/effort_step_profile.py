@@ -3,7 +3,8 @@
     python benchmarks/effort_step_profile.py [--batch 1024] [--nodes 16 32]
 
 One step of `minimum_effort`'s damped Newton on the paper's leg, in its three parts,
-each jitted and vmapped over `--batch` problems on one CPU device, per problem: the
+each jitted over `--batch` problems on one CPU device, run one after another
+(`lax.map`, as `minimum_effort_batch` runs them) and vmapped, per problem: the
 per-point derivatives of the integrand at the `2 · nodes` quadrature points (exact
 second derivatives, and the Gauss–Newton first derivatives), the assembly of the
 Hessian in the free coordinates from them (`_Problem.value_grad_hess`'s two einsums,
@@ -25,18 +26,24 @@ from _floor import three_link_floor  # noqa: E402
 from gaitgeo.models import swing_leg  # noqa: E402
 
 
-def per_problem(f, *args, batch: int, repeats: int = 5) -> float:
-    """Microseconds per problem of `f(*args)` (compiled first, best of `repeats`)."""
-    jax.block_until_ready(f(*args))
+def per_problem(f, *args, batch: int, layout: str, repeats: int = 5) -> float:
+    """Microseconds per problem of `f` over the problems of `args` (their leading axis)
+    in one program, `"map"`: one after another (`lax.map`, as `minimum_effort_batch`
+    runs them), or `"vmap"` (compiled first, best of `repeats`)."""
+    if layout == "map":
+        run = jax.jit(lambda *a: jax.lax.map(lambda xs: f(*xs), a))
+    else:
+        run = jax.jit(jax.vmap(f))
+    jax.block_until_ready(run(*args))
     best = float("inf")
     for _ in range(repeats):
         t = time.perf_counter()
-        jax.block_until_ready(f(*args))
+        jax.block_until_ready(run(*args))
         best = min(best, time.perf_counter() - t)
     return best / batch * 1e6
 
 
-def profile(leg, nodes: int, batch: int) -> dict:
+def profile(leg, nodes: int, batch: int, layout: str) -> dict:
     n, points, free = leg.n_joints, 2 * nodes, nodes - 2
     key = jax.random.PRNGKey(0)
     states = 0.3 * jax.random.normal(key, (batch, points, 3, n))
@@ -71,17 +78,17 @@ def profile(leg, nodes: int, batch: int) -> dict:
     def cholesky(h):
         return jax.scipy.linalg.cho_solve(jax.scipy.linalg.cho_factor(h), jnp.ones(h.shape[0]))
 
+    def part(f, *args):
+        return per_problem(f, *args, batch=batch, layout=layout)
+
     return dict(
         nodes=nodes,
         batch=batch,
-        exact_points_us=per_problem(
-            jax.jit(jax.vmap(jax.vmap(exact))), states, weights, batch=batch
-        ),
-        gauss_newton_points_us=per_problem(
-            jax.jit(jax.vmap(jax.vmap(gauss_newton))), states, weights, batch=batch
-        ),
-        assembly_us=per_problem(jax.jit(jax.vmap(assemble)), blocks, batch=batch),
-        cholesky_us=per_problem(jax.jit(jax.vmap(cholesky)), spd, batch=batch),
+        layout=layout,
+        exact_points_us=part(jax.vmap(exact), states, weights),
+        gauss_newton_points_us=part(jax.vmap(gauss_newton), states, weights),
+        assembly_us=part(assemble, blocks),
+        cholesky_us=part(cholesky, spd),
     )
 
 
@@ -92,15 +99,17 @@ def main():
     args = p.parse_args()
     print(f"3-link floor: {three_link_floor():,.0f} integrations/s (one device)", flush=True)
     leg = swing_leg()
-    for nodes in args.nodes:
-        row = profile(leg, nodes, args.batch)
-        print(
-            f"{nodes} nodes, batch {row['batch']}, µs per problem and step: exact points "
-            f"{row['exact_points_us']:.1f}, Gauss-Newton points "
-            f"{row['gauss_newton_points_us']:.1f}, "
-            f"assembly {row['assembly_us']:.1f}, Cholesky and solve {row['cholesky_us']:.1f}",
-            flush=True,
-        )
+    for layout in ("map", "vmap"):
+        for nodes in args.nodes:
+            row = profile(leg, nodes, args.batch, layout)
+            print(
+                f"{nodes} nodes, batch {row['batch']} ({layout}), µs per problem and step: "
+                "exact points "
+                f"{row['exact_points_us']:.1f}, Gauss-Newton points "
+                f"{row['gauss_newton_points_us']:.1f}, "
+                f"assembly {row['assembly_us']:.1f}, Cholesky and solve {row['cholesky_us']:.1f}",
+                flush=True,
+            )
 
 
 if __name__ == "__main__":
