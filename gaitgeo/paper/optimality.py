@@ -58,8 +58,8 @@ _GROUP = {
 #: boundary conditions (the Hermite cubic through the end states): not started twice.
 _DEFAULT_START = (CUBIC_R2R, CUBIC_MATCHED)
 #: A work optimum this close to its hard lower bound `|ΔT + ΔV|` (relative) is the
-#: least work to the table's accuracy (and Simpson's on 401 samples): no other start
-#: can be lower by more, so none is tried.
+#: least work to its own accuracy (its last smoothing's): no other start can be lower
+#: by more, so none is tried.
 _CERTIFIED = 1e-4
 
 
@@ -72,9 +72,9 @@ class OptimalityStudy:
     (`values[planner]["work"]`, its optimum too) is unsmoothed, and
     `energy_bound[planner]` is its hard lower bound `|ΔT + ΔV|`, so the least work
     lies between the bound and the optimum; `free[measure]` the optimum with free end
-    velocities (the
-    passive motion's own value where one was found and is lower: a local optimum of
-    the free-end problem can lie above zero where a passive motion exists);
+    velocities (the passive motion's own value where one was found and is lower: a
+    local optimum of the free-end problem can lie above zero where a passive motion
+    exists);
     `passive_found[i]` how the passive motion at duration `i` was found (the
     Jacobi-metric search or shooting), `""` where none was, `INACCURATE` where
     shooting converged only to motions its integrator does not resolve."""
@@ -530,7 +530,9 @@ def _work_verdict(study: OptimalityStudy) -> str:
     o = np.array([study.optimum[p]["work"] for p in planners])
     b = np.array([study.energy_bound[p] for p in planners])
     ok = np.isfinite(w) & np.isfinite(b) & np.isfinite(o)
-    # Simpson's rule on the study's samples of the kinked |τᵢq̇ᵢ|: ~1e-5 relative.
+    if not ok.any():
+        return "- Mechanical work: no planner has a work optimum to be compared with."
+    # The least work's own accuracy (its last smoothing): up to 3e-5 relative here.
     below = int(np.sum(w[ok] < o[ok] * (1 - 1e-4)))
     text = (
         f"- Mechanical work (unsmoothed): every planner is within "
