@@ -6,7 +6,7 @@ from .._plotting import pyplot as _plt
 from .._plotting import save as _save
 from ..gait import LIPM_SEGMENTS
 from .optimality import PLANNERS
-from .planners import CUBIC_R2R, GEODESIC, GEODESIC_R2R
+from .planners import CUBIC_R2R, GEODESIC, GEODESIC_R2R, JACOBI
 
 
 def lipm_segments(cycle, paths):
@@ -160,8 +160,10 @@ def optimality(study, path):
         r = ratio[p]["torque_sq"]
         if np.any(np.isfinite(r)):
             a.semilogy(T, r, "o-", ms=4, label=p)
+        # The passive motion's bound is zero (energy conserved) and its work the
+        # interpolant's residual: their ratio says nothing (it was 100-440 here).
         w = study.values[p]["work"] / study.energy_bound[p]
-        if np.any(np.isfinite(w)):
+        if p != JACOBI and np.any(np.isfinite(w)):
             b.plot(T, w, "o-", ms=4, label=p)
     a.axhline(1.0, color="k", lw=0.8)
     a.set_xlabel("duration (s)")
