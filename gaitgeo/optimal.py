@@ -61,7 +61,7 @@ from ._constraints.augmented import (
 )
 from ._constraints.base import AbstractConstraint, as_constraints
 from ._custom_types import Array, Config, Scalar
-from ._motion.measures import integrate
+from ._motion.measures import mechanical_work
 from ._motion.trajectory import AbstractTrajectory
 from ._sharding import map_rows, padded_rows, row_sharding
 from ._solution import RESULTS
@@ -916,9 +916,10 @@ def minimum_effort(
     - `constraints`: path constraints, one [`gaitgeo.AbstractConstraint`][] or a
       sequence ([`gaitgeo.Clearance`][], [`gaitgeo.Avoid`][],
       [`gaitgeo.JointLimits`][], a [`gaitgeo.Constraint`][]; their path parameter
-      is `s = t / T`), kept at the quadrature points by an augmented Lagrangian
-      around the damped Newton (`λ ← max(0, λ − ρ g)` between solves, `ρ` raised
-      tenfold when the violation stalls) and checked between them
+      is `s = t / T`), kept at the quadrature points by the exponential method of
+      multipliers around a Newton method with a line search (`λ ← λ e^{−ρg}` between
+      solves, safeguarded; `ρ` raised tenfold when the violation stalls) and checked
+      between them
       (`Optimum.clearance`). `RESULTS.constraint_infeasible` when an end state
       violates one; `nonlinear_max_steps_reached` after `outer_steps` multiplier
       updates without KKT to `constraint_tol` at the points and the motion inside to
@@ -1208,7 +1209,7 @@ def _dense_margins(problem: _Problem, q: Array) -> Array:
     return jnp.where(inside & interior, jnp.minimum(m, vertex), m)
 
 
-def _dips(problem: _Problem, y: Array, state: Multipliers) -> Array:
+def _dips(problem: _Problem, y: Array) -> Array:
     """How far the motion goes below its constraints between the points beside each
     point `(points, p)`: the largest dip (zero if none) of the dense margins
     (`_dense_margins`) nearest that point."""
@@ -1229,7 +1230,7 @@ def _outer_update(problem: _Problem, y, state: Multipliers, violation, rho0, inn
     lam = smooth_multipliers(c, state)
     w = smooth_weights(c, state)
     slack = jnp.max(w * jnp.maximum(c, 0.0)) / (1.0 + jnp.max(w))
-    near = _dips(problem, y, state)
+    near = _dips(problem, y)
     stol = 10.0 * ctol
     raise_here = (near > stol) & (new_violation <= 10.0 * ctol)
     # By the dip itself: the polynomial's bulge between the points moves with them (a
@@ -1245,8 +1246,9 @@ def _outer_update(problem: _Problem, y, state: Multipliers, violation, rho0, inn
 
 def _augmented_lagrangian(problem: _Problem, q0, rtol, max_steps, initial, outer_steps, ctol):
     """Damped Newton on the effort plus the constraints' terms at fixed multipliers,
-    then the multiplier and penalty updates (`λ ← max(0, λ − ρ g)`), until KKT holds
-    to `ctol` at the points or `outer_steps` updates. Each solve starts where the last
+    then the multiplier, penalty and tightening updates (`_outer_update`), until KKT
+    holds to `ctol` at the points and the motion between them is inside, or
+    `outer_steps` updates. Each solve starts where the last
     ended. `problem` carries no gradient (the implicit function theorem is applied
     once, at the end: `_held`)."""
     y0 = _coordinates(problem, q0)
@@ -1282,8 +1284,8 @@ def _held(problem: _Problem, y: Array, state: Multipliers, ctol: float) -> _Prob
     tightened boundary to `1e3 ctol`) as equalities through `y` itself, by a stiff
     quadratic penalty with their multipliers `λ` (so their weight there is exactly
     `λ`), and the others out of it: its root find's implicit adjoint is the KKT
-    point's derivative, the active constraints held. (It also polishes `y`: the
-    smooth terms' small weights on the constraints that are inside are dropped.)"""
+    point's derivative, the active constraints held (the smooth terms' small weights
+    on the constraints that are inside are dropped)."""
     pts, s = problem.constraint_points(problem.positions(y))
     c = jax.lax.stop_gradient(values(problem.path.constraints, pts, s))
     holds = c - state.offset <= 1e3 * ctol
@@ -1585,8 +1587,7 @@ def _unsmoothed_work(model, trajectory: AbstractTrajectory, samples: int) -> Sca
     """`∫ Σ |τᵢ q̇ᵢ| dt` on `samples` equally spaced samples (Simpson's rule)."""
     count_trace("unsmoothed_work")
     s = trajectory.sample(samples)
-    torque = jax.vmap(model.inverse_dynamics)(s.q, s.qd, s.qdd)
-    return integrate(s.t, jnp.sum(jnp.abs(torque * s.qd), axis=-1))
+    return mechanical_work(s.t, jax.vmap(model.inverse_dynamics)(s.q, s.qd, s.qdd), s.qd)
 
 
 @eqx.filter_jit

@@ -267,8 +267,12 @@ def test_vmap_solves_each_problem_and_compiles_once(leg):
     # the cost; the free end's velocity is the optimum's own, not the zero in its place.
     guesses = TRACES["guess_positions"]
     half = optimal.minimum_effort(leg, qa[0], QB, 0.6, va=ZERO, nodes=NODES, guess=rest.trajectory)
+    # A given guess skips the coarse levels: one program of its own, traced here unless
+    # an earlier test did (the file's order), and shared by every end condition.
+    guessed = TRACES["minimum_effort"]
+    assert guessed <= before + 1
     free = optimal.minimum_effort(leg, qa[0], QB, 0.6, nodes=NODES, guess=half.trajectory)
-    assert TRACES["minimum_effort"] == before
+    assert TRACES["minimum_effort"] == guessed
     assert TRACES["guess_positions"] <= guesses + 1  # one program per kind of guess
     assert work.success and free.success and half.success
     assert float(free.cost) < float(half.cost) < float(rest.cost)

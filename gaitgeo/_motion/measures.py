@@ -116,6 +116,12 @@ def integrate(t: Array, f: Array) -> Array:
     return jnp.tensordot(w, f, axes=(0, 0))
 
 
+def mechanical_work(t: Array, torque: Array, qd: Array) -> Scalar:
+    """`∫ Σ |τᵢ q̇ᵢ| dt` (no regeneration) over samples at equally spaced `t`, from the
+    torques and velocities there `(samples, n)`."""
+    return integrate(t, jnp.sum(jnp.abs(torque * qd), axis=-1))
+
+
 def effort(
     model,
     trajectory: AbstractTrajectory | TrajectorySamples,
@@ -184,9 +190,6 @@ def compiled_effort(model, trajectory, samples, motor) -> Effort:
     current = motor.current(torque)
     t = tr.t
 
-    def power(tau):
-        return jnp.sum(jnp.abs(tau * tr.qd), axis=-1)
-
     n = tr.q.shape[-1]
     inf = jnp.full(n, jnp.inf, t.dtype)
     v_limit = model.velocity_limits.astype(t.dtype) if robot else inf
@@ -206,8 +209,8 @@ def compiled_effort(model, trajectory, samples, motor) -> Effort:
         velocity_action=integrate(t, 2 * ke),
         torque_sq_inertial=integrate(t, jnp.sum(inertial**2, axis=-1)),
         torque_sq=integrate(t, jnp.sum(torque**2, axis=-1)),
-        work_inertial=integrate(t, power(inertial)),
-        work=integrate(t, power(torque)),
+        work_inertial=mechanical_work(t, inertial, tr.qd),
+        work=mechanical_work(t, torque, tr.qd),
         peak_torque_inertial=jnp.max(jnp.abs(inertial)),
         peak_torque=jnp.max(jnp.abs(torque)),
         torque_rate_sq_inertial=integrate(t, jnp.sum(rate_i**2, axis=-1)),
