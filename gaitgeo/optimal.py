@@ -20,8 +20,10 @@ conditions are `∇J = 0` in those coordinates.
 run by `optimistix.root_find`), globalised by Levenberg–Marquardt damping (Cholesky,
 raised until positive definite), since the problem is not convex under gravity. The
 exact Hessian is assembled from per-point Hessians of the integrand with respect to
-`(q, q̇, q̈)` at each quadrature point (each `3n × 3n`), because the collocation couples
-points only linearly: this is much cheaper than differentiating the whole gradient.
+`(q, q̇, q̈)` at each quadrature point (each `3n × 3n`, the model's
+`integrand_derivatives`: in closed form for a planar chain, by autodiff otherwise),
+because the collocation couples points only linearly: this is much cheaper than
+differentiating the whole gradient.
 Optima are local: several starts (`guess=`) can reach different ones.
 Gradients of the result with respect to the model, the boundary states and the duration
 are implicit (`optimistix.ImplicitAdjoint`), so design studies can differentiate through
@@ -435,15 +437,19 @@ class _Problem(eqx.Module):
         return value + self.path.terms(values(self.path.constraints, pts, s))
 
     def value_grad_hess(self, y: Array):
-        """`J`, `∇J` and the exact `∇²J` in the free coordinates, from per-node
-        derivatives: `x_k = Σ_p L_p[k] Y + x0_k` is linear in `Y`."""
+        """`J`, `∇J` and the exact (or Gauss–Newton) `∇²J` in the free coordinates, from
+        the model's per-point derivatives of the integrand (`integrand_derivatives`):
+        `x_k = Σ_p L_p[k] Y + x0_k` is linear in `Y`."""
         tr = self.tr
         L = jnp.einsum("p,pkj,jl->pkl", self._scales(), tr["S"], tr["R"])  # (3, points, free)
         q = self.positions(y)
         x = self.states(q)
 
-        local = self._gauss_newton_point if self.gauss_newton else self._exact_point
-        f, g, h = jax.vmap(local)(x, tr["w"])  # (N,), (N, 3, n), (N, 3, n, 3, n)
+        d = self.model.integrand_derivatives(x, self.cost, curvature=not self.gauss_newton)
+        scale = (self.duration / 2) * tr["w"]  # (N,)
+        f = scale * d.value
+        g = scale[:, None, None] * d.gradient  # (N, 3, n)
+        h = scale[:, None, None, None, None] * d.hessian  # (N, 3, n, 3, n)
         pinned = jnp.broadcast_to((1 - tr["free"])[:, None], y.shape)
         grad = jnp.einsum("pkj,kpa->ja", L, g) + pinned * y
         tmp = jnp.einsum("kparb,rkl->kpalb", h, L)
@@ -470,36 +476,6 @@ class _Problem(eqx.Module):
         grad = jnp.einsum("kj,ka->ja", lc, g)
         hess = jnp.einsum("kj,kab,kl->jalb", lc, h, lc)
         return path.terms(c), grad, hess
-
-    def _exact_point(self, xk: Array, wk: Scalar):
-        """One point's cost, gradient and exact Hessian in `(q, q̇, q̈)`: forward over
-        reverse through the inverse dynamics (their second derivatives)."""
-
-        def grad_twice(z):  # the value and gradient ride along as the primal
-            value, grad = jax.value_and_grad(self.node_cost)(z, wk)
-            return grad, (value, grad)
-
-        hess, (value, grad) = jax.jacfwd(grad_twice, has_aux=True)(xk)
-        return value, grad, hess
-
-    def _gauss_newton_point(self, xk: Array, wk: Scalar):
-        """One point's cost, gradient and Gauss–Newton Hessian for a torque-squared
-        [`EffortIntegrand`][] `Σ aᵢτᵢ²` (no work term): `Jτᵀ 2a Jτ`, positive
-        semidefinite, from the first derivatives of the inverse dynamics only (`3n`
-        forward tangents), not their second. It leaves out `Σ 2aᵢτᵢ ∇²τᵢ`, which
-        vanishes only where the torques do: Newton with it converges linearly."""
-
-        def torque(z):
-            tau = self.model.inverse_dynamics(z[0], z[1], z[2])
-            return tau, tau
-
-        jt, tau = jax.jacfwd(torque, has_aux=True)(xk)  # (n, 3, n), (n,)
-        a = self.cost.torque_weights
-        scale = (self.duration / 2) * wk
-        value = scale * jnp.sum(a * tau**2)
-        grad = scale * jnp.einsum("i,ikj->kj", 2 * a * tau, jt)
-        hess = scale * jnp.einsum("ikj,i,ilm->kjlm", jt, 2 * a, jt)
-        return value, grad, hess
 
 
 def _reduced_gradient(y, problem: _Problem):
@@ -910,9 +886,10 @@ def minimum_effort(
       `RESULTS.nonlinear_max_steps_reached`.
     - `hessian`: `"exact"` (default: per-point Hessians through the inverse dynamics'
       second derivatives, quadratic convergence) or `"gauss-newton"` (their first
-      derivatives only, `Jτᵀ 2a Jτ`: positive semidefinite, about 3× cheaper per step,
-      linear convergence, so more steps and a tighter `rtol` for the same accuracy;
-      for the torque-squared costs).
+      derivatives only, `Jτᵀ 2a Jτ`: positive semidefinite, linear convergence, so more
+      steps and a tighter `rtol` for the same accuracy; for the torque-squared costs).
+      Through autodiff a Gauss–Newton step is about 3× cheaper; on a planar chain,
+      whose derivatives are closed forms, the two cost about the same.
     - `constraints`: path constraints, one [`gaitgeo.AbstractConstraint`][] or a
       sequence ([`gaitgeo.Clearance`][], [`gaitgeo.Avoid`][],
       [`gaitgeo.JointLimits`][], a [`gaitgeo.Constraint`][]; their path parameter

@@ -9,7 +9,16 @@ from helpers import QA_LEG, finite_difference
 
 import gaitgeo
 from gaitgeo._geometry.lagrangian import lagrangian_inverse_dynamics
-from gaitgeo.models import PlanarChain, paper_swing_leg_metric, swing_foot_state, swing_leg
+from gaitgeo.models import (
+    AbstractRobotModel,
+    PlanarChain,
+    autodiff_torque_derivatives,
+    paper_swing_leg_metric,
+    swing_foot_state,
+    swing_leg,
+    through_integrand,
+)
+from gaitgeo.optimal import _integrand
 
 pin = pytest.importorskip("pinocchio")
 from pinocchio_chain import pinocchio_chain  # noqa: E402
@@ -41,6 +50,60 @@ def test_mass_matrix_and_inverse_dynamics_match_pinocchio(n):
         np.testing.assert_allclose(tau(q, v, a), t_pin, rtol=0, atol=1e-10)
         g_pin = pin.computeGeneralizedGravity(model, data, q)
         np.testing.assert_allclose(chain.gravity_torques(jnp.asarray(q)), g_pin, atol=1e-10)
+
+
+@pytest.mark.parametrize("n", [3, 5])
+def test_closed_form_torque_derivatives_match_pinocchio_and_autodiff(n):
+    """PlanarChain.torque_derivatives (closed form on arrays of components): τ and
+    ∂τ/∂(q, q̇, q̈) against Pinocchio's computeRNEADerivatives, and the curvature
+    Σ cᵢ∇²τᵢ against forward over reverse through inverse_dynamics; the effort
+    integrand's derivatives (a smoothed-work term included) against the base class's
+    autodiff, with and without the curvature."""
+    rng = np.random.default_rng(10 + n)
+    chain = random_chain(rng, n)
+    model, data = pinocchio_chain(chain)
+    states = jnp.asarray(rng.uniform(-2, 2, (6, 3, n)))
+    weights = jnp.asarray(rng.normal(size=(6, n)))
+    closed = chain.torque_derivatives(states)
+    reference = autodiff_torque_derivatives(chain, states)
+    for k in range(states.shape[0]):
+        q, v, a = np.asarray(states[k])
+        pin.computeRNEADerivatives(model, data, q, v, a)
+        expected = np.stack([data.dtau_dq, data.dtau_dv, data.M], axis=1)
+        expected[:, 2] = np.triu(data.M) + np.triu(data.M, 1).T
+        np.testing.assert_allclose(closed.torque[k], data.tau, rtol=0, atol=1e-10)
+        np.testing.assert_allclose(closed.jacobian[k], expected, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(
+        closed.curvature(weights), reference.curvature(weights), rtol=1e-12, atol=1e-11
+    )
+    for cost in (
+        _integrand(rng.uniform(0.5, 2, n), 0.0, 1.0, n, jnp.float64),
+        _integrand(rng.uniform(0.5, 2, n), rng.uniform(0.1, 1, n), 0.1, n, jnp.float64),
+    ):
+        for curvature in (True, False):
+            ours = chain.integrand_derivatives(states, cost, curvature=curvature)
+            base = (
+                AbstractRobotModel.integrand_derivatives(chain, states, cost)
+                if curvature
+                else through_integrand(cost, states, reference, False)
+            )
+            for x, y in zip(jax.tree.leaves(ours), jax.tree.leaves(base)):
+                np.testing.assert_allclose(x, y, rtol=1e-12, atol=1e-10 * np.abs(y).max())
+
+
+def test_closed_form_derivatives_evaluate_each_sine_once():
+    """The compiled per-point derivatives hold one sine and one cosine instruction
+    (`_chain_derivatives.stored`): without it XLA:CPU's loop emitter recomputed them in
+    every consumer fusion, three quarters of the time."""
+    chain = swing_leg()
+    cost = _integrand(1.0, 0.0, 1.0, 3, jnp.float64)
+    text = (
+        jax.jit(lambda x: chain.integrand_derivatives(x, cost))
+        .lower(jnp.ones((64, 3, 3)))
+        .compile()
+        .as_text()
+    )
+    assert (text.count(" sine("), text.count(" cosine(")) == (1, 1)
 
 
 def test_swing_leg_metric_equals_paper_closed_form_and_autodiff():

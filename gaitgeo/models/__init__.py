@@ -6,9 +6,13 @@ and can be passed wherever a metric is expected.
 
 from ._base import GRAVITY as GRAVITY
 from ._base import AbstractRobotModel as AbstractRobotModel
+from ._base import IntegrandDerivatives as IntegrandDerivatives
+from ._base import TorqueDerivatives as TorqueDerivatives
 from ._base import as_metric as as_metric
+from ._base import autodiff_torque_derivatives as autodiff_torque_derivatives
 from ._base import coriolis_torques as coriolis_torques
 from ._base import inverse_dynamics as inverse_dynamics
+from ._base import through_integrand as through_integrand
 from ._motor import ActuatedModel as ActuatedModel
 from ._motor import MotorModel as MotorModel
 from ._motor import with_motors as with_motors

@@ -9,6 +9,7 @@ rather than probing attributes.
 """
 
 import abc
+from collections.abc import Callable
 from typing import Any
 
 import equinox as eqx
@@ -22,6 +23,87 @@ from .._geometry.metric import Metric
 from .._trace import count_trace
 
 GRAVITY = 9.80665  # m/s², standard gravity (also gaitgeo.models.GRAVITY)
+
+
+#: An effort integrand `φ(τ, q̇)` of one instant (an `gaitgeo.optimal.AbstractCost`).
+Integrand = Callable[[Array, Array], Scalar]
+
+
+class TorqueDerivatives(eqx.Module):
+    """The inverse dynamics at many states `x = (q, q̇, q̈)` and its first derivatives
+    there (what Pinocchio's `computeRNEADerivatives` gives), and, where asked for, its
+    second derivatives contracted with weights.
+
+    - `torque`: `τ`, `(points, n)`.
+    - `jacobian`: `∂τᵢ/∂x`, `(points, n, 3, n)` (the middle axis is `q, q̇, q̈`).
+    - `curvature`: a function of weights `c` `(points, n)` giving `Σᵢ cᵢ ∇²τᵢ`,
+      `(points, 3, n, 3, n)`, or `None`.
+    """
+
+    torque: Array
+    jacobian: Array
+    curvature: Callable[[Array], Array] | None = None
+
+
+class IntegrandDerivatives(eqx.Module):
+    """An integrand `φ(τ(x), q̇)` at many states `x = (q, q̇, q̈)`, with its gradient
+    and Hessian in `x`: `value` `(points,)`, `gradient` `(points, 3, n)`, `hessian`
+    `(points, 3, n, 3, n)`."""
+
+    value: Array
+    gradient: Array
+    hessian: Array
+
+
+def autodiff_torque_derivatives(model, states: Array) -> TorqueDerivatives:
+    """`τ` and `∂τ/∂x` at `states` `(points, 3, n)` by forward-mode autodiff of the
+    model's `inverse_dynamics` (`3n` tangents), and `Σᵢ cᵢ ∇²τᵢ` by forward over
+    reverse."""
+
+    def torque(x):
+        return model.inverse_dynamics(x[0], x[1], x[2])
+
+    def one(x):
+        jac, tau = jax.jacfwd(lambda x: (torque(x), torque(x)), has_aux=True)(x)
+        return tau, jac
+
+    def curvature(c):
+        return jax.vmap(lambda x, ck: jax.hessian(lambda x: jnp.dot(ck, torque(x)))(x))(states, c)
+
+    tau, jac = jax.vmap(one)(states)
+    return TorqueDerivatives(tau, jac, curvature)
+
+
+def through_integrand(
+    integrand: Integrand, states: Array, torque: TorqueDerivatives, curvature: bool = True
+) -> IntegrandDerivatives:
+    """The chain rule from `τ`'s derivatives to `φ(τ, q̇)`'s: with `s = (τ, q̇)`,
+    `∇φ = Sᵀ∇ₛφ` and `∇²φ = Sᵀ∇ₛ²φ S + Σᵢ (∂φ/∂τᵢ) ∇²τᵢ`, `S = ∂s/∂x`; the last term
+    only with `curvature` (without it, for `φ = Σ aᵢτᵢ²`, the Gauss–Newton matrix
+    `Jᵀ 2a J`). `φ`'s own derivatives in `s` (`2n` variables) by autodiff."""
+    v = states[:, 1]
+
+    def phi(s):
+        return integrand(s[0], s[1])
+
+    def one(s):
+        hess, (value, grad) = jax.jacfwd(
+            lambda s: (jax.grad(phi)(s), (phi(s), jax.grad(phi)(s))), has_aux=True
+        )(s)
+        return value, grad, hess
+
+    value, g, h = jax.vmap(one)(jnp.stack([torque.torque, v], axis=1))  # (P,), (P,2,n), (P,2,n,2,n)
+    jac = torque.jacobian
+    gradient = jnp.einsum("pi,pikj->pkj", g[:, 0], jac)
+    gradient = gradient.at[:, 1].add(g[:, 1])
+    hessian = jnp.einsum("pikj,pil,plmo->pkjmo", jac, h[:, 0, :, 0], jac)
+    cross = jnp.einsum("pti,pikj->ptkj", h[:, 1, :, 0], jac)  # ∂²φ/∂q̇ ∂τ through τ
+    hessian = hessian.at[:, 1].add(cross)
+    hessian = hessian.at[:, :, :, 1].add(jnp.moveaxis(cross, 1, -1))
+    hessian = hessian.at[:, 1, :, 1].add(h[:, 1, :, 1])
+    if curvature:
+        hessian = hessian + torque.curvature(g[:, 0])
+    return IntegrandDerivatives(value, gradient, hessian)
 
 
 def _model_mass_matrix(q, model):
@@ -127,6 +209,40 @@ class AbstractRobotModel(eqx.Module):
         # The model's own C(q, q̇)q̇ (a Newton–Euler recursion): M q̈ + C q̇ (+ G).
         tau = metric(q) @ qdd + metric.coriolis(q, qd, metric.params)
         return tau + self.gravity_torques(q) if gravity else tau
+
+    def torque_derivatives(self, states: Array) -> TorqueDerivatives:
+        """The inverse dynamics and its derivatives at `states` `(points, 3, n)` of
+        `(q, q̇, q̈)` ([`TorqueDerivatives`][gaitgeo.models.TorqueDerivatives]): by
+        autodiff here; models with closed forms override it."""
+        return autodiff_torque_derivatives(self, states)
+
+    def integrand_derivatives(
+        self, states: Array, integrand: Integrand, *, curvature: bool = True
+    ) -> IntegrandDerivatives:
+        """An effort integrand `φ(τ, q̇)` at `states` `(points, 3, n)` of `(q, q̇, q̈)`,
+        with its gradient and Hessian there: a least-effort Newton step's per-point
+        terms (`gaitgeo.optimal.minimum_effort`). `curvature=False` leaves out
+        `Σᵢ (∂φ/∂τᵢ) ∇²τᵢ` (the Gauss–Newton matrix for a torque-squared `φ`).
+
+        Here by forward over reverse through `inverse_dynamics` (one autodiff program
+        for the whole Hessian); a model whose `torque_derivatives` is a closed form
+        overrides it with [`through_integrand`][gaitgeo.models.through_integrand] on
+        them."""
+        if not curvature:
+            return through_integrand(integrand, states, self.torque_derivatives(states), False)
+
+        def cost(x):
+            return integrand(self.inverse_dynamics(x[0], x[1], x[2]), x[1])
+
+        def one(x):
+            def grad_twice(z):  # the value and gradient ride along as the primal
+                value, grad = jax.value_and_grad(cost)(z)
+                return grad, (value, grad)
+
+            hess, (value, grad) = jax.jacfwd(grad_twice, has_aux=True)(x)
+            return value, grad, hess
+
+        return IntegrandDerivatives(*jax.vmap(one)(states))
 
     def coriolis_torques(self, q: Config, qd: Velocity) -> Array:
         """`C(q, q̇) q̇`, the Coriolis and centrifugal torques."""

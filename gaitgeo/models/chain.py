@@ -7,7 +7,14 @@ import numpy as np
 
 from .._custom_types import Array, Config, Scalar
 from .._geometry.metric import Metric
-from ._base import GRAVITY, AbstractRobotModel
+from ._base import (
+    GRAVITY,
+    AbstractRobotModel,
+    IntegrandDerivatives,
+    TorqueDerivatives,
+    through_integrand,
+)
+from ._chain_derivatives import chain_torque_derivatives
 
 
 def _as_vector(name: str, x, n: int | None) -> Array:
@@ -178,6 +185,22 @@ class PlanarChain(AbstractRobotModel):
         force = self.masses[:, None] * (acc + up)  # m_i (c̈_i + g ẑ)
         tau = jnp.einsum("ika,ad,id->k", w, du, force)
         return tau + upper @ (self.inertias * alpha)
+
+    def torque_derivatives(self, states: Array) -> TorqueDerivatives:
+        """`τ`, `∂τ/∂(q, q̇, q̈)` and the curvature `Σᵢ cᵢ∇²τᵢ` at `states` `(points, 3,
+        n)`, in closed form on arrays of components (`gaitgeo/models/_chain_derivatives.py`):
+        ~5x cheaper than forward over reverse through `inverse_dynamics` for
+        `minimum_effort`'s per-point Hessians, and equal to it to rounding (tested,
+        and against Pinocchio's `computeRNEADerivatives`)."""
+        return chain_torque_derivatives(self, states)
+
+    def integrand_derivatives(
+        self, states, integrand, *, curvature: bool = True
+    ) -> IntegrandDerivatives:
+        """The base class's, from the closed-form
+        [`torque_derivatives`][gaitgeo.models.PlanarChain.torque_derivatives] by the
+        chain rule ([`gaitgeo.models.through_integrand`][])."""
+        return through_integrand(integrand, states, self.torque_derivatives(states), curvature)
 
     def potential_energy(self, q: Config) -> Scalar:
         """`V(q) = Σ_i m_i g z_i` (J), with `z` measured up from the base."""
