@@ -53,6 +53,7 @@ CROCODDYL_ENV := .venv-crocoddyl
 crocoddyl-env: $(CROCODDYL_ENV)/.installed
 $(CROCODDYL_ENV)/.installed: benchmarks/crocoddyl-requirements.txt
 	test -x $(CROCODDYL_ENV)/bin/python || $(PYTHON) -m venv $(CROCODDYL_ENV)
+	$(CROCODDYL_ENV)/bin/python -m pip install -q --retries 10 --timeout 60 --upgrade pip
 	$(CROCODDYL_ENV)/bin/python -m pip install -q $(PIP_NET) -r benchmarks/crocoddyl-requirements.txt
 	touch $@
 

@@ -94,13 +94,12 @@ def through_integrand(
 
     value, g, h = jax.vmap(one)(jnp.stack([torque.torque, v], axis=1))  # (P,), (P,2,n), (P,2,n,2,n)
     jac = torque.jacobian
-    gradient = jnp.einsum("pi,pikj->pkj", g[:, 0], jac)
-    gradient = gradient.at[:, 1].add(g[:, 1])
-    hessian = jnp.einsum("pikj,pil,plmo->pkjmo", jac, h[:, 0, :, 0], jac)
-    cross = jnp.einsum("pti,pikj->ptkj", h[:, 1, :, 0], jac)  # ∂²φ/∂q̇ ∂τ through τ
-    hessian = hessian.at[:, 1].add(cross)
-    hessian = hessian.at[:, :, :, 1].add(jnp.moveaxis(cross, 1, -1))
-    hessian = hessian.at[:, 1, :, 1].add(h[:, 1, :, 1])
+    gradient = jnp.einsum("pi,pikj->pkj", g[:, 0], jac).at[:, 1].add(g[:, 1])
+    # ∇ₛ²φ S, row by row: the τ rows (∂²φ/∂τ² J, with ∂²φ/∂τ∂q̇ in the q̇ columns) and the
+    # q̇ rows; then Sᵀ of it, the q̇ rows added where S selects q̇.
+    tau_rows = jnp.einsum("pil,plmo->pimo", h[:, 0, :, 0], jac).at[:, :, 1].add(h[:, 0, :, 1])
+    v_rows = jnp.einsum("pil,plmo->pimo", h[:, 1, :, 0], jac).at[:, :, 1].add(h[:, 1, :, 1])
+    hessian = jnp.einsum("pikj,pimo->pkjmo", jac, tau_rows).at[:, 1].add(v_rows)
     if curvature:
         hessian = hessian + torque.curvature(g[:, 0])
     return IntegrandDerivatives(value, gradient, hessian)
