@@ -7,8 +7,9 @@ Problems: the paper's swing leg, rest to rest, `qa = state 0 + 0.1 N(0, 1)`, `qb
 - JAX layouts (`--layouts`), at each batch size and node count (points = 2 x nodes),
   over every CPU device: `nested` (the default planner: `minimum_effort_batch`, each
   device solving its rows one after another, each from coarse levels halving down to 8
-  nodes), `direct` (the same at `coarse=()`), `multistart` (`nested` and the
-  `optimal.restart_ladders` solves, the lowest kept) and `vmap`
+  nodes), `direct` (the same at `coarse=()`), `multistart` (`nested`, the
+  `optimal.restart_ladders` solves and the `optimal.DURATION_CONTINUATION` starts, the
+  lowest kept) and `vmap`
   (`jax.jit(jax.vmap(minimum_effort))` at `coarse=()`: every row as long as the
   slowest). First call (compile + run), the best of `--repeats` runs, BVP/s, Newton
   steps at `nodes` (mean, max) and on coarse levels (mean), successful rows. The
@@ -17,8 +18,9 @@ Problems: the paper's swing leg, rest to rest, `qa = state 0 + 0.1 N(0, 1)`, `qb
   CasADi symbols, lifted so that IPOPT sees a sparse Hessian; IPOPT at its defaults),
   built once per node count, solved in a Python loop over the first `--ipopt-rows`
   problems from the cubic (gaitgeo's default start): per-problem time and iterations.
-- Quality (`--quality-nodes`): on those problems, and on a held-out set of as many
-  (another seed: the restart ladders were chosen looking at the first set), IPOPT also
+- Quality (`--quality-nodes`): on those problems, and on two held-out sets of as many
+  (other seeds: the restart ladders and the continuation's factors were chosen looking
+  at the first set and the seed-1 set; the seed-2 set was not looked at), IPOPT also
   from the minimum-jerk quintic and through the same coarse ladders as `multistart`
   (its own coarse optima prolonged, as gaitgeo's); each JAX layout's optimum against
   IPOPT's from the cubic and against IPOPT's best of all those starts: lower, equal (to
@@ -64,6 +66,9 @@ from _floor import three_link_floor  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).parent.parent / "tests"))
 RESULTS_PATH = Path(__file__).parent / "results" / "optimal_control.json"
+# Held-out problem sets: seed 1 was looked at to choose the restart ladders and the
+# duration continuation's factors; seed 2 was not (twenty-third session).
+HELD_OUT = {1: "quality_held_out", 2: "quality_held_out_seed2"}
 
 
 def problems(k, seed=0):
@@ -92,11 +97,12 @@ def _solver(leg, nodes, layout, devices):
     if layout != "vmap":  # gaitgeo's batch planner: each device maps over its rows
         coarse = () if layout == "direct" else "auto"
         restarts = optimal.restart_ladders(nodes) if layout == "multistart" else ()
+        continuation = optimal.DURATION_CONTINUATION if layout == "multistart" else ()
 
         def planner(a, b, t):
             return optimal.minimum_effort_batch(
                 leg, a, b, t, va=zero, vb=zero, nodes=nodes, coarse=coarse,
-                restarts=restarts, devices=devices,
+                restarts=restarts, continuation=continuation, devices=devices,
             )  # fmt: skip
 
         return planner, lambda arrays: arrays
@@ -166,35 +172,45 @@ def ipopt_loop(leg, nodes, qa, qb, T):
 
 def ipopt_starts(leg, nodes, qa, qb, T):
     """IPOPT's optimum of each problem from each start besides the cubic: the
-    minimum-jerk quintic, and through every coarse ladder of the `multistart` layout
+    minimum-jerk quintic, through every coarse ladder of the `multistart` layout
     (each coarse optimum prolonged to the next level, as gaitgeo's nested iteration
-    does). `{start: [cost per problem]}` (inf where IPOPT did not succeed)."""
+    does) and by its duration continuation (the optimum in `k T`, from the cubic,
+    started at `T`). `{start: [cost per problem]}` (inf where IPOPT did not succeed)."""
     from casadi_reference import IpoptMinimumEffort
 
     ladders = (optimal.halving(nodes), *optimal.restart_ladders(nodes))
     sizes = sorted({c for ladder in ladders for c in ladder} | {nodes})
     refs = {c: IpoptMinimumEffort(leg, c, 2 * c) for c in sizes}
 
-    def solve(c, i, q0):
-        cost, Q, stats = refs[c].solve(qa[i], qb[i], float(T[i]), q0=q0)
+    def solve(c, i, q0, duration=None):
+        duration = float(T[i] if duration is None else duration)
+        cost, Q, stats = refs[c].solve(qa[i], qb[i], duration, q0=q0)
         return (cost if stats["return_status"] == "Solve_Succeeded" else np.inf), Q
+
+    def through(ladder, i, duration):
+        """The optimum at `nodes` through a coarse ladder from the cubic."""
+        q0 = refs[(*ladder, nodes)[0]].guess(qa[i], qb[i], duration, np.zeros(3), np.zeros(3))
+        for c, finer in zip(ladder, (*ladder[1:], nodes)):
+            _, Q = solve(c, i, q0, duration)
+            q0 = _prolongation(c, finer) @ Q
+        return solve(nodes, i, q0, duration)
 
     def quintic(i, c):
         x = jnp.asarray((lgl_nodes(c)[0] + 1) * T[i] / 2)
         return np.asarray(jax.vmap(gaitgeo.MinimumJerk(qa[i], qb[i], T[i]).position)(x))
 
-    out = {"minimum_jerk": [solve(nodes, i, quintic(i, nodes))[0] for i in range(len(T))]}
+    rows = range(len(T))
+    out = {"minimum_jerk": [solve(nodes, i, quintic(i, nodes))[0] for i in rows]}
     for ladder in ladders:
-        if not ladder:
-            continue
-        costs = []
-        for i in range(len(T)):
-            q0 = refs[ladder[0]].guess(qa[i], qb[i], T[i], np.zeros(3), np.zeros(3))
-            for c, finer in zip(ladder, (*ladder[1:], nodes)):
-                _, Q = solve(c, i, q0)
-                q0 = _prolongation(c, finer) @ Q
-            costs.append(solve(nodes, i, q0)[0])
-        out["nested " + "-".join(map(str, ladder))] = costs
+        if ladder:
+            name = "nested " + "-".join(map(str, ladder))
+            out[name] = [through(ladder, i, T[i])[0] for i in rows]
+    for k in optimal.DURATION_CONTINUATION:
+        # As gaitgeo's: the optimum in k T through the default ladder, its nodal values
+        # (the same polynomial in normalised time) the start at T.
+        out[f"continuation x{k:g}"] = [
+            solve(nodes, i, through(ladders[0], i, k * T[i])[1])[0] for i in rows
+        ]
     return out
 
 
@@ -338,11 +354,12 @@ def main(argv=None):
                     f"{c['jax']}",
                     flush=True,
                 )
-            held = problems(k, seed=1)
-            jax_held = held_out_costs(leg, nodes, *held, list(costs), devices)
-            cubic_held = ipopt_loop(leg, nodes, *held)["cost"]
-            print(f"nodes {nodes:3d} held-out problems (seed 1):", flush=True)
-            row["quality_held_out"] = quality(leg, nodes, *held, jax_held, cubic_held)
+            for seed, key in HELD_OUT.items():
+                held = problems(k, seed=seed)
+                jax_held = held_out_costs(leg, nodes, *held, list(costs), devices)
+                cubic_held = ipopt_loop(leg, nodes, *held)["cost"]
+                print(f"nodes {nodes:3d} held-out problems (seed {seed}):", flush=True)
+                row[key] = quality(leg, nodes, *held, jax_held, cubic_held)
         for r in row["jax"]:
             r.pop("cost", None)
         report["rows"].append(row)

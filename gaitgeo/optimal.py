@@ -92,6 +92,7 @@ __all__ = [
     "minimum_effort_batch",
     "halving",
     "restart_ladders",
+    "DURATION_CONTINUATION",
     "EffortOptions",
     "solve_with",
 ]
@@ -1066,6 +1067,19 @@ def _levels(coarse, nodes, points, fix_a, fix_b, acc_a, acc_b, dtype) -> tuple[d
     return tuple(out)
 
 
+def _check_guess_covers(guess: AbstractTrajectory, duration) -> None:
+    """A guess must cover `[0, duration]`: read beyond its own duration, a polynomial
+    guess is extrapolated (a cost of 1e53 from a continuation's guess built for the
+    wrong duration). Checked where both durations are concrete."""
+    have, need = _concrete(guess.duration), _concrete(duration)
+    if have is not None and need is not None and float(have) < float(need) * (1 - 1e-9):
+        raise ValueError(
+            f"guess lasts {float(have):.6g} s but the problem lasts {float(need):.6g} s: "
+            "a guess must cover [0, duration] (rebuild it for this duration, for example "
+            "CollocationTrajectory(optimum.trajectory.coefficients, duration))."
+        )
+
+
 def _values_at_nodes(guess, nodes: int, qa, qb, va, vb, duration) -> Array:
     """The guess's positions at the LGL nodes, `(nodes, n)`: by default the Hermite
     cubic through the end states (constant speed `(qb − qa)/T` at a free end)."""
@@ -1073,6 +1087,7 @@ def _values_at_nodes(guess, nodes: int, qa, qb, va, vb, duration) -> Array:
     if guess is not None:
         if not isinstance(guess, AbstractTrajectory):
             raise TypeError(f"guess must be a gaitgeo trajectory, got {type(guess).__name__}.")
+        _check_guess_covers(guess, duration)
         t_nodes = (x + 1) * (duration / 2)
         return _positions(guess, t_nodes.astype(jnp.result_type(guess.duration))).astype(qa.dtype)
     s = (x + 1) / 2
@@ -1683,6 +1698,7 @@ def minimum_effort_batch(
     points: int | None = None,
     coarse: tuple[int, ...] | str = "auto",
     restarts: tuple[tuple[int, ...], ...] = (),
+    continuation: tuple[float, ...] = (),
     rtol: float = 1e-12,
     max_steps: int = 256,
     devices=None,
@@ -1697,7 +1713,11 @@ def minimum_effort_batch(
     `restarts`: more coarse ladders (each as `coarse`) to solve every problem from,
     keeping its lowest successful optimum (multi-start; for example
     [`restart_ladders(nodes)`][gaitgeo.optimal.restart_ladders]); `iterations` and
-    `coarse_iterations` then count every start's steps. Returns an [`Optimum`][] whose
+    `coarse_iterations` then count every start's steps. `continuation`: duration
+    factors `k` (`> 0`) of more starts, each the optimum in `k` times the problem's
+    duration rescaled to it (for example
+    [`DURATION_CONTINUATION`][gaitgeo.optimal.DURATION_CONTINUATION]; two solves each).
+    Returns an [`Optimum`][] whose
     fields have a leading axis of `rows`, each problem with its own `result`; nothing
     raises for a problem that does not converge.
 
@@ -1720,6 +1740,7 @@ def minimum_effort_batch(
     qa, qb, duration, va, vb = _batch_rows(qa, qb, duration, va, vb)
     rows = qa.shape[0]
     restarts = _check_restarts(restarts, int(nodes))
+    continuation = _check_continuation(continuation)
     # The first problem prepared as every one will be: the model's and the options'
     # errors (nodes, points, cost, coarse levels) before anything compiles.
     for ladder in (coarse, *restarts):
@@ -1740,7 +1761,9 @@ def minimum_effort_batch(
     if len(devices) > 1:
         batch = jax.device_put(batch, row_sharding(devices))
     coarse = coarse if isinstance(coarse, str) else tuple(int(c) for c in coarse)
-    options = EffortOptions(cost, int(nodes), points, coarse, restarts, float(rtol), int(max_steps))
+    options = EffortOptions(
+        cost, int(nodes), points, coarse, restarts, float(rtol), int(max_steps), continuation
+    )
     out = _minimum_effort_rows(model, options, batch, tuple(devices))
     return jax.tree.map(lambda x: x[:rows], out)
 
@@ -1774,10 +1797,25 @@ def _check_restarts(restarts, nodes: int) -> tuple[tuple[int, ...], ...]:
         ) from None
 
 
+def _check_continuation(continuation) -> tuple[float, ...]:
+    """`continuation` as a tuple of positive duration factors."""
+    try:
+        factors = tuple(float(k) for k in continuation)
+    except (TypeError, ValueError):
+        raise TypeError(
+            "continuation must be a sequence of duration factors, for example "
+            f"optimal.DURATION_CONTINUATION; got {continuation!r}."
+        ) from None
+    bad = [k for k in factors if not (k > 0 and np.isfinite(k))]
+    if bad:
+        raise ValueError(f"continuation factors must be positive and finite, got {bad}.")
+    return factors
+
+
 class EffortOptions(eqx.Module):
     """What the problems of a batch share besides the model: [`minimum_effort`][]'s
     options (the cost, `nodes`, `points`, `coarse`, `rtol`, `max_steps`) and the
-    batch's `restarts`, for [`solve_with`][gaitgeo.optimal.solve_with] (the batch
+    batch's `restarts` and `continuation`, for [`solve_with`][gaitgeo.optimal.solve_with] (the batch
     planner, the least-effort sweep)."""
 
     cost: str | AbstractCost
@@ -1787,6 +1825,7 @@ class EffortOptions(eqx.Module):
     restarts: tuple[tuple[int, ...], ...] = eqx.field(static=True)
     rtol: float = eqx.field(static=True)
     max_steps: int = eqx.field(static=True)
+    continuation: tuple[float, ...] = eqx.field(static=True, default=())
 
 
 def _solve_one(shared, row) -> Optimum:
@@ -1797,27 +1836,48 @@ def _solve_one(shared, row) -> Optimum:
 
 def solve_with(model, options: EffortOptions, qa, qb, duration, va, vb) -> Optimum:
     """One problem under a batch's options, inside a traced function: solved from
-    `options.coarse` and from every ladder of `options.restarts`, keeping the lowest
+    `options.coarse`, from every ladder of `options.restarts` and by every duration
+    continuation of `options.continuation` (`_continued`), keeping the lowest
     successful optimum (the first where none succeeds), its steps those of them all.
     `va`, `vb`: `None` for a free end."""
-    optima = [
-        minimum_effort(
-            model,
-            qa,
-            qb,
-            duration,
-            va=va,
-            vb=vb,
-            cost=options.cost,
-            nodes=options.nodes,
-            points=options.points,
-            coarse=ladder,
-            rtol=options.rtol,
-            max_steps=options.max_steps,
+
+    def solve(ladder, T, guess=None) -> Optimum:
+        return minimum_effort(
+            model, qa, qb, T, va=va, vb=vb, cost=options.cost, nodes=options.nodes,
+            points=options.points, coarse=ladder, rtol=options.rtol,
+            max_steps=options.max_steps, guess=guess,
         )  # fmt: skip
-        for ladder in (options.coarse, *options.restarts)
-    ]
+
+    optima = [solve(ladder, duration) for ladder in (options.coarse, *options.restarts)]
+    optima += [_continued(solve, options.coarse, duration, k) for k in options.continuation]
     return _lowest(optima)
+
+
+def _continued(solve, coarse, duration, factor: float) -> Optimum:
+    """A continuation start in the duration: the problem solved in `factor` times its
+    duration (from `coarse`), and its optimum, the same polynomial in normalised time
+    (`CollocationTrajectory`), solved again in the problem's own duration (its end
+    velocities projected back onto the boundary conditions). Its steps count both."""
+    longer = solve(coarse, factor * duration)
+    guess = CollocationTrajectory(longer.trajectory.coefficients, duration)
+    resumed = solve((), duration, guess)
+    return eqx.tree_at(
+        lambda o: (o.iterations, o.coarse_iterations),
+        resumed,
+        (
+            resumed.iterations + longer.iterations,
+            resumed.coarse_iterations + longer.coarse_iterations,
+        ),
+    )
+
+
+#: Duration factors of [`minimum_effort_batch`][]'s continuation starts for a
+#: multi-start (`continuation=DURATION_CONTINUATION`): on the optimal-control benchmark's
+#: problems, the optimum in 1.4 and 2 times the duration, rescaled, started Newton in
+#: the basin of IPOPT's lower optimum on 3 of the 4 problems at 32 nodes where the
+#: coarse ladders did not, and 1.7 times on one more (docs/optimality.md: how the
+#: factors were chosen, and a problem set that was not looked at).
+DURATION_CONTINUATION = (1.4, 1.7, 2.0)
 
 
 def _lowest(optima: list[Optimum]) -> Optimum:

@@ -359,6 +359,33 @@ def test_batch_solves_each_problem_on_its_own_and_compiles_once(leg):
         optimal.minimum_effort_batch(_LimitedLeg(leg, 2.0, 10.0), qa, QB, 0.5, va=fast)
 
 
+def test_duration_continuation_starts_from_a_longer_motions_optimum(leg):
+    """`continuation=(k,)`: each problem also solved in `k T`, and that optimum,
+    rescaled to `T`, solved again; the lowest optimum kept, every solve's steps
+    counted. Checked against the same two solves made by hand."""
+    qa = QA + 0.05 * jax.random.normal(jax.random.PRNGKey(2), (2, 3))
+    T = jnp.array([0.45, 0.6])
+    plain = optimal.minimum_effort_batch(leg, qa, QB, T, va=ZERO, vb=ZERO, nodes=NODES)
+    both = optimal.minimum_effort_batch(
+        leg, qa, QB, T, va=ZERO, vb=ZERO, nodes=NODES, continuation=(2.0,)
+    )
+    for i in range(2):
+        longer = optimal.minimum_effort(leg, qa[i], QB, 2 * T[i], va=ZERO, vb=ZERO, nodes=NODES)
+        guess = optimal.CollocationTrajectory(longer.trajectory.coefficients, T[i])
+        resumed = optimal.minimum_effort(
+            leg, qa[i], QB, T[i], va=ZERO, vb=ZERO, nodes=NODES, guess=guess, coarse=()
+        )
+        assert bool(resumed.success)
+        expected = min(float(plain.cost[i]), float(resumed.cost))
+        assert float(both.cost[i]) == pytest.approx(expected, rel=1e-10)
+        steps = int(plain.iterations[i]) + int(longer.iterations) + int(resumed.iterations)
+        assert int(both.iterations[i]) == steps
+    with pytest.raises(ValueError, match="positive and finite"):
+        optimal.minimum_effort_batch(leg, qa, QB, T, nodes=NODES, continuation=(0.0,))
+    with pytest.raises(TypeError, match="duration factors"):
+        optimal.minimum_effort_batch(leg, qa, QB, T, nodes=NODES, continuation=("long",))
+
+
 def test_command_line_plans_the_least_effort_motion(leg, tmp_path, capsys):
     from gaitgeo import cli
 
@@ -421,6 +448,8 @@ def test_bad_inputs_get_clear_errors_or_result_codes(leg):
         optimal.minimum_effort(leg, QA, QB, 0.5, va=jnp.array([0.0, jnp.nan, 0.0]))
     with pytest.raises(TypeError, match="robot model"):
         optimal.minimum_effort(leg.metric, QA, QB, 0.5)
+    with pytest.raises(ValueError, match=r"guess lasts 0.3 s but the problem lasts 0.5 s"):
+        optimal.minimum_effort(leg, QA, QB, 0.5, guess=gaitgeo.MinimumJerk(QA, QB, 0.3))
     limited = _LimitedLeg(leg, speed=2.0, torque=10.0)
     # Infeasible fixed velocities: the knee cannot start at 3 rad/s.
     with pytest.raises(ValueError, match=r"Infeasible.*'knee'.*velocity limit"):
