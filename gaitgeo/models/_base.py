@@ -25,7 +25,7 @@ from .._trace import count_trace
 GRAVITY = 9.80665  # m/s², standard gravity (also gaitgeo.models.GRAVITY)
 
 
-#: An effort integrand `φ(τ, q̇)` of one instant (an `gaitgeo.optimal.AbstractCost`).
+#: An effort integrand `φ(τ, q̇)` of one instant (a `gaitgeo.optimal.AbstractCost`).
 Integrand = Callable[[Array, Array], Scalar]
 
 
@@ -101,6 +101,11 @@ def through_integrand(
     v_rows = jnp.einsum("pil,plmo->pimo", h[:, 1, :, 0], jac).at[:, :, 1].add(h[:, 1, :, 1])
     hessian = jnp.einsum("pikj,pimo->pkjmo", jac, tau_rows).at[:, 1].add(v_rows)
     if curvature:
+        if torque.curvature is None:
+            raise ValueError(
+                "through_integrand(..., curvature=True) needs the torques' curvature: "
+                "a TorqueDerivatives with its `curvature` function."
+            )
         hessian = hessian + torque.curvature(g[:, 0])
     return IntegrandDerivatives(value, gradient, hessian)
 
@@ -130,7 +135,9 @@ class AbstractRobotModel(eqx.Module):
 
     **Derived here:** `n_joints`, `metric` (`M` with the position limits),
     `kinetic_energy`, `lagrangian`, `gravity_torques` (`∂V/∂q`), `inverse_dynamics`
-    (autodiff of the Lagrangian), `coriolis_torques`.
+    (autodiff of the Lagrangian), `coriolis_torques`, and the derivatives that
+    `gaitgeo.optimal` needs, `torque_derivatives` and `integrand_derivatives` (by
+    autodiff; a model with closed forms overrides them, as `PlanarChain` does).
     """
 
     joint_names: eqx.AbstractVar[tuple[str, ...]]
