@@ -1,5 +1,7 @@
 """Robot models: mass matrix, inverse dynamics (against Pinocchio), inverse kinematics."""
 
+import functools
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -64,29 +66,44 @@ def test_closed_form_torque_derivatives_match_pinocchio_and_autodiff(n):
     model, data = pinocchio_chain(chain)
     states = jnp.asarray(rng.uniform(-2, 2, (6, 3, n)))
     weights = jnp.asarray(rng.normal(size=(6, n)))
-    closed = chain.torque_derivatives(states)
-    reference = autodiff_torque_derivatives(chain, states)
+
+    @jax.jit
+    def torques(chain, states, weights):
+        closed, reference = (
+            chain.torque_derivatives(states),
+            autodiff_torque_derivatives(chain, states),
+        )
+        return (
+            closed.torque,
+            closed.jacobian,
+            closed.curvature(weights),
+            reference.curvature(weights),
+        )
+
+    @functools.partial(jax.jit, static_argnames="curvature")
+    def integrand(chain, states, cost, curvature):
+        ours = chain.integrand_derivatives(states, cost, curvature=curvature)
+        if curvature:
+            return ours, AbstractRobotModel.integrand_derivatives(chain, states, cost)
+        return ours, through_integrand(
+            cost, states, autodiff_torque_derivatives(chain, states), False
+        )
+
+    tau, jac, curvature, expected_curvature = torques(chain, states, weights)
     for k in range(states.shape[0]):
         q, v, a = np.asarray(states[k])
         pin.computeRNEADerivatives(model, data, q, v, a)
         expected = np.stack([data.dtau_dq, data.dtau_dv, data.M], axis=1)
         expected[:, 2] = np.triu(data.M) + np.triu(data.M, 1).T
-        np.testing.assert_allclose(closed.torque[k], data.tau, rtol=0, atol=1e-10)
-        np.testing.assert_allclose(closed.jacobian[k], expected, rtol=0, atol=1e-10)
-    np.testing.assert_allclose(
-        closed.curvature(weights), reference.curvature(weights), rtol=1e-12, atol=1e-11
-    )
+        np.testing.assert_allclose(tau[k], data.tau, rtol=0, atol=1e-10)
+        np.testing.assert_allclose(jac[k], expected, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(curvature, expected_curvature, rtol=1e-12, atol=1e-11)
     for cost in (
         _integrand(rng.uniform(0.5, 2, n), 0.0, 1.0, n, jnp.float64),
         _integrand(rng.uniform(0.5, 2, n), rng.uniform(0.1, 1, n), 0.1, n, jnp.float64),
     ):
         for curvature in (True, False):
-            ours = chain.integrand_derivatives(states, cost, curvature=curvature)
-            base = (
-                AbstractRobotModel.integrand_derivatives(chain, states, cost)
-                if curvature
-                else through_integrand(cost, states, reference, False)
-            )
+            ours, base = integrand(chain, states, cost, curvature)
             for x, y in zip(jax.tree.leaves(ours), jax.tree.leaves(base)):
                 np.testing.assert_allclose(x, y, rtol=1e-12, atol=1e-10 * np.abs(y).max())
 
