@@ -1861,14 +1861,7 @@ def _continued(solve, coarse, duration, factor: float) -> Optimum:
     longer = solve(coarse, factor * duration)
     guess = CollocationTrajectory(longer.trajectory.coefficients, duration)
     resumed = solve((), duration, guess)
-    return eqx.tree_at(
-        lambda o: (o.iterations, o.coarse_iterations),
-        resumed,
-        (
-            resumed.iterations + longer.iterations,
-            resumed.coarse_iterations + longer.coarse_iterations,
-        ),
-    )
+    return _with_steps_of(resumed, (longer, resumed))
 
 
 #: Duration factors of [`minimum_effort_batch`][]'s continuation starts for a
@@ -1888,11 +1881,16 @@ def _lowest(optima: list[Optimum]) -> Optimum:
     costs = jnp.stack([jnp.where(o.success, o.cost, jnp.inf) for o in optima])
     best = jnp.argmin(costs)  # 0 where every cost is inf
     stacked = jax.tree.map(lambda *x: jnp.stack(x), *optima)
-    chosen = jax.tree.map(lambda x: x[best], stacked)
+    return _with_steps_of(jax.tree.map(lambda x: x[best], stacked), optima)
+
+
+def _with_steps_of(optimum: Optimum, solves) -> Optimum:
+    """`optimum` with `iterations` and `coarse_iterations` summed over `solves` (every
+    solve that went into it)."""
     return eqx.tree_at(
         lambda o: (o.iterations, o.coarse_iterations),
-        chosen,
-        (stacked.iterations.sum(), stacked.coarse_iterations.sum()),
+        optimum,
+        (sum(o.iterations for o in solves), sum(o.coarse_iterations for o in solves)),
     )
 
 

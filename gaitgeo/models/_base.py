@@ -9,6 +9,7 @@ rather than probing attributes.
 """
 
 import abc
+import functools
 from collections.abc import Callable
 from typing import Any
 
@@ -55,6 +56,18 @@ class IntegrandDerivatives(eqx.Module):
     hessian: Array
 
 
+def _value_grad_hessian(f, x):
+    """`f(x)`, `∇f(x)` and `∇²f(x)` by forward over reverse, the value and gradient
+    riding along as the primal."""
+
+    def grad_twice(z):
+        value, grad = jax.value_and_grad(f)(z)
+        return grad, (value, grad)
+
+    hess, (value, grad) = jax.jacfwd(grad_twice, has_aux=True)(x)
+    return value, grad, hess
+
+
 def autodiff_torque_derivatives(model, states: Array) -> TorqueDerivatives:
     """`τ` and `∂τ/∂x` at `states` `(points, 3, n)` by forward-mode autodiff of the
     model's `inverse_dynamics` (`3n` tangents), and `Σᵢ cᵢ ∇²τᵢ` by forward over
@@ -86,13 +99,9 @@ def through_integrand(
     def phi(s):
         return integrand(s[0], s[1])
 
-    def one(s):
-        hess, (value, grad) = jax.jacfwd(
-            lambda s: (jax.grad(phi)(s), (phi(s), jax.grad(phi)(s))), has_aux=True
-        )(s)
-        return value, grad, hess
-
-    value, g, h = jax.vmap(one)(jnp.stack([torque.torque, v], axis=1))  # (P,), (P,2,n), (P,2,n,2,n)
+    value, g, h = jax.vmap(functools.partial(_value_grad_hessian, phi))(
+        jnp.stack([torque.torque, v], axis=1)
+    )  # (P,), (P,2,n), (P,2,n,2,n)
     jac = torque.jacobian
     gradient = jnp.einsum("pi,pikj->pkj", g[:, 0], jac).at[:, 1].add(g[:, 1])
     # ∇ₛ²φ S, row by row: the τ rows (∂²φ/∂τ² J, with ∂²φ/∂τ∂q̇ in the q̇ columns) and the
@@ -240,15 +249,7 @@ class AbstractRobotModel(eqx.Module):
         def cost(x):
             return integrand(self.inverse_dynamics(x[0], x[1], x[2]), x[1])
 
-        def one(x):
-            def grad_twice(z):  # the value and gradient ride along as the primal
-                value, grad = jax.value_and_grad(cost)(z)
-                return grad, (value, grad)
-
-            hess, (value, grad) = jax.jacfwd(grad_twice, has_aux=True)(x)
-            return value, grad, hess
-
-        return IntegrandDerivatives(*jax.vmap(one)(states))
+        return IntegrandDerivatives(*jax.vmap(functools.partial(_value_grad_hessian, cost))(states))
 
     def coriolis_torques(self, q: Config, qd: Velocity) -> Array:
         """`C(q, q̇) q̇`, the Coriolis and centrifugal torques."""
