@@ -380,6 +380,13 @@ def test_duration_continuation_starts_from_a_longer_motions_optimum(leg):
         assert float(both.cost[i]) == pytest.approx(expected, rel=1e-10)
         steps = int(plain.iterations[i]) + int(longer.iterations) + int(resumed.iterations)
         assert int(both.iterations[i]) == steps
+    # New states and durations: the same compiled program.
+    before = TRACES["minimum_effort_batch"]
+    again = optimal.minimum_effort_batch(
+        leg, qa[::-1], QB, T + 0.05, va=ZERO, vb=ZERO, nodes=NODES, continuation=(2.0,)
+    )
+    assert TRACES["minimum_effort_batch"] == before
+    assert np.all(np.asarray(again.success))
     with pytest.raises(ValueError, match="positive and finite"):
         optimal.minimum_effort_batch(leg, qa, QB, T, nodes=NODES, continuation=(0.0,))
     with pytest.raises(TypeError, match="duration factors"):
